@@ -1,0 +1,306 @@
+"""The template-method base of every task: a floating parallel-jaw gripper with two gel pads.
+
+A task subclass names its MJCF file and fills in four hooks; everything else (action handling,
+physics stepping, sensors, rendering, instability handling, rewards) lives here once.
+
+Hooks a task implements:
+    ``_reset_task()``      randomise the scene from ``self.np_random`` and place the gripper;
+    ``_is_success()``      the task's success criterion on the current state;
+    ``_dense_reward()``    the documented shaping reward in [0, 1];
+    ``privileged_state()`` the simulator state a scripted expert may read (a dict of arrays).
+
+Common specification (each task's docstring adds its own):
+
+Action space ``Box(-1, 1, (7,), float32)``; values outside [-1, 1] are clipped, NaN, infinite or
+wrongly shaped actions raise ``ValueError`` before the simulation is touched.
+
+| index | meaning | scale at |a| = 1 |
+|---|---|---|
+| 0-2 | end-effector translation, world x, y, z | ``max_translation`` m per step (1 cm) |
+| 3-5 | end-effector rotation vector, world frame | ``max_rotation`` rad per step (0.1 rad) |
+| 6 | gripper: -1 fully open (9 cm), +1 fully closed | target gap ``0.09 * (1 - a) / 2`` m |
+
+The translation and rotation are applied to the hand's current pose and the result is the target
+of a mocap body welded to the hand; the target is clipped to the task's workspace. Each finger is
+a position servo (1500 N/m, at most 40 N) on its half of the gap, so closing on an object squeezes
+it with a force that grows with the command.
+
+Observation space ``Dict``:
+
+| key | shape | dtype | meaning |
+|---|---|---|---|
+| ``rgb`` | (S, S, 3) | uint8 | external camera ``ext``, S = ``image_size`` (64) |
+| ``tactile_left``, ``tactile_right`` | (h, w, 3) | uint8 | GelSight-style images (32 x 32) |
+| ``tactile_depth_left``, ``tactile_depth_right`` | (h, w) | float32 | gel indentation, mm; 0 = no contact |
+| ``proprio`` | (15,) | float32 | see below |
+
+``proprio``: hand position (3, m, world), hand quaternion (4, w >= 0), gap between the pads
+(1, m), hand linear velocity (3, m/s, world), hand angular velocity (3, rad/s, hand frame),
+gap velocity (1, m/s).
+
+Time: ``physics_dt`` = 2 ms, ``control_hz`` = 20, so ``n_substeps`` = 25 physics steps per action.
+
+Reward: ``reward_type="sparse"``: 1.0 on the step that succeeds, else 0.0; ``"dense"``: the task's
+shaping in [0, 1] (1.0 on success). ``info["is_success"]`` every step; ``terminated`` on success.
+If MuJoCo reports a divergence (NaN, infinite or huge positions, velocities or accelerations) the step returns ``truncated=True`` with
+``info["sim_unstable"] = True`` and the env must be reset.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+from envs.config import EnvConfig
+from envs.gel_shading import GelShader
+from envs.rotations import canonical, quat_mul, rotvec_to_quat
+from envs.tactile import GelPadSensor
+
+ASSETS = Path(__file__).resolve().parent / "assets"
+
+MAX_GAP = 0.09  # m, fully open
+MIN_HALF_GAP = 0.0005  # m, each finger's closest approach to the centre line
+PROPRIO_DIM = 15
+_DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC)
+
+
+class VisuoTactileEnv(gym.Env):
+    """Base class; see the module docstring for the shared specification."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
+
+    #: MJCF file under ``envs/assets/``.
+    xml_file: str = ""
+    #: Workspace box (low, high) for the hand's target position, m, world frame.
+    workspace_low = np.array([-0.25, -0.25, 0.0])
+    workspace_high = np.array([0.25, 0.25, 0.35])
+    #: Physics steps run at reset so that objects come to rest before the first observation.
+    settle_steps: int = 50
+
+    def __init__(self, config: EnvConfig | None = None, render_mode: str | None = None, **overrides):
+        if config is not None and overrides:
+            raise ValueError(f"pass either config= or keyword overrides, not both (got {sorted(overrides)})")
+        self.config = config if config is not None else EnvConfig(**overrides)
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        self.model = self._build_spec().compile()
+        self.model.opt.timestep = self.config.physics_dt
+        self.data = mujoco.MjData(self.model)
+        self.n_substeps = self.config.n_substeps
+        self.metadata = {**self.metadata, "render_fps": self.config.control_hz}
+
+        self._hand_body = self._id(mujoco.mjtObj.mjOBJ_BODY, "hand")
+        hand_joint = self._id(mujoco.mjtObj.mjOBJ_JOINT, "hand")
+        self._hand_qpos = self.model.jnt_qposadr[hand_joint]
+        self._hand_qvel = self.model.jnt_dofadr[hand_joint]
+        self._mocap = self.model.body_mocapid[self._id(mujoco.mjtObj.mjOBJ_BODY, "mocap")]
+        fingers = [self._id(mujoco.mjtObj.mjOBJ_JOINT, f"finger_{s}") for s in ("left", "right")]
+        self._finger_qpos = self.model.jnt_qposadr[fingers]
+        self._finger_qvel = self.model.jnt_dofadr[fingers]
+        self._finger_act = [self._id(mujoco.mjtObj.mjOBJ_ACTUATOR, f"finger_{s}") for s in ("left", "right")]
+
+        cfg = self.config
+        self._pads = {
+            "left": GelPadSensor(self.model, "pad_left", -1, cfg.tactile_shape),
+            "right": GelPadSensor(self.model, "pad_right", +1, cfg.tactile_shape),
+        }
+        pad_mm = 2000.0 * float(self.model.geom_size[self._pads["left"].geom_id][0])
+        self._shader = GelShader(cfg.tactile_shape, pad_mm / cfg.tactile_shape[1], cfg.tactile_noise_std)
+        self._renderer = None
+        self._camera = self._id(mujoco.mjtObj.mjOBJ_CAMERA, "ext")
+        self.observation_space = self._make_observation_space()
+        self.action_space = spaces.Box(-1.0, 1.0, (7,), np.float32)
+        self._obs = None
+        self._needs_reset = True
+        self._divergences = 0
+
+    # ----------------------------------------------------------------- construction helpers
+    def _build_spec(self) -> mujoco.MjSpec:
+        """The task's MJCF as a spec; subclasses may edit it before compilation."""
+        if not self.xml_file:
+            raise TypeError(f"{type(self).__name__} must set xml_file to an MJCF file in {ASSETS}")
+        return mujoco.MjSpec.from_file(str(ASSETS / self.xml_file))
+
+    def _id(self, kind: mujoco.mjtObj, name: str) -> int:
+        idx = mujoco.mj_name2id(self.model, kind, name)
+        if idx < 0:
+            raise ValueError(f"{self.xml_file}: no {kind.name[6:].lower()} named {name!r}")
+        return idx
+
+    def _make_observation_space(self) -> spaces.Dict:
+        cfg = self.config
+        h, w = cfg.tactile_shape
+        thickness_mm = 1000.0 * self._pads["left"].thickness
+        keys = {}
+        if cfg.rgb:
+            keys["rgb"] = spaces.Box(0, 255, (cfg.image_size, cfg.image_size, 3), np.uint8)
+        if cfg.tactile:
+            for side in ("left", "right"):
+                keys[f"tactile_{side}"] = spaces.Box(0, 255, (h, w, 3), np.uint8)
+                keys[f"tactile_depth_{side}"] = spaces.Box(0.0, thickness_mm, (h, w), np.float32)
+        keys["proprio"] = spaces.Box(-np.inf, np.inf, (PROPRIO_DIM,), np.float32)
+        return spaces.Dict(keys)
+
+    # ----------------------------------------------------------------- gripper helpers for tasks
+    def set_hand_pose(self, pos, quat, gap: float) -> None:
+        """Place the hand (and its mocap target) at ``pos``/``quat`` with the pads ``gap`` m apart."""
+        half = float(np.clip(gap / 2.0, MIN_HALF_GAP, MAX_GAP / 2.0))
+        q = self._hand_qpos
+        self.data.qpos[q : q + 3] = pos
+        self.data.qpos[q + 3 : q + 7] = quat
+        self.data.qvel[self._hand_qvel : self._hand_qvel + 6] = 0.0
+        self.data.mocap_pos[self._mocap] = pos
+        self.data.mocap_quat[self._mocap] = quat
+        self.data.qpos[self._finger_qpos] = half
+        self.data.ctrl[self._finger_act] = half
+
+    @property
+    def hand_pos(self) -> np.ndarray:
+        return self.data.qpos[self._hand_qpos : self._hand_qpos + 3].copy()
+
+    @property
+    def hand_quat(self) -> np.ndarray:
+        return self.data.qpos[self._hand_qpos + 3 : self._hand_qpos + 7].copy()
+
+    @property
+    def gap(self) -> float:
+        return float(self.data.qpos[self._finger_qpos].sum())
+
+    # ----------------------------------------------------------------- hooks
+    def _reset_task(self) -> None:
+        raise NotImplementedError
+
+    def _is_success(self) -> bool:
+        raise NotImplementedError
+
+    def _dense_reward(self) -> float:
+        raise NotImplementedError
+
+    def privileged_state(self) -> dict:
+        """Simulator state the scripted expert may read; not part of the observation."""
+        raise NotImplementedError
+
+    # ----------------------------------------------------------------- Gymnasium API
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        mujoco.mj_resetData(self.model, self.data)
+        self._reset_task()
+        mujoco.mj_forward(self.model, self.data)
+        for _ in range(self.settle_steps):
+            mujoco.mj_step(self.model, self.data)
+        self._divergences = self._divergence_count()
+        self._needs_reset = False
+        self._sync_geometry()
+        self._obs = self._get_obs()
+        return self._obs, {"is_success": bool(self._is_success())}
+
+    def step(self, action):
+        if self._needs_reset:
+            raise RuntimeError("step() called before reset() or after the simulation diverged: call reset()")
+        action = self._check_action(action)
+        self._apply_action(action)
+        for _ in range(self.n_substeps):
+            mujoco.mj_step(self.model, self.data)
+        unstable = self._divergence_count() > self._divergences or not np.isfinite(self.data.qpos).all()
+        if unstable:
+            self._needs_reset = True
+            info = {"is_success": False, "sim_unstable": True}
+            return self._obs, 0.0, False, True, info
+        self._sync_geometry()
+        self._obs = self._get_obs()
+        success = bool(self._is_success())
+        if self.config.reward_type == "sparse":
+            reward = 1.0 if success else 0.0
+        else:
+            reward = 1.0 if success else float(self._dense_reward())
+        return self._obs, reward, success, False, {"is_success": success, "sim_unstable": False}
+
+    def render(self):
+        """An RGB frame for videos: the camera image beside both tactile images (rgb_array mode)."""
+        if self.render_mode != "rgb_array" or self._obs is None:
+            return None
+        return compose_frame(self._obs)
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # ----------------------------------------------------------------- internals
+    def _check_action(self, action) -> np.ndarray:
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (7,):
+            raise ValueError(
+                f"action must have shape (7,) (translation 3, rotation 3, gripper 1); got shape {a.shape}"
+            )
+        if not np.isfinite(a).all():
+            raise ValueError(f"action must be finite; got {a.tolist()} (NaN or infinity): the step was not taken")
+        return np.clip(a, -1.0, 1.0)
+
+    def _apply_action(self, a: np.ndarray) -> None:
+        cfg = self.config
+        target = self.hand_pos + a[:3] * cfg.max_translation
+        self.data.mocap_pos[self._mocap] = np.clip(target, self.workspace_low, self.workspace_high)
+        self.data.mocap_quat[self._mocap] = quat_mul(rotvec_to_quat(a[3:6] * cfg.max_rotation), self.hand_quat)
+        half = MIN_HALF_GAP + (MAX_GAP / 2.0 - MIN_HALF_GAP) * (1.0 - a[6]) / 2.0
+        self.data.ctrl[self._finger_act] = half
+
+    def _sync_geometry(self) -> None:
+        """Poses and contacts of the state after the last sub-step (mj_step leaves those of the
+        state before it), so that camera, tactile rays and success checks all see the same state."""
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_collision(self.model, self.data)
+
+    def _divergence_count(self) -> int:
+        """How often MuJoCo found NaN, infinite or huge positions, velocities or accelerations (it
+        then resets the state by itself, so the count is the only trace)."""
+        w = self.data.warning
+        return sum(int(w[k].number) for k in _DIVERGENCE_WARNINGS)
+
+    def _get_obs(self) -> dict:
+        cfg = self.config
+        obs = {}
+        if cfg.rgb:
+            if self._renderer is None:
+                self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, cfg.image_size)
+                self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, cfg.image_size)
+                self._renderer = mujoco.Renderer(self.model, cfg.image_size, cfg.image_size)
+            self._renderer.update_scene(self.data, self._camera)
+            obs["rgb"] = self._renderer.render()
+        if cfg.tactile:
+            for side, pad in self._pads.items():
+                depth = pad.read(self.model, self.data)
+                obs[f"tactile_{side}"] = self._shader.render(depth, self.np_random)
+                obs[f"tactile_depth_{side}"] = depth
+        obs["proprio"] = self._proprio()
+        return obs
+
+    def _proprio(self) -> np.ndarray:
+        q, v = self._hand_qpos, self._hand_qvel
+        return np.concatenate(
+            [
+                self.data.qpos[q : q + 3],
+                canonical(self.data.qpos[q + 3 : q + 7]),
+                [self.data.qpos[self._finger_qpos].sum()],
+                self.data.qvel[v : v + 6],
+                [self.data.qvel[self._finger_qvel].sum()],
+            ]
+        ).astype(np.float32)
+
+
+def compose_frame(obs: dict) -> np.ndarray:
+    """Camera image with the left and right tactile images stacked beside it, (S, S + S/2, 3) uint8."""
+    rgb = obs["rgb"]
+    size = rgb.shape[0]
+    if "tactile_left" not in obs:
+        return rgb
+    half = size // 2
+    tiles = [cv2.resize(obs[f"tactile_{s}"], (half, half), interpolation=cv2.INTER_NEAREST) for s in ("left", "right")]
+    column = np.concatenate(tiles + [np.zeros((size - 2 * half, half, 3), np.uint8)], axis=0)
+    return np.concatenate([rgb, column], axis=1)

@@ -1,0 +1,82 @@
+"""Scripted experts: phase machines over privileged simulator state, with action noise.
+
+An expert is called with an observation and returns an action; ``reset()`` starts a new episode.
+It reads ``env.unwrapped.privileged_state()`` and the hand's pose (never the observation's
+images), so that demonstrations are good whatever the sensors show. Gaussian noise of standard
+deviation ``noise`` (action units) is added to the six motion dimensions, never to the gripper.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from envs.base import VisuoTactileEnv
+from envs.rotations import quat_error
+
+
+class ScriptedExpert:
+    """Base of the task experts. Subclasses implement ``_plan()`` (called on reset) and ``act()``."""
+
+    #: Proportional gain from pose error to action (per step, in units of the step limits).
+    gain: float = 1.0
+
+    def __init__(self, env, noise: float = 0.1, seed: int | None = None):
+        self.env: VisuoTactileEnv = env.unwrapped
+        if noise < 0:
+            raise ValueError(f"expert noise must be >= 0, got {noise}")
+        self.noise = float(noise)
+        self.rng = np.random.default_rng(seed)
+        self.phase = 0
+        self.t = 0
+
+    def reset(self, seed: int | None = None) -> None:
+        """Start a new episode (call after ``env.reset``)."""
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+        self.phase = 0
+        self.t = 0
+        self._plan()
+
+    def __call__(self, obs) -> np.ndarray:
+        action = np.asarray(self.act(obs), dtype=np.float64)
+        self.t += 1
+        if self.noise > 0:
+            action[:6] += self.rng.normal(0.0, self.noise, 6)
+        return np.clip(action, -1.0, 1.0).astype(np.float32)
+
+    # ----------------------------------------------------------------- for subclasses
+    def _plan(self) -> None:
+        """Read the new episode's privileged state."""
+
+    def act(self, obs) -> np.ndarray:
+        raise NotImplementedError
+
+    def next_phase(self) -> None:
+        self.phase += 1
+        self._phase_start = self.t
+
+    @property
+    def phase_steps(self) -> int:
+        """Steps spent in the current phase."""
+        return self.t - getattr(self, "_phase_start", 0)
+
+    def servo(self, pos, quat, gripper: float, max_speed: float = 1.0) -> np.ndarray:
+        """Action moving the hand towards ``pos``/``quat`` (world), saturated at ``max_speed``."""
+        cfg = self.env.config
+        action = np.zeros(7)
+        action[:3] = self.gain * (np.asarray(pos) - self.env.hand_pos) / cfg.max_translation
+        if quat is not None:
+            action[3:6] = self.gain * quat_error(np.asarray(quat), self.env.hand_quat) / cfg.max_rotation
+        for part in (slice(0, 3), slice(3, 6)):
+            norm = np.linalg.norm(action[part])
+            if norm > max_speed:
+                action[part] *= max_speed / norm
+        action[6] = gripper
+        return action
+
+    def at(self, pos, quat=None, tol: float = 0.004, rot_tol: float = 0.04) -> bool:
+        """Whether the hand is within ``tol`` m (and ``rot_tol`` rad) of a pose."""
+        close = np.linalg.norm(np.asarray(pos) - self.env.hand_pos) < tol
+        if quat is not None:
+            close = close and np.linalg.norm(quat_error(np.asarray(quat), self.env.hand_quat)) < rot_tol
+        return bool(close)

@@ -1,0 +1,59 @@
+"""Main job (until the learning stages land): expert episodes of every task, videos and a summary.
+
+    python -m recipes.demo --episodes 3 --out runs/demo
+
+Writes ``<out>/<Task>.mp4`` (camera image beside the left and right tactile images) and
+``<out>/summary.json`` (per-episode seed, success, length and return; success rate per task).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import gymnasium as gym
+
+import envs
+from vtrl.rollout import run_expert
+from vtrl.video import write_video
+
+
+def main(argv=None) -> Path:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--tasks", nargs="+", default=list(envs.TASKS), choices=list(envs.TASKS))
+    parser.add_argument("--episodes", type=int, default=3, help="expert episodes per task")
+    parser.add_argument("--seed", type=int, default=0, help="first seed; episode i uses seed + i")
+    parser.add_argument("--noise", type=float, default=0.1, help="expert action noise")
+    parser.add_argument("--out", type=Path, default=Path("runs/demo"))
+    args = parser.parse_args(argv)
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    summary = {"config": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}, "tasks": {}}
+    for task in args.tasks:
+        env_id = envs.TASKS[task][0]
+        env = gym.make(env_id)
+        start = time.perf_counter()
+        episodes = [run_expert(env, args.seed + i, args.noise, record_frames=True) for i in range(args.episodes)]
+        elapsed = time.perf_counter() - start
+        frames = [f for ep in episodes for f in ep.frames]
+        video = write_video(args.out / f"{task}.mp4", frames, fps=env.unwrapped.config.control_hz)
+        env.close()
+        steps = sum(ep.length for ep in episodes)
+        summary["tasks"][task] = {
+            "env_id": env_id,
+            "success_rate": sum(ep.success for ep in episodes) / len(episodes),
+            "episodes": [ep.record() for ep in episodes],
+            "video": video.name,
+            "steps_per_second": steps / elapsed,
+        }
+        print(f"{task:<11} success {summary['tasks'][task]['success_rate']:.0%} over {len(episodes)} episodes -> {video}")
+    path = args.out / "summary.json"
+    path.write_text(json.dumps(summary, indent=2))
+    print(f"summary: {path}")
+    return path
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""vtrl: visuotactile representation learning and RL refinement on top of the ``envs`` tasks."""
