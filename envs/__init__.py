@@ -9,7 +9,8 @@ Importing ``envs`` registers the tasks::
     expert = envs.make_expert(env)
 
 Rendering uses MuJoCo's offscreen renderer; set ``MUJOCO_GL=egl`` (the default chosen here when
-unset) or ``osmesa`` on machines without EGL.
+unset) or ``osmesa`` on machines without EGL. MuJoCo reads the variable when it is first imported:
+import ``envs`` before ``mujoco``, or set the variable in the shell.
 """
 
 from __future__ import annotations

@@ -211,7 +211,7 @@ class VisuoTactileEnv(gym.Env):
         if unstable:
             self._needs_reset = True
             info = {"is_success": False, "sim_unstable": True}
-            return self._obs, 0.0, False, True, info
+            return {k: v.copy() for k, v in self._obs.items()}, 0.0, False, True, info
         self._sync_geometry()
         self._obs = self._get_obs()
         success = bool(self._is_success())

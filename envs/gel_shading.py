@@ -1,7 +1,7 @@
 """GelSight-style tactile RGB from an indentation map: the Phong model of ManiSkill-ViTac.
 
-For an indentation map d (in pixels of the map), the gel surface normal is
-``n = normalise(-dd/dx, -dd/dy, 1)``. Three coloured lights shine at a low angle,
+With D the gel surface's depth seen from the sensor camera, in pixels of the map (D = D0 - d for an
+indentation d), the surface normal is ``n = normalise(-dD/dx, -dD/dy, 1) = normalise(dd/dx, dd/dy, 1)``. Three coloured lights shine at a low angle,
 ``L = (1, 0, 0.344)`` green, ``(0, -1, 0.344)`` blue, ``(0, 1, 0.344)`` red; each contributes
 ``colour * (kd * max(n.L, 0) + ks * max(R.V, 0) ** 5)`` with ``R = 2 (n.L) n - L``, ``V = (0, 0, 1)``,
 ``colour = 155``, ``kd = 0.6``, ``ks = 0.1``. The difference from a flat gel's render is blurred by a
@@ -18,7 +18,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-_LIGHTS = np.array([[0.0, 1.0, 0.344], [1.0, 0.0, 0.344], [0.0, -1.0, 0.344]])  # red, green, blue
+_LIGHTS = np.array([[0.0, 1.0, 0.344], [1.0, 0.0, 0.344], [0.0, -1.0, 0.344]], np.float32)  # red, green, blue
 _LIGHTS = _LIGHTS / np.linalg.norm(_LIGHTS, axis=1, keepdims=True)
 _COLOUR, _KD, _KS, _SHININESS = 155.0, 0.6, 0.1, 5
 
@@ -33,7 +33,7 @@ def _shade(normals: np.ndarray) -> np.ndarray:
     return _COLOUR * (diffuse + specular)
 
 
-_FLAT = _shade(np.array([0.0, 0.0, 1.0]))  # (3,)
+_FLAT = _shade(np.array([0.0, 0.0, 1.0], np.float32))  # (3,)
 
 
 def gel_background(shape: tuple[int, int]) -> np.ndarray:
@@ -60,7 +60,7 @@ class GelShader:
         self.mm_per_pixel = float(mm_per_pixel)
         self.noise_std = float(noise_std)
         self.background = gel_background(self.shape)
-        self._background_u8 = np.clip(np.rint(self.background), 0, 255).astype(np.uint8)
+        self._background_u8 = _to_uint8(self.background.copy())
 
     def render(self, depth_mm: np.ndarray, rng: np.random.Generator | None = None) -> np.ndarray:
         """(h, w) float indentation in mm -> (h, w, 3) uint8 tactile image."""
@@ -71,16 +71,23 @@ class GelShader:
                 return self._background_u8.copy()
             image = self.background
         else:
-            d_px = depth_mm.astype(np.float64) / self.mm_per_pixel
-            # Indentation pushes the gel surface away from the sensor camera: height = -d.
-            dy, dx = np.gradient(-d_px)
-            normals = np.stack([-dx, -dy, np.ones_like(dx)], axis=-1)  # (h, w, 3)
-            normals /= np.linalg.norm(normals, axis=-1, keepdims=True)
-            diff = (_shade(normals) - _FLAT).astype(np.float32)  # (h, w, 3)
-            diff = cv2.GaussianBlur(diff, (5, 5), 2.0, borderType=cv2.BORDER_REPLICATE)
-            image = self.background + diff
+            dy, dx = np.gradient(depth_mm * np.float32(1.0 / self.mm_per_pixel))  # of d, in pixels
+            normals = np.empty((*self.shape, 3), np.float32)  # (h, w, 3) = normalise(dd/dx, dd/dy, 1)
+            normals[..., 0], normals[..., 1], normals[..., 2] = dx, dy, 1.0
+            normals /= np.sqrt(dx * dx + dy * dy + 1.0)[..., None]
+            diff = _shade(normals) - _FLAT  # (h, w, 3)
+            image = self.background + cv2.GaussianBlur(diff, (5, 5), 2.0, borderType=cv2.BORDER_REPLICATE)
         if self.noise_std > 0:
             if rng is None:
                 raise ValueError("noise_std > 0 needs a random generator: pass the env's np_random")
-            image = image + rng.normal(0.0, self.noise_std, image.shape).astype(np.float32)
-        return np.clip(np.rint(image), 0, 255).astype(np.uint8)
+            noise = rng.standard_normal((*self.shape, 3), dtype=np.float32)
+            noise *= self.noise_std
+            image = image + noise
+        return _to_uint8(image)
+
+
+def _to_uint8(image: np.ndarray) -> np.ndarray:
+    """Round to the nearest integer and saturate to [0, 255] (in place on ``image``)."""
+    image += 0.5
+    np.clip(image, 0.0, 255.0, out=image)
+    return image.astype(np.uint8)

@@ -1,8 +1,8 @@
 """Indentation maps of the gel pads, measured by rays cast through each pad.
 
 Each pad carries a virtual sensor camera at the back of the gel, inside its finger, as a GelSight
-sensor has. One ray per pixel leaves the camera's centre through a grid on the pad's back face and
-finds the nearest surface with ``mujoco.mj_multiRay`` (in C; geoms of the finger's own body, the gel
+sensor has. One ray per pixel leaves the camera's centre towards a grid on the gel's contact surface
+(so a pixel always shows the same point of the surface) and finds the nearest surface with ``mujoco.mj_multiRay`` (in C; geoms of the finger's own body, the gel
 included, are ignored). A soft gel contact lets the object sink into the pad, so
 
     indentation = gel thickness - distance from the back face to the object, along the pad normal,
@@ -62,18 +62,19 @@ class GelPadSensor:
         if inward not in (-1, 1):
             raise ValueError(f"inward must be +1 or -1 (the pad's facing along its y axis), got {inward}")
         n = np.array([0.0, float(inward), 0.0])  # inward normal in the pad frame
-        # Pixel centres on the back face, in the pad frame: x across the pad, z along it (tip = -z).
+        # Pixel centres on the gel's contact surface, in the pad frame: x across, z along (tip = -z).
+        # Aiming the rays there maps each pixel to a fixed point of the surface, so an imprint
+        # appears where the object touches, without the sensor camera's perspective shrinking it.
         xs = (np.arange(cols) + 0.5) / cols * 2.0 * half[0] - half[0]
         zs = (np.arange(rows) + 0.5) / rows * 2.0 * half[2] - half[2]
         zz, xx = np.meshgrid(zs, xs, indexing="ij")  # (rows, cols)
-        back = -n * half[1]  # back face centre
-        points = np.stack([xx, np.full_like(xx, back[1]), zz], axis=-1).reshape(-1, 3)  # (N, 3)
-        self._origin_local = back - n * camera_depth  # (3,)
-        rays = points - self._origin_local  # (N, 3)
-        self._t0 = np.linalg.norm(rays, axis=1)  # distance camera -> back face per ray
-        self._dirs_local = rays / self._t0[:, None]  # (N, 3) unit directions
-        self._cos = camera_depth / self._t0  # cosine between each ray and the normal
-        self._cutoff = float(self._t0.max() / self._cos.min() + self.thickness / self._cos.min())
+        surface = np.stack([xx, np.full_like(xx, n[1] * half[1]), zz], axis=-1).reshape(-1, 3)  # (N, 3)
+        self._origin_local = -n * (half[1] + camera_depth)  # behind the back face
+        rays = surface - self._origin_local  # (N, 3)
+        self._dirs_local = rays / np.linalg.norm(rays, axis=1, keepdims=True)  # (N, 3) unit
+        self._cos = self._dirs_local @ n  # (N,) cosine between each ray and the normal
+        self._t0 = camera_depth / self._cos  # (N,) distance from the camera to the back face
+        self._cutoff = float((camera_depth + 2.0 * self.thickness) / self._cos.min())
         n_rays = rows * cols
         self._geomid = np.empty(n_rays, dtype=np.int32)
         self._dist = np.empty(n_rays, dtype=np.float64)

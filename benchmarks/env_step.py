@@ -1,0 +1,111 @@
+"""Environment steps per second on one core, against the floor of the raw MuJoCo calls.
+
+For each task, one scripted-expert episode (seed 0) is recorded and replayed in three modes:
+physics only, plus tactile, plus the RGB camera (the default, full observation). Each mode's
+floor replays the same trajectory calling only what MuJoCo must do for it, timed the same way:
+``n_substeps`` x ``mj_step`` + ``mj_kinematics`` + ``mj_collision``, plus ``mj_multiRay`` for each
+pad in contact (tactile), plus ``update_scene`` + ``render`` (RGB). Everything else in a step
+(action handling, shading, observation assembly) is our overhead, so ``ratio = step time / floor``.
+
+    python benchmarks/env_step.py [--tasks ...] [--repeats 3] [--out BENCHMARKS.md section printed]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import envs  # noqa: E402  (before mujoco: it picks the GL backend when imported)
+import gymnasium as gym  # noqa: E402
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+MODES = {"physics": dict(rgb=False, tactile=False), "+tactile": dict(rgb=False, tactile=True), "+rgb (full)": dict()}
+
+
+def record_actions(env_id: str, seed: int) -> list[np.ndarray]:
+    env = gym.make(env_id)
+    expert = envs.make_expert(env, seed=seed)
+    obs, _ = env.reset(seed=seed)
+    expert.reset()
+    actions = []
+    while True:
+        actions.append(expert(obs))
+        obs, _, terminated, truncated, _ = env.step(actions[-1])
+        if terminated or truncated:
+            return actions
+
+
+def time_env(env_id: str, mode: dict, actions, seed: int) -> float:
+    env = gym.make(env_id, **mode).unwrapped
+    env.reset(seed=seed)
+    start = time.perf_counter()
+    for a in actions:
+        env.step(a)
+    return (time.perf_counter() - start) / len(actions)
+
+
+def time_floor(env_id: str, mode: dict, actions, seed: int) -> float:
+    env = gym.make(env_id, **mode).unwrapped
+    env.reset(seed=seed)
+    m, d = env.model, env.data
+    total = 0.0
+    for a in actions:
+        env._apply_action(env._check_action(a))  # our code: not part of the floor
+        start = time.perf_counter()
+        for _ in range(env.n_substeps):
+            mujoco.mj_step(m, d)
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_collision(m, d)
+        total += time.perf_counter() - start
+        if env.config.tactile:
+            for pad in env._pads.values():
+                pairs = d.contact.geom[: d.ncon]
+                if not (pairs == pad.geom_id).any():
+                    continue
+                rot = d.geom_xmat[pad.geom_id].reshape(3, 3)
+                origin = d.geom_xpos[pad.geom_id] + rot @ pad._origin_local
+                vec = (pad._dirs_local @ rot.T).reshape(-1)
+                start = time.perf_counter()
+                mujoco.mj_multiRay(m, d, origin, vec, envs.tactile.RAY_GROUPS, True, pad.body_id,
+                                   pad._geomid, pad._dist, None, pad._dist.size, pad._cutoff)
+                total += time.perf_counter() - start
+        if env.config.rgb:
+            if env._renderer is None:
+                env._get_obs()  # creates the renderer (untimed, once)
+            start = time.perf_counter()
+            env._renderer.update_scene(d, env._camera)
+            env._renderer.render()
+            total += time.perf_counter() - start
+    return total / len(actions)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--tasks", nargs="+", default=list(envs.TASKS), choices=list(envs.TASKS))
+    parser.add_argument("--repeats", type=int, default=3, help="replays per measurement; the best is kept")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})  # one core
+
+    print("| task | mode | floor steps/s | env steps/s | step / floor |")
+    print("|---|---|---|---|---|")
+    for task in args.tasks:
+        env_id = envs.TASKS[task][0]
+        actions = record_actions(env_id, args.seed)
+        for name, mode in MODES.items():
+            # Interleave env and floor replays so that both see the same machine load.
+            env_t, floor_t = [], []
+            for _ in range(args.repeats):
+                env_t.append(time_env(env_id, mode, actions, args.seed))
+                floor_t.append(time_floor(env_id, mode, actions, args.seed))
+            e, f = min(env_t), min(floor_t)
+            print(f"| {task} | {name} | {1 / f:,.0f} | {1 / e:,.0f} | {e / f:.2f}x |", flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,84 @@
+"""Every task honours the Gymnasium and Stable-Baselines3 contracts; envs/ needs no torch."""
+
+import subprocess
+import sys
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+
+import envs
+
+TASK_IDS = [spec[0] for spec in envs.TASKS.values()]
+
+
+@pytest.mark.parametrize("env_id", TASK_IDS)
+def test_gymnasium_check_env(env_id):
+    env = gym.make(env_id)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        gym_check_env(env.unwrapped, skip_render_check=True)
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", TASK_IDS)
+def test_sb3_check_env(env_id):
+    from stable_baselines3.common.env_checker import check_env
+
+    env = gym.make(env_id)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        check_env(env.unwrapped, warn=False)
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", TASK_IDS)
+def test_spaces_exposure_and_limits(env_id):
+    env = gym.make(env_id)
+    obs, info = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+    assert env.action_space == gym.spaces.Box(-1, 1, (7,), np.float32)
+    assert set(obs) == {"rgb", "tactile_left", "tactile_right", "tactile_depth_left", "tactile_depth_right", "proprio"}
+    assert obs["rgb"].shape == (64, 64, 3) and obs["tactile_left"].shape == (32, 32, 3)
+    assert "is_success" in info
+    u = env.unwrapped
+    assert u.n_substeps == 25 and u.model.opt.timestep == pytest.approx(0.002)
+    assert u.data is not None and u.model is not None
+    assert env.spec.max_episode_steps > 0
+    obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+    assert reward in (0.0, 1.0) and isinstance(info["is_success"], bool)
+    env.close()
+
+
+def test_image_sizes_are_configurable():
+    env = gym.make("vtrl/LiftBottle-v0", image_size=128, tactile_shape=(24, 40))
+    obs, _ = env.reset(seed=0)
+    assert obs["rgb"].shape == (128, 128, 3)
+    assert obs["tactile_left"].shape == (24, 40, 3) and obs["tactile_depth_right"].shape == (24, 40)
+    env.close()
+
+
+def test_render_frame_shows_camera_and_both_pads():
+    env = gym.make("vtrl/LiftBottle-v0", render_mode="rgb_array")
+    obs, _ = env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape == (64, 96, 3) and frame.dtype == np.uint8
+    np.testing.assert_array_equal(frame[:, :64], obs["rgb"])
+    env.close()
+
+
+def test_bad_config_is_refused_with_the_values():
+    with pytest.raises(ValueError, match="physics_dt"):
+        envs.EnvConfig(physics_dt=0.004)
+    with pytest.raises(ValueError, match="whole number"):
+        envs.EnvConfig(control_hz=15.0, physics_dt=0.0015)
+    with pytest.raises(ValueError, match="reward_type"):
+        envs.EnvConfig(reward_type="shaped")
+
+
+def test_envs_imports_without_torch():
+    code = "import sys, envs, gymnasium as gym; gym.make('vtrl/LiftBottle-v0').reset(seed=0); print('torch' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"

@@ -1,0 +1,50 @@
+"""The scripted experts solve their tasks: a few seeds by default, seeds 0-99 in the slow run."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import envs
+from vtrl.rollout import run_expert
+
+TASK_IDS = [spec[0] for spec in envs.TASKS.values()]
+
+
+@pytest.mark.parametrize("env_id", TASK_IDS)
+def test_expert_succeeds_on_a_few_seeds(env_id):
+    env = gym.make(env_id)
+    results = [run_expert(env, seed) for seed in range(3)]
+    env.close()
+    assert sum(r.success for r in results) >= 2, [r.record() for r in results]
+    assert not any(r.sim_unstable for r in results)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env_id", TASK_IDS)
+def test_expert_reaches_90_percent_on_seeds_0_to_99(env_id):
+    env = gym.make(env_id)
+    results = [run_expert(env, seed) for seed in range(100)]
+    env.close()
+    rate = np.mean([r.success for r in results])
+    assert rate >= 0.9, f"{env_id}: expert success {rate:.0%} on seeds 0-99; failed seeds {[r.seed for r in results if not r.success]}"
+
+
+def test_expert_noise_is_seeded_and_configurable():
+    env = gym.make("vtrl/LiftBottle-v0")
+    a = run_expert(env, 5, noise=0.2)
+    b = run_expert(env, 5, noise=0.2)
+    assert a.record() == b.record()
+    obs, _ = env.reset(seed=0)
+    quiet, loud = envs.make_expert(env, noise=0.0, seed=0), envs.make_expert(env, noise=0.5, seed=0)
+    quiet.reset(), loud.reset()
+    assert not np.allclose(quiet(obs), loud(obs))
+    with pytest.raises(ValueError, match="noise"):
+        envs.make_expert(env, noise=-1.0)
+
+
+def test_make_expert_names_the_known_tasks():
+    class Other:
+        unwrapped = object()
+
+    with pytest.raises(ValueError, match="LiftBottleEnv"):
+        envs.make_expert(Other())

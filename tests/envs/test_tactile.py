@@ -1,0 +1,161 @@
+"""Tactile physics: contact, force, location, orientation and side of the imprint; the shading model."""
+
+import numpy as np
+import pytest
+
+from envs.base import ASSETS, VisuoTactileEnv
+from envs.gel_shading import GelShader
+from envs.rotations import rotvec_to_quat
+
+PROBE_XML = f"""
+<mujoco model="tactile_probe">
+  <include file="{ASSETS}/common.xml"/>
+  <worldbody>
+    <include file="{ASSETS}/gripper.xml"/>
+    <body name="probe" mocap="true" pos="0 0 0.5">
+      <geom name="probe" type="box" size="0.003 0.003 0.003" rgba="0.9 0.9 0.2 1"/>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+HAND = np.array([0.0, 0.0, 0.15])
+
+
+class ProbeEnv(VisuoTactileEnv):
+    """The gripper with a rigid, immovable (mocap) box of chosen size and pose in the hand frame."""
+
+    settle_steps = 0
+
+    def __init__(self, tmp_path, half_size, probe_pos, probe_rotvec=(0, 0, 0), gap=0.09):
+        path = tmp_path / "probe.xml"
+        path.write_text(PROBE_XML.replace('size="0.003 0.003 0.003"', 'size="{} {} {}"'.format(*half_size)))
+        self.xml_file = str(path)
+        self.probe_pos = HAND + np.asarray(probe_pos)
+        self.probe_quat = rotvec_to_quat(np.asarray(probe_rotvec, dtype=float))
+        self.start_gap = gap
+        super().__init__(tactile_noise_std=0.0, rgb=False)
+
+    def _reset_task(self):
+        self.set_hand_pose(HAND, [1, 0, 0, 0], self.start_gap)
+        self.data.mocap_pos[1] = self.probe_pos
+        self.data.mocap_quat[1] = self.probe_quat
+
+    def _is_success(self):
+        return False
+
+    def _dense_reward(self):
+        return 0.0
+
+    def privileged_state(self):
+        return {}
+
+
+def hold(env, gripper, steps=12):
+    obs = None
+    for _ in range(steps):
+        obs, *_ = env.step(np.array([0, 0, 0, 0, 0, 0, gripper], np.float32))
+    return obs
+
+
+def test_no_contact_gives_zero_indentation_and_background_image(tmp_path):
+    env = ProbeEnv(tmp_path, (0.003, 0.003, 0.003), (0.0, 0.0, -0.2))  # probe far below the fingers
+    obs, _ = env.reset(seed=0)
+    obs = hold(env, 1.0)  # fingers fully closed on nothing
+    for side in ("left", "right"):
+        assert not obs[f"tactile_depth_{side}"].any()
+        np.testing.assert_array_equal(obs[f"tactile_{side}"], env._shader.render(np.zeros((32, 32), np.float32)))
+
+
+def test_harder_grip_indents_deeper(tmp_path):
+    env = ProbeEnv(tmp_path, (0.005, 0.015, 0.005), (0.0, 0.0, 0.0))  # a 30 mm wide block between the pads
+    env.reset(seed=0)
+    depths = []
+    for command in (0.5, 0.75, 1.0):  # targets inside the block by 3, 9 and 14 mm
+        obs = hold(env, command, steps=15)
+        depths.append([obs[f"tactile_depth_{s}"].max() for s in ("left", "right")])
+    depths = np.array(depths)  # (commands, pads)
+    assert (depths[0] > 0.2).all(), depths  # millimetre scale
+    assert (np.diff(depths, axis=0) > 0.1).all(), depths
+    assert (depths < 4.0).all(), depths  # never through the 4 mm gel
+
+
+def test_left_only_contact_shows_only_on_the_left(tmp_path):
+    # The open left pad's surface is at y = +45 mm; a block reaching 1.5 mm into it, nothing near the right.
+    env = ProbeEnv(tmp_path, (0.005, 0.005, 0.005), (0.0, 0.045 - 0.005 + 0.0015, 0.0))
+    env.reset(seed=0)
+    obs = hold(env, -1.0, steps=5)
+    assert obs["tactile_depth_left"].max() > 0.5
+    assert not obs["tactile_depth_right"].any()
+    assert (obs["tactile_right"] == env._shader.render(np.zeros((32, 32), np.float32))).all()
+
+
+@pytest.mark.parametrize("dx, dz", [(0.005, -0.004), (-0.006, 0.005)])
+def test_imprint_sits_where_the_object_touches(tmp_path, dx, dz):
+    env = ProbeEnv(tmp_path, (0.002, 0.005, 0.002), (dx, 0.045 - 0.005 + 0.0015, dz))
+    env.reset(seed=0)
+    depth = hold(env, -1.0, steps=5)["tactile_depth_left"]
+    rows, cols = np.nonzero(depth)
+    w = depth[rows, cols]
+    half = 1000 * env.model.geom_size[env._pads["left"].geom_id][0]  # mm, pad half-width (square pad)
+    expected_col = (1000 * dx + half) / (2 * half) * 32 - 0.5
+    expected_row = (1000 * dz + half) / (2 * half) * 32 - 0.5  # row 0 at the fingertip (-z)
+    assert np.average(cols, weights=w) == pytest.approx(expected_col, abs=1.0)
+    assert np.average(rows, weights=w) == pytest.approx(expected_row, abs=1.0)
+
+
+@pytest.mark.parametrize("angle_deg", [0.0, 30.0, -50.0])
+def test_rotated_object_gives_rotated_imprint(tmp_path, angle_deg):
+    theta = np.radians(angle_deg)
+    # A thin bar along the hand's x, turned about the pad normal (hand y), pressed into the left pad.
+    env = ProbeEnv(tmp_path, (0.008, 0.005, 0.0012), (0.0, 0.045 - 0.005 + 0.0015, 0.0), (0.0, theta, 0.0))
+    env.reset(seed=0)
+    depth = hold(env, -1.0, steps=5)["tactile_depth_left"]
+    rows, cols = np.nonzero(depth)
+    w = depth[rows, cols]
+    x, z = cols - np.average(cols, weights=w), rows - np.average(rows, weights=w)
+    mu20, mu02, mu11 = np.average(x * x, weights=w), np.average(z * z, weights=w), np.average(x * z, weights=w)
+    measured = 0.5 * np.arctan2(2 * mu11, mu20 - mu02)  # principal axis in (col, row) = (x, z)
+    # Rotating about +y by theta takes the x axis to (cos theta, 0, -sin theta): angle -theta in (x, z).
+    expected = -theta
+    diff = (measured - expected + np.pi / 2) % np.pi - np.pi / 2
+    assert abs(np.degrees(diff)) < 6.0
+
+
+def test_shader_background_noise_and_shape_checks():
+    shader = GelShader((32, 32), mm_per_pixel=0.69, noise_std=0.0)
+    flat = shader.render(np.zeros((32, 32), np.float32))
+    np.testing.assert_array_equal(flat, np.clip(np.rint(shader.background), 0, 255).astype(np.uint8))
+    bump = np.zeros((32, 32), np.float32)
+    bump[12:20, 12:20] = 1.5
+    img = shader.render(bump)
+    assert np.abs(img.astype(int) - flat).max() > 20  # an imprint is visible
+    assert (img[:4, :4] == flat[:4, :4]).all()  # and only near the contact
+    noisy = GelShader((32, 32), 0.69, noise_std=4.0)
+    a = noisy.render(bump, np.random.default_rng(0))
+    b = noisy.render(bump, np.random.default_rng(0))
+    np.testing.assert_array_equal(a, b)
+    assert 2.0 < np.std(a.astype(float) - img) < 6.0
+    with pytest.raises(ValueError, match="shape"):
+        shader.render(np.zeros((16, 16), np.float32))
+    with pytest.raises(ValueError, match="random generator"):
+        noisy.render(bump)
+
+
+def test_shading_follows_the_phong_model():
+    """One pixel of a linear slope, computed by hand from the documented formula."""
+    shader = GelShader((9, 9), mm_per_pixel=1.0, noise_std=0.0)
+    ramp = np.tile(np.arange(9, dtype=np.float32) * 0.1, (9, 1))  # d grows along x by 0.1 px per px
+    # height = -d, so dh/dx = -0.1 and n = normalise(0.1, 0, 1).
+    n = np.array([0.1, 0.0, 1.0]) / np.linalg.norm([0.1, 0.0, 1.0])
+    lights = np.array([[0.0, 1.0, 0.344], [1.0, 0.0, 0.344], [0.0, -1.0, 0.344]])
+    lights /= np.linalg.norm(lights, axis=1, keepdims=True)
+
+    def phong(normal):
+        ndl = lights @ normal
+        r_v = 2 * ndl * normal[2] - lights[:, 2]
+        return 155 * (0.6 * np.maximum(ndl, 0) + 0.1 * np.maximum(r_v, 0) ** 5)
+
+    expected = shader.background[4, 4] + phong(n) - phong(np.array([0.0, 0.0, 1.0]))
+    # Interior of a constant slope: blurring a constant difference changes nothing.
+    np.testing.assert_allclose(shader.render(ramp)[4, 4], np.clip(np.rint(expected), 0, 255), atol=1)
