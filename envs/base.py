@@ -95,7 +95,6 @@ class VisuoTactileEnv(gym.Env):
         self.n_substeps = self.config.n_substeps
         self.metadata = {**self.metadata, "render_fps": self.config.control_hz}
 
-        self._hand_body = self._id(mujoco.mjtObj.mjOBJ_BODY, "hand")
         hand_joint = self._id(mujoco.mjtObj.mjOBJ_JOINT, "hand")
         self._hand_qpos = self.model.jnt_qposadr[hand_joint]
         self._hand_qvel = self.model.jnt_dofadr[hand_joint]
@@ -171,6 +170,21 @@ class VisuoTactileEnv(gym.Env):
     @property
     def gap(self) -> float:
         return float(self.data.qpos[self._finger_qpos].sum())
+
+    def contact_partners(self, geoms) -> set[int]:
+        """Ids of the geoms in contact with any geom id in ``geoms`` (a set), in the current state."""
+        partners = set()
+        for g1, g2 in self.data.contact.geom[: self.data.ncon].tolist():
+            if g1 in geoms:
+                partners.add(g2)
+            if g2 in geoms:
+                partners.add(g1)
+        return partners
+
+    def pads_touching(self, geoms) -> tuple[bool, bool]:
+        """Whether the left and the right gel pad touch any geom id in ``geoms`` (a set)."""
+        partners = self.contact_partners(geoms)
+        return self._pads["left"].geom_id in partners, self._pads["right"].geom_id in partners
 
     # ----------------------------------------------------------------- hooks
     def _reset_task(self) -> None:

@@ -18,22 +18,31 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-_LIGHTS = np.array([[0.0, 1.0, 0.344], [1.0, 0.0, 0.344], [0.0, -1.0, 0.344]], np.float32)  # red, green, blue
-_LIGHTS = _LIGHTS / np.linalg.norm(_LIGHTS, axis=1, keepdims=True)
-_COLOUR, _KD, _KS, _SHININESS = 155.0, 0.6, 0.1, 5
+# The three lights normalised: red (0, a, c), green (a, 0, c), blue (0, -a, c).
+_A = np.float32(1.0 / np.sqrt(1.0 + 0.344**2))  # float32 scalars keep the arithmetic in float32
+_C = np.float32(0.344) * _A
+_COLOUR, _KD, _KS = np.float32(155.0), np.float32(0.6), np.float32(0.1)  # shininess 5
 
 
-def _shade(normals: np.ndarray) -> np.ndarray:
-    """Phong intensity per light: (..., 3) unit normals -> (..., 3) RGB."""
-    n_dot_l = normals @ _LIGHTS.T  # (..., 3 lights)
-    diffuse = _KD * np.maximum(n_dot_l, 0.0)
-    # R.V with V = (0, 0, 1): the z component of R = 2 (n.L) n - L.
-    r_dot_v = 2.0 * n_dot_l * normals[..., 2:3] - _LIGHTS[:, 2]
-    specular = _KS * np.maximum(r_dot_v, 0.0) ** _SHININESS
-    return _COLOUR * (diffuse + specular)
+def _shade(nx: np.ndarray, ny: np.ndarray, nz: np.ndarray) -> np.ndarray:
+    """Phong intensity of unit normals (each component (h, w)) -> (h, w, 3) RGB, float32."""
+    n_dot_l = np.empty((3, *nx.shape), np.float32)  # (3 lights, h, w)
+    np.multiply(ny, _A, out=n_dot_l[0])
+    np.multiply(nx, _A, out=n_dot_l[1])
+    np.negative(n_dot_l[0], out=n_dot_l[2])
+    n_dot_l += _C * nz
+    r_dot_v = n_dot_l * (nz + nz) - _C  # R.V with R = 2 (n.L) n - L and V = (0, 0, 1)
+    np.maximum(r_dot_v, 0, out=r_dot_v)
+    np.maximum(n_dot_l, 0, out=n_dot_l)
+    specular = r_dot_v * r_dot_v
+    specular *= specular
+    specular *= r_dot_v  # (R.V) ** 5
+    rgb = _KD * n_dot_l + _KS * specular
+    rgb *= _COLOUR
+    return rgb.transpose(1, 2, 0)  # (h, w, 3), a view
 
 
-_FLAT = _shade(np.array([0.0, 0.0, 1.0], np.float32))  # (3,)
+_FLAT = _shade(*(np.full((1, 1), v, np.float32) for v in (0.0, 0.0, 1.0)))[0, 0]  # (3,)
 
 
 def gel_background(shape: tuple[int, int]) -> np.ndarray:
@@ -61,6 +70,7 @@ class GelShader:
         self.noise_std = float(noise_std)
         self.background = gel_background(self.shape)
         self._background_u8 = _to_uint8(self.background.copy())
+        self._noise = np.empty((*self.shape, 3), np.float32)
 
     def render(self, depth_mm: np.ndarray, rng: np.random.Generator | None = None) -> np.ndarray:
         """(h, w) float indentation in mm -> (h, w, 3) uint8 tactile image."""
@@ -71,18 +81,23 @@ class GelShader:
                 return self._background_u8.copy()
             image = self.background
         else:
-            dy, dx = np.gradient(depth_mm * np.float32(1.0 / self.mm_per_pixel))  # of d, in pixels
-            normals = np.empty((*self.shape, 3), np.float32)  # (h, w, 3) = normalise(dd/dx, dd/dy, 1)
-            normals[..., 0], normals[..., 1], normals[..., 2] = dx, dy, 1.0
-            normals /= np.sqrt(dx * dx + dy * dy + 1.0)[..., None]
-            diff = _shade(normals) - _FLAT  # (h, w, 3)
+            # Central differences of d in pixels (one-sided halves at the border).
+            scale = 0.5 / self.mm_per_pixel  # half of the [-1, 0, 1] kernel, mm -> pixels
+            dx = cv2.Sobel(depth_mm, cv2.CV_32F, 1, 0, ksize=1, scale=scale, borderType=cv2.BORDER_REPLICATE)
+            dy = cv2.Sobel(depth_mm, cv2.CV_32F, 0, 1, ksize=1, scale=scale, borderType=cv2.BORDER_REPLICATE)
+            nz = dx * dx + dy * dy + 1
+            np.sqrt(nz, out=nz)
+            np.reciprocal(nz, out=nz)  # n = (dx, dy, 1) * nz, unit
+            diff = np.ascontiguousarray(_shade(dx * nz, dy * nz, nz) - _FLAT)  # (h, w, 3)
             image = self.background + cv2.GaussianBlur(diff, (5, 5), 2.0, borderType=cv2.BORDER_REPLICATE)
         if self.noise_std > 0:
             if rng is None:
                 raise ValueError("noise_std > 0 needs a random generator: pass the env's np_random")
-            noise = rng.standard_normal((*self.shape, 3), dtype=np.float32)
-            noise *= self.noise_std
-            image = image + noise
+            # OpenCV's generator, seeded from ``rng`` for each image: deterministic given the env's
+            # seed, and 2.5x cheaper than NumPy's normal draws at this size.
+            cv2.setRNGSeed(int(rng.integers(2**31)))
+            cv2.randn(self._noise.reshape(self.shape[0], -1), 0.0, self.noise_std)
+            image = image + self._noise
         return _to_uint8(image)
 
 

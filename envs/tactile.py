@@ -27,7 +27,7 @@ import mujoco
 import numpy as np
 
 #: Geom groups the rays see: 0 (visible collision geoms) and 3 (collision geoms hidden from the
-#: camera); not 2 (visual only).
+#: camera); not 1 (the gripper itself, which can never be inside the other pad's gel) nor 2 (visual).
 RAY_GROUPS = np.array([1, 0, 0, 1, 0, 0], dtype=np.uint8)
 
 
@@ -95,8 +95,8 @@ class GelPadSensor:
             self._geomid, self._dist, None, self._dist.size, self._cutoff,
         )
         depth = (self._dist - self._t0) * self._cos  # (N,) normal distance from the back face
-        indent = self.thickness - depth
         # No hit (-1), a hit beyond the gel, or one behind the sensor (never a gel contact): 0.
-        valid = (self._geomid >= 0) & (depth >= 0.0)
-        indent = np.where(valid, np.clip(indent, 0.0, self.thickness), 0.0)
-        return (indent * 1000.0).astype(np.float32).reshape(self.shape)
+        depth[(self._geomid < 0) | (depth < 0.0)] = self.thickness
+        indent = np.clip(self.thickness - depth, 0.0, None)
+        indent *= 1000.0
+        return indent.astype(np.float32).reshape(self.shape)

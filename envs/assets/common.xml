@@ -1,7 +1,7 @@
 <!-- Shared by every task: physics options, render quality, defaults, the table, lights, the
      external camera and the gripper's weld, actuators and contact exclusions.
-     Geom groups: 0 = collision geoms the camera sees; 2 = visual only (no contact, not seen by the
-     tactile rays); 3 = collision geoms hidden from the camera (inside an opaque housing).
+     Geom groups: 0 = collision geoms the camera sees; 1 = the gripper's own geoms; 2 = visual only
+     (no contact); 3 = collision geoms hidden from the camera (inside an opaque housing).
      The camera renders groups 0-2; the tactile rays see groups 0 and 3. -->
 <mujoco>
   <compiler angle="radian" autolimits="true"/>

@@ -65,7 +65,7 @@ class LiftBottleExpert(ScriptedExpert):
                 self.grasp = np.array([*state["com"][:2], RADIUS])
                 self.regrasped = True
                 self.next_phase()
-            return self.servo(self.hand_rest(), self.quat, -1.0)
+            return self.servo(self.env.hand_pos, self.quat, -1.0)
         if self.phase == self.SHIFT:
             over = self.grasp + [0.0, 0.0, 0.03]
             if self.at(over, tol=0.005):
@@ -73,6 +73,3 @@ class LiftBottleExpert(ScriptedExpert):
                 self.next_phase()
             return self.servo(over, self.quat, -1.0)
         return self.servo(self.grasp + [0.0, 0.0, FINAL_LIFT], self.quat, 1.0, max_speed=0.6)
-
-    def hand_rest(self) -> np.ndarray:
-        return self.env.hand_pos

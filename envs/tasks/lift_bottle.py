@@ -75,7 +75,6 @@ class LiftBottleEnv(VisuoTactileEnv):
         self._bottle_geoms = {
             i for i in range(self.model.ngeom) if self.model.geom_bodyid[i] == self._bottle
         }
-        self._pad_geoms = (self._pads["left"].geom_id, self._pads["right"].geom_id)
         extra = self.config.extra
         self._com_range = float(extra.get("com_offset", 0.035))
         self._mass_range = tuple(extra.get("mass", (0.6, 1.4)))
@@ -124,22 +123,12 @@ class LiftBottleEnv(VisuoTactileEnv):
         tilt, rise, wall_dist = self._metrics()
         return bool(tilt < LEVEL_DEG and rise >= LIFT and wall_dist < 0.05)
 
-    def _touching(self) -> bool:
-        pairs = self.data.contact.geom[: self.data.ncon]
-        touched = set()
-        for g1, g2 in pairs:
-            if g1 in self._pad_geoms and g2 in self._bottle_geoms:
-                touched.add(g1)
-            elif g2 in self._pad_geoms and g1 in self._bottle_geoms:
-                touched.add(g2)
-        return len(touched) == 2
-
     def _dense_reward(self) -> float:
         tilt, rise, wall_dist = self._metrics()
         com = self.data.xipos[self._bottle]
         reach = np.exp(-np.linalg.norm(self.hand_pos - com) / 0.05)
         lift = np.clip(rise / LIFT, 0.0, 1.0) * max(0.0, 1.0 - tilt / 30.0) * (wall_dist < 0.05)
-        return float(0.2 * reach + 0.2 * self._touching() + 0.6 * lift)
+        return float(0.2 * reach + 0.2 * all(self.pads_touching(self._bottle_geoms)) + 0.6 * lift)
 
     def privileged_state(self) -> dict:
         centre, axis = self._bottle_pose()

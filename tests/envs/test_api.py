@@ -14,23 +14,20 @@ import envs
 TASK_IDS = [spec[0] for spec in envs.TASKS.values()]
 
 
-@pytest.mark.parametrize("env_id", TASK_IDS)
-def test_gymnasium_check_env(env_id):
-    env = gym.make(env_id)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        gym_check_env(env.unwrapped, skip_render_check=True)
-    env.close()
-
-
-@pytest.mark.parametrize("env_id", TASK_IDS)
-def test_sb3_check_env(env_id):
+def sb3_check_env(env):
     from stable_baselines3.common.env_checker import check_env
 
+    check_env(env, warn=False)
+
+
+@pytest.mark.parametrize("checker", [lambda env: gym_check_env(env, skip_render_check=True), sb3_check_env],
+                         ids=["gymnasium", "stable-baselines3"])
+@pytest.mark.parametrize("env_id", TASK_IDS)
+def test_check_env(env_id, checker):
     env = gym.make(env_id)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        check_env(env.unwrapped, warn=False)
+        checker(env.unwrapped)
     env.close()
 
 
