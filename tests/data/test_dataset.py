@@ -1,0 +1,170 @@
+"""Episode files and datasets: exact round trips, atomic publishing, refusal of damaged data, splits."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from vtrl.data import DatasetError, EpisodeFileError, build_dataset, open_dataset, read_episode, write_episode
+from vtrl.data.dataset import ROW_KEYS
+
+from .conftest import make_steps
+
+
+def build(tmp_path, files, **kw):
+    return build_dataset(files, tmp_path / "ds", ["A", "B"], meta={"note": "test"}, **kw)
+
+
+def test_episode_file_round_trip(tmp_path):
+    steps = make_steps(4, seed=0)
+    path = write_episode(tmp_path / "e.npz", steps, "A", 7)
+    back, task, seed = read_episode(path)
+    assert task == "A" and seed == 7
+    for k, v in steps.items():
+        np.testing.assert_array_equal(back[k], v)
+    assert not list(tmp_path.glob(".*partial"))
+
+
+@pytest.mark.parametrize(
+    "damage, message",
+    [
+        (lambda s: s.pop("proprio"), "missing keys"),
+        (lambda s: s.__setitem__("rgb", s["rgb"].astype(np.float32)), "rgb must be uint8"),
+        (lambda s: s.__setitem__("action", s["action"][:, :6].copy()), r"action must have shape \(T, 7\)"),
+        (lambda s: s.__setitem__("proprio", s["proprio"][:3].copy()), "same number of steps"),
+        (lambda s: s["tactile_depth_left"].__setitem__((0, 0, 0), np.nan), "NaN"),
+    ],
+)
+def test_bad_episodes_are_refused(tmp_path, damage, message):
+    steps = make_steps(4, seed=0)
+    damage(steps)
+    with pytest.raises(EpisodeFileError, match=message):
+        write_episode(tmp_path / "e.npz", steps, "A", 0)
+
+
+def test_unreadable_episode_file_is_refused(tmp_path):
+    path = write_episode(tmp_path / "e.npz", make_steps(3, 0), "A", 0)
+    path.write_bytes(path.read_bytes()[:100])
+    with pytest.raises(EpisodeFileError, match="not a readable episode file"):
+        read_episode(path)
+
+
+def test_dataset_round_trip_is_exact(tmp_path, episode_files):
+    files, steps = episode_files
+    ds = open_dataset(build(tmp_path, files), verify="full")
+    assert len(ds) == sum(len(s["action"]) for s in steps) == ds.meta["n_rows"]
+    start = 0
+    for i, s in enumerate(steps):
+        n = len(s["action"])
+        rows = slice(start, start + n)
+        for key, value in s.items():
+            np.testing.assert_array_equal(ds.td[key][rows].numpy(), value, err_msg=key)
+        assert (ds.td["episode"][rows] == i).all() and (ds.td["step"][rows] == torch.arange(n)).all()
+        assert ds.td["is_first"][rows].tolist() == [True] + [False] * (n - 1)
+        assert ds.td["is_last"][rows].tolist() == [False] * (n - 1) + [True]
+        assert (ds.td["task_id"][rows] == ("AAABB"[i] == "B")).all()
+        start += n
+    assert ds.meta["note"] == "test" and ds.meta["episodes"][1]["success"] is False
+
+
+def test_publishing_is_atomic_and_refuses_to_overwrite(tmp_path, episode_files):
+    files, _ = episode_files
+    out = build(tmp_path, files)
+    assert not list(tmp_path.glob("ds.partial*"))
+    with pytest.raises(DatasetError, match="exists already"):
+        build(tmp_path, files)
+    broken = [files[0], tmp_path / "missing.npz"]
+    with pytest.raises(Exception):
+        build_dataset(broken, tmp_path / "ds2", ["A", "B"])
+    assert not (tmp_path / "ds2").exists()  # nothing visible under the final name
+    assert out.is_dir()
+
+
+def test_an_unfinished_dataset_is_named_as_such(tmp_path):
+    (tmp_path / "ds.partial-123").mkdir()
+    with pytest.raises(DatasetError, match="unfinished"):
+        open_dataset(tmp_path / "ds")
+
+
+def _damage_truncate(out):
+    f = out / "td" / "rgb.memmap"
+    f.write_bytes(f.read_bytes()[:-10])
+
+
+def _damage_meta_json(out):
+    (out / "meta.json").write_text("{not json")
+
+
+def _damage_rows(out):
+    meta = json.loads((out / "meta.json").read_text())
+    meta["n_rows"] += 1
+    (out / "meta.json").write_text(json.dumps(meta))
+
+
+def _damage_missing_key(out):
+    (out / "td" / "proprio.memmap").unlink()
+
+
+def _damage_episode_table(out):
+    meta = json.loads((out / "meta.json").read_text())
+    meta["episodes"][0]["length"] += 1
+    meta["episodes"][1]["start"] += 1
+    meta["episodes"][1]["length"] -= 1
+    (out / "meta.json").write_text(json.dumps(meta))
+
+
+def _damage_task(out):
+    meta = json.loads((out / "meta.json").read_text())
+    meta["episodes"][0]["task"] = "B"
+    (out / "meta.json").write_text(json.dumps(meta))
+
+
+@pytest.mark.parametrize(
+    "damage, message",
+    [
+        (_damage_truncate, "truncated"),
+        (_damage_meta_json, "not valid JSON"),
+        (_damage_rows, "bytes"),
+        (_damage_missing_key, "proprio.memmap is missing"),
+        (_damage_episode_table, "belongs to episode"),
+        (_damage_task, "task_id"),
+    ],
+)
+def test_damaged_datasets_are_refused(tmp_path, episode_files, damage, message):
+    out = build(tmp_path, episode_files[0])
+    damage(out)
+    with pytest.raises(DatasetError, match=message):
+        open_dataset(out)
+
+
+def test_full_verification_catches_flipped_bytes(tmp_path, episode_files):
+    out = build(tmp_path, episode_files[0])
+    f = out / "td" / "action.memmap"
+    data = bytearray(f.read_bytes())
+    data[5] ^= 0xFF
+    f.write_bytes(bytes(data))
+    open_dataset(out)  # sizes and structure are intact
+    with pytest.raises(DatasetError, match="checksum"):
+        open_dataset(out, verify="full")
+
+
+def test_splits(tmp_path, episode_files):
+    ds = open_dataset(build(tmp_path, episode_files[0], bc_per_task=1, heldout_per_task=1))
+    ids = lambda task, split: [e.episode for e in ds.episodes(task, split)]  # noqa: E731
+    assert ids("A", "bc") == [0]  # the first successful episode
+    assert ids("A", "heldout") == [2] and ids("A", "pretrain") == [1]  # the failure is kept for pretraining
+    assert ids("B", "bc") == [3] and ids("B", "heldout") == [4] and ids("B", "pretrain") == []
+    assert ids(None, "bc") == [0, 3]
+    assert ds.rows("A", "bc").tolist() == [0, 1, 2, 3, 4]
+    with pytest.raises(ValueError, match="split"):
+        ds.episodes("A", "train")
+    with pytest.raises(ValueError, match="not in this dataset"):
+        ds.episodes("C")
+
+
+def test_row_keys_are_the_documented_vocabulary():
+    assert set(ROW_KEYS) == {
+        "rgb", "tactile_left", "tactile_right", "tactile_depth_left", "tactile_depth_right", "proprio",
+        "action", "success", "task_id", "episode", "step", "is_first", "is_last",
+    }

@@ -1,0 +1,261 @@
+"""Demonstration datasets: a memory-mapped TensorDict (one row per step) plus ``meta.json``.
+
+Layout of a dataset folder::
+
+    <name>/meta.json        what the rows are: tasks, keys with shapes and dtypes, episodes, seeds,
+                            env ids and config, expert settings, failures, splits, file checksums
+    <name>/td/              TensorDict.memmap folder: one .memmap file per key
+
+Rows carry the observation keys (``rgb``, ``tactile_left``, ``tactile_right``,
+``tactile_depth_left``, ``tactile_depth_right``, ``proprio``), ``action``, ``success`` and the
+bookkeeping keys ``task_id``, ``episode``, ``step``, ``is_first``, ``is_last``.
+
+A dataset is assembled aside (``<name>.partial-<pid>``) and renamed into place when complete, so a
+folder under its final name is always whole. ``open_dataset`` refuses a folder whose files or
+metadata disagree, naming the problem.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from tensordict import MemoryMappedTensor, TensorDict
+
+from vtrl.data.episode_file import STEP_KEYS, read_episode
+
+FORMAT_VERSION = 1
+INDEX_KEYS = {"task_id": torch.int64, "episode": torch.int64, "step": torch.int64, "is_first": torch.bool, "is_last": torch.bool}
+ROW_KEYS = {**{k: torch.from_numpy(np.zeros(0, v)).dtype for k, v in STEP_KEYS.items()}, **INDEX_KEYS}
+SPLITS = ("bc", "pretrain", "heldout")
+
+
+class DatasetError(ValueError):
+    """A dataset folder is missing, truncated, corrupted or inconsistent with its metadata."""
+
+
+@dataclass(frozen=True)
+class Episode:
+    """One episode's entry in ``meta.json``."""
+
+    episode: int
+    task: str
+    seed: int
+    start: int
+    length: int
+    success: bool
+
+
+def build_dataset(
+    episode_files: list[Path],
+    out: str | Path,
+    tasks: list[str],
+    meta: dict | None = None,
+    bc_per_task: int = 50,
+    heldout_per_task: int = 10,
+) -> Path:
+    """Assemble episode files, in the given order, into a dataset published atomically at ``out``.
+
+    Args:
+        episode_files: ``.npz`` episode files (see ``vtrl.data.episode_file``).
+        out: the dataset folder to create; it must not exist.
+        tasks: the task list; ``task_id`` is an index into it.
+        meta: extra metadata stored in ``meta.json`` (env config, expert settings, failures...).
+        bc_per_task: the behaviour-cloning split: the first so many successful episodes per task.
+        heldout_per_task: the held-out split: the last so many of the remaining episodes per task.
+    """
+    out = Path(out)
+    if out.exists():
+        raise DatasetError(f"{out} exists already; pick another --out or delete it first")
+    if not episode_files:
+        raise DatasetError("no episodes to write: collect or convert at least one episode")
+    # Pass 1: lengths and shapes, from the files' cheap keys and the first file's arrays.
+    first, _, _ = read_episode(episode_files[0])
+    tails = {k: tuple(v.shape[1:]) for k, v in first.items()}
+    lengths = []
+    for path in episode_files:
+        with np.load(path, allow_pickle=False) as f:
+            lengths.append(len(f["action"]))
+    total = int(sum(lengths))
+
+    tmp = out.with_name(f"{out.name}.partial-{os.getpid()}")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    (tmp / "td").mkdir(parents=True)
+    td = TensorDict(
+        {
+            k: MemoryMappedTensor.empty((total, *tails.get(k, ())), dtype=dtype, filename=tmp / "td" / f"{k}.memmap")
+            for k, dtype in ROW_KEYS.items()
+        },
+        batch_size=[total],
+    )
+    episodes, start = [], 0
+    for index, path in enumerate(episode_files):
+        steps, task, seed = read_episode(path)
+        for key, tail in tails.items():
+            if steps[key].shape[1:] != tail:
+                raise DatasetError(f"{path}: {key} has shape {steps[key].shape[1:]} per step, the first episode {tail}")
+        if task not in tasks:
+            raise DatasetError(f"{path}: task {task!r} is not in the task list {tasks}")
+        n = len(steps["action"])
+        rows = slice(start, start + n)
+        for key in STEP_KEYS:
+            td[key][rows] = torch.from_numpy(steps[key])
+        td["task_id"][rows] = tasks.index(task)
+        td["episode"][rows] = index
+        td["step"][rows] = torch.arange(n)
+        td["is_first"][rows] = torch.arange(n) == 0
+        td["is_last"][rows] = torch.arange(n) == n - 1
+        episodes.append(Episode(index, task, seed, start, n, bool(steps["success"][-1])).__dict__)
+        start += n
+    td.memmap_(tmp / "td", existsok=True)  # writes tensordict's own index of the memmap files
+
+    full_meta = {
+        "format_version": FORMAT_VERSION,
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "tasks": list(tasks),
+        "n_rows": total,
+        "n_episodes": len(episodes),
+        "keys": {k: {"shape": list(tails.get(k, ())), "dtype": str(d).removeprefix("torch.")} for k, d in ROW_KEYS.items()},
+        "splits": {"bc_per_task": bc_per_task, "heldout_per_task": heldout_per_task},
+        "episodes": episodes,
+        "checksums": {k: _sha256(tmp / "td" / f"{k}.memmap") for k in ROW_KEYS},
+        **(meta or {}),
+    }
+    (tmp / "meta.json").write_text(json.dumps(full_meta, indent=1))
+    os.replace(tmp, out)
+    return out
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 22), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+class Dataset:
+    """An opened dataset: ``.td`` (memory-mapped rows), ``.meta`` (the metadata) and splits."""
+
+    def __init__(self, path: Path, td: TensorDict, meta: dict):
+        self.path = path
+        self.td = td
+        self.meta = meta
+        self.tasks: list[str] = meta["tasks"]
+        self._episodes = [Episode(**e) for e in meta["episodes"]]
+        # Per row: the first and last row of its episode (for windows and chunks).
+        starts = torch.tensor([e.start for e in self._episodes], dtype=torch.int64)
+        lengths = torch.tensor([e.length for e in self._episodes], dtype=torch.int64)
+        episode = torch.as_tensor(td["episode"])  # (N,)
+        self.episode_start = starts[episode]  # (N,) first row of each row's episode
+        self.episode_end = (starts + lengths - 1)[episode]  # (N,) last row of each row's episode
+
+    def __len__(self) -> int:
+        return self.td.batch_size[0]
+
+    def episodes(self, task: str | None = None, split: str | None = None) -> list[Episode]:
+        """Episodes of a task (or all) in a split (or all), in storage order.
+
+        Splits, per task: ``"bc"``, the first ``bc_per_task`` successful episodes (the behaviour-
+        cloning set); ``"heldout"``, the last ``heldout_per_task`` of the others (for evaluating
+        reconstructions); ``"pretrain"``, all the rest.
+        """
+        if task is not None and task not in self.tasks:
+            raise ValueError(f"task {task!r} is not in this dataset; it holds {self.tasks}")
+        if split is not None and split not in SPLITS:
+            raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
+        chosen = []
+        for name in [task] if task else self.tasks:
+            mine = [e for e in self._episodes if e.task == name]
+            bc = [e for e in mine if e.success][: self.meta["splits"]["bc_per_task"]]
+            rest = [e for e in mine if e not in bc]
+            n_held = min(self.meta["splits"]["heldout_per_task"], len(rest))
+            parts = {"bc": bc, "pretrain": rest[: len(rest) - n_held], "heldout": rest[len(rest) - n_held :]}
+            chosen += mine if split is None else parts[split]
+        return sorted(chosen, key=lambda e: e.episode)
+
+    def rows(self, task: str | None = None, split: str | None = None) -> torch.Tensor:
+        """Row indices (int64) of the episodes ``episodes(task, split)`` returns."""
+        ranges = [torch.arange(e.start, e.start + e.length) for e in self.episodes(task, split)]
+        return torch.cat(ranges) if ranges else torch.zeros(0, dtype=torch.int64)
+
+
+def open_dataset(path: str | Path, verify: str = "quick") -> Dataset:
+    """Open a dataset folder, refusing it if it is incomplete or inconsistent.
+
+    Args:
+        path: the dataset folder.
+        verify: ``"quick"`` checks files, sizes, keys, shapes, dtypes and the episode table against
+            the rows; ``"full"`` also checks every file's SHA-256 against ``meta.json``.
+    """
+    path = Path(path)
+    if verify not in ("quick", "full"):
+        raise ValueError(f"verify must be 'quick' or 'full', got {verify!r}")
+    if not path.is_dir():
+        partial = sorted(path.parent.glob(f"{path.name}.partial*")) if path.parent.is_dir() else []
+        hint = f" ({partial[0].name} exists: an unfinished collection; rerun it to finish)" if partial else ""
+        raise DatasetError(f"no dataset at {path}{hint}")
+    try:
+        meta = json.loads((path / "meta.json").read_text())
+    except FileNotFoundError:
+        raise DatasetError(f"{path}: meta.json is missing; this is not a complete vtrl dataset") from None
+    except json.JSONDecodeError as e:
+        raise DatasetError(f"{path}/meta.json is not valid JSON ({e}); the dataset is corrupted") from None
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise DatasetError(f"{path}: format_version {meta.get('format_version')}, this vtrl reads {FORMAT_VERSION}")
+    n = meta["n_rows"]
+    for key, dtype in ROW_KEYS.items():
+        if key not in meta["keys"]:
+            raise DatasetError(f"{path}/meta.json: key {key!r} is missing from 'keys'")
+        file = path / "td" / f"{key}.memmap"
+        if not file.is_file():
+            raise DatasetError(f"{path}: {file.name} is missing (expected a memmap of {key})")
+        expected = n * int(np.prod(meta["keys"][key]["shape"], dtype=np.int64)) * torch.empty(0, dtype=dtype).element_size()
+        if file.stat().st_size != expected:
+            raise DatasetError(
+                f"{path}: {file.name} holds {file.stat().st_size} bytes, meta.json says {n} rows of "
+                f"{meta['keys'][key]['shape']} {meta['keys'][key]['dtype']} = {expected} bytes: truncated or overwritten"
+            )
+        if verify == "full" and _sha256(file) != meta["checksums"][key]:
+            raise DatasetError(f"{path}: {file.name} does not match its checksum in meta.json: the data is corrupted")
+    try:
+        td = TensorDict.load_memmap(path / "td", allow_pickle=False)
+    except Exception as e:  # tensordict raises several types for a damaged folder
+        raise DatasetError(f"{path}/td cannot be loaded as a memory-mapped TensorDict: {e}") from e
+    for key in ROW_KEYS:
+        if key not in td.keys():
+            raise DatasetError(f"{path}/td has no {key!r}")
+        want = (n, *meta["keys"][key]["shape"])
+        if tuple(td[key].shape) != want or td[key].dtype != ROW_KEYS[key]:
+            raise DatasetError(f"{path}: {key} is {tuple(td[key].shape)} {td[key].dtype}, expected {want} {ROW_KEYS[key]}")
+    _check_episode_table(path, td, meta)
+    return Dataset(path, td, meta)
+
+
+def _check_episode_table(path: Path, td: TensorDict, meta: dict) -> None:
+    episodes = meta["episodes"]
+    if len(episodes) != meta["n_episodes"]:
+        raise DatasetError(f"{path}: meta.json lists {len(episodes)} episodes but says n_episodes={meta['n_episodes']}")
+    starts = np.array([e["start"] for e in episodes])
+    lengths = np.array([e["length"] for e in episodes])
+    if (lengths < 1).any() or starts[0] != 0 or (np.diff(starts) != lengths[:-1]).any() or lengths.sum() != meta["n_rows"]:
+        raise DatasetError(f"{path}: the episode table does not tile the {meta['n_rows']} rows contiguously")
+    episode = td["episode"].numpy()
+    expected = np.repeat(np.arange(len(episodes)), lengths)
+    if not np.array_equal(episode, expected):
+        bad = int(np.argmax(episode != expected))
+        raise DatasetError(f"{path}: row {bad} belongs to episode {episode[bad]}, the episode table says {expected[bad]}")
+    if not td["is_first"].numpy()[starts].all() or int(td["is_first"].numpy().sum()) != len(episodes):
+        raise DatasetError(f"{path}: is_first does not mark exactly the episodes' first rows")
+    task_ids = td["task_id"].numpy()[starts]
+    names = [meta["tasks"][i] if 0 <= i < len(meta["tasks"]) else None for i in task_ids]
+    if names != [e["task"] for e in episodes]:
+        raise DatasetError(f"{path}: task_id of the rows disagrees with the episode table")

@@ -1,0 +1,106 @@
+"""One episode in one ``.npz`` file: the staging format of collection and the import format.
+
+An episode file holds, for T steps (one row per action taken):
+
+| key | shape | dtype |
+|---|---|---|
+| ``rgb`` | (T, H, W, 3) | uint8 |
+| ``tactile_left``, ``tactile_right`` | (T, h, w, 3) | uint8 |
+| ``tactile_depth_left``, ``tactile_depth_right`` | (T, h, w) | float32 (mm) |
+| ``proprio`` | (T, d) | float32 |
+| ``action`` | (T, 7) | float32, the action taken after observing row t |
+| ``success`` | (T,) | bool, the task's success after that action |
+| ``task`` | () | str, the task's name (e.g. ``"InsertHole"``) |
+| ``seed`` | () | int64, the reset seed (-1 if unknown, e.g. real-robot data) |
+
+Files are read with ``allow_pickle=False``: object arrays are refused, nothing in a file is executed.
+Real-robot recordings can be brought in by writing this format (see ``vtrl.data.convert``).
+"""
+
+from __future__ import annotations
+
+import os
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+#: Observation keys stored per step, with their dtypes.
+OBS_KEYS = {
+    "rgb": np.uint8,
+    "tactile_left": np.uint8,
+    "tactile_right": np.uint8,
+    "tactile_depth_left": np.float32,
+    "tactile_depth_right": np.float32,
+    "proprio": np.float32,
+}
+STEP_KEYS = {**OBS_KEYS, "action": np.float32, "success": np.bool_}
+#: Trailing dimensions each key must have (None = any size).
+RANKS = {
+    "rgb": (None, None, 3),
+    "tactile_left": (None, None, 3),
+    "tactile_right": (None, None, 3),
+    "tactile_depth_left": (None, None),
+    "tactile_depth_right": (None, None),
+    "proprio": (None,),
+    "action": (7,),
+    "success": (),
+}
+
+
+class EpisodeFileError(ValueError):
+    """An episode file is missing keys, has wrong shapes or dtypes, or cannot be read."""
+
+
+def write_episode(path: str | Path, steps: dict[str, np.ndarray], task: str, seed: int) -> Path:
+    """Write one episode atomically (a temporary file renamed into place)."""
+    path = Path(path)
+    validate_steps(steps, source=str(path))
+    tmp = path.with_name(f".{path.name}.partial")
+    with open(tmp, "wb") as f:
+        np.savez(f, task=np.array(task), seed=np.array(seed, np.int64), **{k: steps[k] for k in STEP_KEYS})
+    os.replace(tmp, path)
+    return path
+
+
+def read_episode(path: str | Path) -> tuple[dict[str, np.ndarray], str, int]:
+    """(steps, task, seed) of an episode file; raises ``EpisodeFileError`` naming what is wrong."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            missing = sorted((set(STEP_KEYS) | {"task", "seed"}) - set(f.files))
+            if missing:
+                raise EpisodeFileError(f"{path}: missing keys {missing}; an episode file needs {sorted(STEP_KEYS)}, task, seed")
+            steps = {k: f[k] for k in STEP_KEYS}
+            task, seed = str(f["task"]), int(f["seed"])
+    except (OSError, zipfile.BadZipFile, EOFError, ValueError) as e:
+        if isinstance(e, EpisodeFileError):
+            raise
+        raise EpisodeFileError(f"{path}: not a readable episode file ({e}); rewrite or delete it") from e
+    validate_steps(steps, source=str(path))
+    return steps, task, seed
+
+
+def validate_steps(steps: dict[str, np.ndarray], source: str) -> int:
+    """Check keys, dtypes, ranks and a common length; return the length T."""
+    missing = sorted(set(STEP_KEYS) - set(steps))
+    if missing:
+        raise EpisodeFileError(f"{source}: missing keys {missing}")
+    lengths = {k: len(steps[k]) for k in STEP_KEYS}
+    if len(set(lengths.values())) != 1:
+        raise EpisodeFileError(f"{source}: every key must have the same number of steps, found {lengths}")
+    length = next(iter(lengths.values()))
+    if length == 0:
+        raise EpisodeFileError(f"{source}: an episode needs at least one step")
+    for key, dtype in STEP_KEYS.items():
+        arr = steps[key]
+        if arr.dtype != dtype:
+            raise EpisodeFileError(f"{source}: {key} must be {np.dtype(dtype)}, found {arr.dtype}")
+        tail = RANKS[key]
+        if arr.ndim != 1 + len(tail) or any(t is not None and t != s for t, s in zip(tail, arr.shape[1:])):
+            want = "(T, " + ", ".join("*" if t is None else str(t) for t in tail) + ")"
+            raise EpisodeFileError(f"{source}: {key} must have shape {want}, found {arr.shape}")
+    for key in ("tactile_depth_left", "tactile_depth_right", "proprio", "action"):
+        if not np.isfinite(steps[key]).all():
+            raise EpisodeFileError(f"{source}: {key} holds NaN or infinite values")
+    return length
