@@ -1,0 +1,116 @@
+"""Stage I and II models: shapes, masks, where gradients go, what the prior sees, the two encode paths."""
+
+import pytest
+import torch
+
+from encoders import Stage1Model, Stage2Model, VTMuseEncoder, random_patch_masks, stage1_loss, stage2_loss
+
+from .conftest import make_batch, tiny_config
+
+
+class Indexable:
+    """Anything with __getitem__ (a TensorDict, say) is a valid batch."""
+
+    def __init__(self, data):
+        self._data = data
+
+    def __getitem__(self, key):
+        return self._data[key]
+
+
+def test_stage1_loss_terms_and_ablation(cfg):
+    batch = make_batch(cfg)
+    loss, logs = stage1_loss(Stage1Model(cfg), Indexable(batch))
+    assert set(logs) == {"cross", "temp", "cons", "loss"}
+    assert abs(logs["loss"] - (logs["cross"] + logs["temp"] + logs["cons"])) < 1e-5
+    _, logs = stage1_loss(Stage1Model(tiny_config(temporal_contrast=False)), batch)
+    assert "temp" not in logs
+
+
+def test_patch_masks_are_independent_and_sized(cfg):
+    keep1, keep2 = random_patch_masks(cfg, 4, torch.Generator().manual_seed(0))
+    assert keep1.shape == keep2.shape == (4, cfg.window_length, 2)
+    assert not torch.equal(keep1, keep2)
+    assert (keep1.diff(dim=-1) > 0).all()
+
+
+def test_stage2_shapes_and_targets(cfg):
+    batch = make_batch(cfg, batch_size=3)
+    out = Stage2Model(cfg)(batch)
+    K, n = cfg.num_masked, cfg.num_visible
+    assert out["mu_p"].shape == out["mu_q"].shape == out["z"].shape == (3, cfg.latent_dim)
+    assert out["rgb"].shape == out["rgb_target"].shape == (3, K, 3, 16, 16)
+    assert out["depth"].shape == out["depth_target"].shape == (3, K, 2, 8, 8)
+    assert torch.equal(out["rgb_target"][:, -1], batch["rgb"][:, -1].permute(0, 3, 1, 2).float() / 255)
+    depth_change = batch["tactile_depth_left"][:, n:] - batch["tactile_depth_left"][:, n - 1:-1]
+    assert torch.allclose(out["depth_target"][:, :, 0], depth_change)
+
+
+def test_stage2_ablations_drop_their_heads():
+    batch = make_batch(tiny_config())
+    no_rgb = Stage2Model(tiny_config(rgb_reconstruction=False))
+    assert no_rgb.rgb_decoder is None and "rgb" not in stage2_loss(no_rgb, batch)[1]
+    no_depth = Stage2Model(tiny_config(depth_prediction=False))
+    batch_without_depth = {k: v for k, v in batch.items() if not k.startswith("delta")}
+    assert "depth" not in stage2_loss(no_depth, batch_without_depth)[1]
+    with pytest.raises(ValueError, match="no Stage II"):
+        Stage2Model(tiny_config(stage1_only=True))
+
+
+def test_stage2_loss_is_the_weighted_sum(cfg):
+    model = Stage2Model(cfg)
+    batch = make_batch(cfg)
+    loss, logs = stage2_loss(model, batch, generator=torch.Generator().manual_seed(1))
+    assert abs(logs["loss"] - (logs["rgb"] + logs["depth"] + 1e-3 * logs["kl"])) < 1e-3
+    out = model(batch, generator=torch.Generator().manual_seed(1))
+    rgb = sum(((out["rgb"][b, j] - out["rgb_target"][b, j]) ** 2).sum() for b in range(4) for j in range(2)) / 8
+    assert abs(rgb.item() - logs["rgb"]) < 1e-3
+
+
+def test_stage2_gradients_skip_the_frozen_frame_encoders(cfg):
+    model = Stage2Model(cfg).train()
+    assert not model.encoder.visual.training and model.posterior.training
+    stage2_loss(model, make_batch(cfg))[0].backward()
+    for name, p in model.named_parameters():
+        frozen = name.startswith(("encoder.visual.", "encoder.tactile."))
+        assert (p.grad is None) == frozen, name
+        assert p.requires_grad != frozen, name
+
+
+def test_the_prior_never_sees_the_masked_frames(cfg):
+    batch = make_batch(cfg)
+    changed = {**batch, "rgb": batch["rgb"].clone()}
+    changed["rgb"][:, cfg.num_visible:] = 255 - changed["rgb"][:, cfg.num_visible:]
+    encoder = VTMuseEncoder(cfg).eval()
+    assert torch.equal(encoder.encode(batch), encoder.encode(changed))
+    model = Stage2Model(cfg).eval()
+    a, b = model(batch, latent="prior"), model(changed, latent="prior")
+    assert torch.equal(a["mu_p"], b["mu_p"]) and torch.equal(a["logvar_p"], b["logvar_p"])
+    assert not torch.equal(a["mu_q"], b["mu_q"])  # the privileged posterior does see them
+    visible = {**batch, "rgb": batch["rgb"].clone()}
+    visible["rgb"][:, 0] = 255 - visible["rgb"][:, 0]
+    assert not torch.equal(encoder.encode(batch), encoder.encode(visible))
+
+
+@pytest.mark.parametrize("model_class", [VTMuseEncoder, Stage1Model])
+def test_encode_equals_encode_tokens_of_encode_frames(cfg, model_class):
+    encoder = model_class(cfg).eval()
+    batch = make_batch(cfg, batch_size=3)
+    frames = [encoder.encode_frames(batch["rgb"][:, i], batch["tactile_left"][:, i], batch["tactile_right"][:, i])
+              for i in range(cfg.window_length)]
+    visual = torch.stack([f[0] for f in frames], dim=1)  # (B, L, D)
+    tactile = torch.stack([f[1] for f in frames], dim=1)  # (B, L, D)
+    mu = encoder.encode(Indexable(batch))
+    assert mu.dtype == torch.float32 and mu.shape == (3, encoder.feature_dim) and not mu.requires_grad
+    assert torch.equal(mu, encoder.encode_tokens(visual, tactile, batch["task_id"]))
+
+
+def test_bad_windows_are_explained(cfg):
+    encoder = VTMuseEncoder(cfg).eval()
+    batch = make_batch(cfg)
+    with pytest.raises(KeyError, match="lacks 'tactile_left'"):
+        encoder.encode({k: v for k, v in batch.items() if k != "tactile_left"})
+    with pytest.raises(ValueError, match=r"'rgb': expected \(B, 5, 16, 16, 3\) torch.uint8, found"):
+        encoder.encode({**batch, "rgb": batch["rgb"].float()})
+    with pytest.raises(ValueError, match=r"task_id must be in \[0, num_tasks=4\)"):
+        encoder.encode({**batch, "task_id": batch["task_id"] + 4})
