@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 
 import envs
-from vtrl.data import CollectConfig, collect, open_dataset
+import vtrl.data as data  # its names load on first use: the workers that re-import this module stay light
 
 
 def main(argv=None):
@@ -30,13 +30,13 @@ def main(argv=None):
     parser.add_argument("--heldout-per-task", type=int, default=10, help="size of the held-out split")
     args = parser.parse_args(argv)
 
-    cfg = CollectConfig(
+    cfg = data.CollectConfig(
         tasks=args.tasks, episodes=args.episodes, out=args.out, seed_start=args.seed_start, max_seeds=args.max_seeds,
         image_size=args.image_size, tactile_shape=tuple(args.tactile_size), noise=args.noise,
         keep_failures=args.keep_failures, workers=args.workers, bc_per_task=args.bc_per_task,
         heldout_per_task=args.heldout_per_task,
     )
-    ds = open_dataset(collect(cfg))
+    ds = data.open_dataset(data.collect(cfg))
     print(f"dataset: {ds.path} ({len(ds)} steps, {ds.meta['n_episodes']} episodes; expert failures {ds.meta['failures']})")
     return ds.path
 

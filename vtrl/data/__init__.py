@@ -1,11 +1,28 @@
-"""Demonstration datasets: collection, storage, import and sampling."""
+"""Demonstration datasets: collection, storage, import and sampling.
 
-from vtrl.data.collect import CollectConfig, collect
-from vtrl.data.dataset import Dataset, DatasetError, build_dataset, open_dataset
-from vtrl.data.episode_file import EpisodeFileError, read_episode, write_episode
-from vtrl.data.samplers import ChunkLoader, WindowLoader
+Names are imported on first use (PEP 562), so that collection's worker processes, which re-import
+the recipe that started them, load only ``envs`` and NumPy and not torch (about 4 s per worker).
+"""
 
-__all__ = [
-    "ChunkLoader", "CollectConfig", "Dataset", "DatasetError", "EpisodeFileError", "WindowLoader",
-    "build_dataset", "collect", "open_dataset", "read_episode", "write_episode",
-]
+import importlib
+
+_EXPORTS = {
+    "CollectConfig": "vtrl.data.collection",
+    "collect": "vtrl.data.collection",
+    "Dataset": "vtrl.data.dataset",
+    "DatasetError": "vtrl.data.dataset",
+    "build_dataset": "vtrl.data.dataset",
+    "open_dataset": "vtrl.data.dataset",
+    "EpisodeFileError": "vtrl.data.episode_file",
+    "read_episode": "vtrl.data.episode_file",
+    "write_episode": "vtrl.data.episode_file",
+    "ChunkLoader": "vtrl.data.samplers",
+    "WindowLoader": "vtrl.data.samplers",
+}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'vtrl.data' has no attribute {name!r}")
+    return getattr(importlib.import_module(_EXPORTS[name]), name)

@@ -25,7 +25,6 @@ from tqdm import tqdm
 
 import envs
 from envs.recording import record_expert_episode
-from vtrl.data.dataset import build_dataset
 from vtrl.data.episode_file import EpisodeFileError, write_episode
 
 
@@ -133,6 +132,8 @@ def collect(cfg: CollectConfig, progress: bool = True) -> Path:
         files += [staging / task / f"{s:07d}.npz" for s in chosen]
         failures[task] = sum(1 for s in failed if s < chosen[-1])
         seeds[task] = chosen
+    from vtrl.data.dataset import build_dataset  # here, not at the top: workers re-import this module
+
     meta = {
         "collect": cfg.identity(),
         "env_ids": {t: envs.TASKS[t][0] for t in cfg.tasks},

@@ -1,0 +1,86 @@
+"""VT-MUSE encoder throughput on this CPU: training samples/s of both stages, the share of a step spent
+waiting for data, inference time for 8 windows, parameter counts.
+
+    python benchmarks/encoder.py [--data DATASET] [--preset encoder_cpu_quick] [--steps 10]
+
+Without ``--data`` a small dataset is collected first (LiftBottle and InsertHole, 6 episodes each).
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+
+from encoders import build_stage1, load_config, save_checkpoint, stage1_loss, stage2_from_stage1, stage2_loss
+from vtrl.data import CollectConfig, WindowLoader, collect, open_dataset
+from vtrl.training.presets import preset_path
+
+
+def count(model) -> tuple[int, int]:
+    return sum(p.numel() for p in model.parameters()), sum(p.numel() for p in model.parameters() if p.requires_grad)
+
+
+def train_rate(model, loss_fn, loader, steps: int) -> tuple[float, float]:
+    """(windows/s, fraction of the step spent waiting for the batch)."""
+    opt = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=1e-4)
+    loss_fn(model, next(loader))[0].backward()  # warm-up
+    wait = compute = 0.0
+    for _ in range(steps):
+        t0 = time.perf_counter()
+        batch = next(loader)
+        t1 = time.perf_counter()
+        loss, _ = loss_fn(model, batch)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        wait, compute = wait + t1 - t0, compute + time.perf_counter() - t1
+    return steps * loader.batch_size / (wait + compute), wait / (wait + compute)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--data", default=None)
+    parser.add_argument("--preset", default="encoder_cpu_quick")
+    parser.add_argument("--steps", type=int, default=10)
+    parser.add_argument("--batch-size", type=int, default=32)
+    args = parser.parse_args(argv)
+    tmp = Path(tempfile.mkdtemp())
+    data = args.data or collect(CollectConfig(tasks=["LiftBottle", "InsertHole"], episodes=6, out=str(tmp / "data"),
+                                              bc_per_task=1, heldout_per_task=1), progress=False)
+    ds = open_dataset(data)
+    cfg = load_config(preset_path(args.preset))
+    loader = WindowLoader(ds, ds.rows(), cfg.window_length, cfg.stride, args.batch_size)
+    torch.manual_seed(0)
+    stage1 = build_stage1(cfg).train()
+    s1_rate, s1_wait = train_rate(stage1, stage1_loss, loader, args.steps)
+    save_checkpoint(tmp / "s1", stage1, cfg, 1)
+    stage2 = stage2_from_stage1(tmp / "s1").train()
+    s2_rate, s2_wait = train_rate(stage2, stage2_loss, loader, args.steps)
+    save_checkpoint(tmp / "s2", stage2, cfg, 2)
+    from encoders import load_encoder
+
+    encoder = load_encoder(tmp / "s2")
+    window = WindowLoader(ds, ds.rows(), cfg.window_length, cfg.stride, 8)
+    batch = next(window)
+    with torch.no_grad():
+        encoder.encode(batch)
+        start = time.perf_counter()
+        for _ in range(20):
+            encoder.encode(batch)
+        infer = (time.perf_counter() - start) / 20
+    print(f"preset {args.preset}, batch {args.batch_size}, torch threads {torch.get_num_threads()}\n")
+    print("| measure | value |\n|---|---|")
+    print(f"| Stage I training | {s1_rate:,.1f} windows/s (data wait {s1_wait:.1%} of the step) |")
+    print(f"| Stage II training | {s2_rate:,.1f} windows/s (data wait {s2_wait:.1%} of the step) |")
+    print(f"| encoder inference, 8 windows | {infer * 1e3:,.1f} ms |")
+    print(f"| parameters: Stage I | {count(stage1)[0] / 1e6:.2f} M |")
+    print(f"| parameters: Stage II (trainable) | {count(stage2)[0] / 1e6:.2f} M ({count(stage2)[1] / 1e6:.2f} M) |")
+    print(f"| parameters: deployable encoder | {count(encoder)[0] / 1e6:.2f} M |")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,226 @@
+"""Pretrain the VT-MUSE encoder, one stage per run (Stage II starts from a Stage I checkpoint).
+
+    python -m recipes.pretrain --stage 1 --data data/demos --out runs/enc1
+    python -m recipes.pretrain --stage 2 --data data/demos --init runs/enc1/checkpoint --out runs/enc2
+    torchrun --nproc_per_node 2 -m recipes.pretrain --stage 1 ...    # data parallel, gathered negatives
+
+Writes ``<out>/checkpoint/`` (config.json + model.safetensors + optimiser state; the same command
+resumes from it after a kill, losing at most ``ckpt_every`` steps), ``<out>/logs/`` (CSV metrics),
+and for Stage II ``<out>/diagnostics.json`` (PSNR/SSIM/MSE of the masked frames and MSE of the depth
+changes on held-out windows, z = mu_p) and ``<out>/latents_pca.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import torch
+from tqdm import tqdm
+
+from encoders import (
+    build_stage1, load_config, load_encoder, load_model, load_optimizer, read_checkpoint, save_checkpoint,
+    VTMuseConfig, stage1_loss, stage2_from_stage1, stage2_loss,
+)
+from vtrl.data import WindowLoader, open_dataset
+from vtrl.diagnostics import latent_projection, reconstruction_metrics
+from vtrl.training.distributed import close_world, init_world
+from vtrl.training.logging import make_logger
+from vtrl.training.presets import load_preset, preset_path
+from vtrl.training.schedule import warmup_cosine
+
+
+#: The paper's ablations (Table 2) as encoder-config overrides.
+ABLATIONS = {
+    "none": {},
+    "no-temporal-contrast": {"temporal_contrast": False},
+    "no-visual-reconstruction": {"rgb_reconstruction": False},
+    "no-depth-prediction": {"depth_prediction": False},
+    "stage1-only": {"stage1_only": True},
+}
+
+
+@dataclass
+class PretrainConfig:
+    """Training settings of one stage (the encoder's own settings live in its preset)."""
+
+    encoder: str = "encoder_cpu_quick"
+    """Encoder preset (``recipes/configs/<name>.toml``) or path; Stage II reads it from ``--init``."""
+    steps: int = 300
+    """Optimiser steps."""
+    batch_size: int = 32
+    """Windows per step and process."""
+    lr: float = 1e-3
+    """Peak learning rate (AdamW)."""
+    weight_decay: float = 0.05
+    warmup_steps: int = 20
+    """Linear warm-up, then cosine decay to a tenth of the peak."""
+    grad_clip: float = 1.0
+    """Gradient-norm clip."""
+    ckpt_every: int = 50
+    """Checkpoint period in steps: a kill loses at most this many."""
+    log_every: int = 10
+    eval_batches: int = 4
+    """Held-out window batches for the diagnostics."""
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--stage", type=int, choices=(1, 2), required=True)
+    parser.add_argument("--data", required=True, help="dataset folder (recipes/collect.py)")
+    parser.add_argument("--out", required=True, help="run folder")
+    parser.add_argument("--init", default=None, help="Stage I checkpoint (required for --stage 2)")
+    parser.add_argument("--preset", default="pretrain_cpu_quick", help="training preset name or TOML path")
+    parser.add_argument("--steps", type=int, default=None)
+    parser.add_argument("--batch-size", type=int, default=None)
+    parser.add_argument("--lr", type=float, default=None)
+    parser.add_argument("--ckpt-every", type=int, default=None)
+    parser.add_argument("--encoder-config", default=None, help="encoder preset overriding the training preset's")
+    parser.add_argument("--ablation", default="none", choices=sorted(ABLATIONS), help="the paper's ablations")
+    parser.add_argument("--window-length", type=int, default=None, help="L (the paper compares 3, 4, 5, 6)")
+    parser.add_argument("--logger", default="csv", choices=("csv", "tensorboard"))
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--threads", type=int, default=None, help="torch threads per process (default: cores / processes)")
+    args = parser.parse_args(argv)
+
+    # ---------------------------------------------------------------- config
+    world = init_world()
+    train = load_preset(PretrainConfig, args.preset, steps=args.steps, batch_size=args.batch_size, lr=args.lr,
+                        ckpt_every=args.ckpt_every, encoder=args.encoder_config)
+    torch.set_num_threads(args.threads or max(1, (torch.get_num_threads()) // world.size))
+    out = Path(args.out)
+    ckpt_dir = out / "checkpoint"
+    if args.stage == 2 and args.init is None and not ckpt_dir.exists():
+        parser.error("--stage 2 needs --init, a Stage I checkpoint folder")
+    overrides = dict(ABLATIONS[args.ablation])
+    if args.window_length is not None:
+        overrides["window_length"] = args.window_length
+    if args.stage == 2:
+        init_cfg = read_checkpoint(args.init, stage=1).config
+        cfg = VTMuseConfig.from_dict({**init_cfg.to_dict(), **overrides})
+    else:
+        cfg = load_config(preset_path(train.encoder), **overrides)
+
+    # ---------------------------------------------------------------- data
+    ds = open_dataset(args.data)
+    _check_fits(cfg, ds)
+    rows = ds.rows(split="pretrain")
+    if rows.numel() == 0:
+        raise SystemExit(f"{args.data} has no pretraining episodes (all are in the bc/heldout splits)")
+    loader = WindowLoader(ds, rows, cfg.window_length, cfg.stride, train.batch_size, seed=args.seed * 1000 + world.rank)
+    # Derived values, computed once and logged.
+    derived = {"rows": int(rows.numel()), "episodes": len(ds.episodes(split="pretrain")), "world_size": world.size,
+               "windows_per_step": train.batch_size * world.size, "threads": torch.get_num_threads()}
+
+    # ---------------------------------------------------------------- model (or resume)
+    torch.manual_seed(args.seed)  # the same initial weights on every rank and every rerun
+    masks_gen = torch.Generator().manual_seed(args.seed * 1000 + world.rank + 1)
+    start = 0
+    if ckpt_dir.exists():
+        model, ckpt = load_model(ckpt_dir, cfg)
+        if ckpt.stage != args.stage:
+            raise SystemExit(f"{ckpt_dir} holds a Stage {ckpt.stage} checkpoint; this run is Stage {args.stage}")
+        start = int(ckpt.extra["step"])
+        loader.sampler.load_state_dict({"generator": torch.tensor(ckpt.extra["sampler"][world.rank], dtype=torch.uint8)})
+        masks_gen.set_state(torch.tensor(ckpt.extra["masks"][world.rank], dtype=torch.uint8))
+        torch.set_rng_state(torch.tensor(ckpt.extra["torch_rng"][world.rank], dtype=torch.uint8))  # dropout
+    else:
+        model = build_stage1(cfg) if args.stage == 1 else stage2_from_stage1(args.init, cfg)
+    model = model.to(world.device).train()
+    params = [p for p in model.parameters() if p.requires_grad]
+    optimizer = torch.optim.AdamW(params, lr=train.lr, weight_decay=train.weight_decay)
+    if start:
+        load_optimizer(ckpt_dir, optimizer)
+    net = torch.nn.parallel.DistributedDataParallel(model) if world.size > 1 else model
+    loss_fn = stage1_loss if args.stage == 1 else stage2_loss
+    loss_kwargs = {"gather": world.size > 1} if args.stage == 1 else {}
+
+    logger = make_logger(args.logger, out / "logs", f"stage{args.stage}") if world.is_main else None
+    if world.is_main:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "run.json").write_text(json.dumps({"args": vars(args), "train": asdict(train), "encoder": cfg.to_dict(),
+                                                  "derived": derived, "resumed_at": start}, indent=1))
+        print(f"stage {args.stage}: {derived}; starting at step {start} of {train.steps}")
+
+    # ---------------------------------------------------------------- loop
+    def checkpoint(step: int) -> None:
+        # Every random stream of every rank, so that a resumed run continues exactly.
+        states = {name: _gather_states(state, world) for name, state in (
+            ("sampler", loader.sampler.generator.get_state()), ("masks", masks_gen.get_state()),
+            ("torch_rng", torch.get_rng_state()))}
+        if world.is_main:
+            save_checkpoint(ckpt_dir, model, cfg, args.stage, optimizer, extra={"step": step, **states})
+
+    bar = tqdm(range(start, train.steps), initial=start, total=train.steps, disable=not world.is_main, desc=f"stage {args.stage}")
+    wait_time = compute_time = 0.0
+    for step in bar:
+        t0 = time.perf_counter()
+        batch = next(loader).to(world.device)
+        t1 = time.perf_counter()
+        for group in optimizer.param_groups:
+            group["lr"] = train.lr * warmup_cosine(step, train.steps, train.warmup_steps)
+        loss, logs = loss_fn(net, batch, generator=masks_gen, **loss_kwargs)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        grad_norm = torch.nn.utils.clip_grad_norm_(params, train.grad_clip)
+        optimizer.step()
+        wait_time, compute_time = wait_time + t1 - t0, compute_time + time.perf_counter() - t1
+        if world.is_main and (step + 1) % train.log_every == 0:
+            for key, value in logs.items():
+                logger.log_scalar(f"train/{key}", value, step=step + 1)
+            logger.log_scalar("train/grad_norm", float(grad_norm), step=step + 1)
+            logger.log_scalar("train/lr", optimizer.param_groups[0]["lr"], step=step + 1)
+            logger.log_scalar("perf/data_wait_fraction", wait_time / (wait_time + compute_time), step=step + 1)
+            logger.log_scalar("perf/windows_per_second", train.log_every * derived["windows_per_step"] / (wait_time + compute_time), step=step + 1)
+            bar.set_postfix(loss=f"{logs['loss']:.3f}")
+            wait_time = compute_time = 0.0
+        if (step + 1) % train.ckpt_every == 0 or step + 1 == train.steps:
+            checkpoint(step + 1)
+
+    # ---------------------------------------------------------------- diagnostics
+    if world.is_main and args.stage == 2:
+        held = ds.rows(split="heldout")
+        report = {"split": "heldout", "windows": 0}
+        if held.numel():
+            eval_loader = WindowLoader(ds, held, cfg.window_length, cfg.stride, train.batch_size, seed=12345)
+            batches = [next(eval_loader).to(world.device) for _ in range(train.eval_batches)]
+            report.update(reconstruction_metrics(model, batches), windows=train.eval_batches * train.batch_size)
+            encoder = load_encoder(ckpt_dir)
+            with torch.no_grad():
+                feats = torch.cat([encoder.encode(b) for b in batches])
+            latent_projection(feats, torch.cat([b["task_id"] for b in batches]), ds.tasks, out / "latents_pca.png")
+        (out / "diagnostics.json").write_text(json.dumps(report, indent=1))
+        for key, value in report.items():
+            if isinstance(value, float):
+                logger.log_scalar(f"eval/{key}", value, step=train.steps)
+        print(f"diagnostics: {report}")
+    if world.is_main:
+        print(f"checkpoint: {ckpt_dir}")
+    close_world(world)
+    return ckpt_dir
+
+
+def _check_fits(cfg, ds) -> None:
+    """The dataset's images must have the sizes the encoder was configured for."""
+    rgb, tac = ds.meta["keys"]["rgb"]["shape"], ds.meta["keys"]["tactile_left"]["shape"]
+    if rgb[:2] != [cfg.image_size] * 2 or tac[:2] != list(cfg.tactile_size):
+        raise SystemExit(f"the dataset holds rgb {rgb[:2]} and tactile {tac[:2]} images; the encoder config expects "
+                         f"{[cfg.image_size] * 2} and {list(cfg.tactile_size)}: collect with matching sizes or change the preset")
+    if len(ds.tasks) > cfg.num_tasks:
+        raise SystemExit(f"the dataset has {len(ds.tasks)} tasks, the encoder config num_tasks={cfg.num_tasks}")
+
+
+def _gather_states(state: torch.Tensor, world) -> list[list[int]]:
+    """Every rank's generator state (for an exact resume of each rank's sampling)."""
+    if world.size == 1:
+        return [state.tolist()]
+    states = [torch.empty_like(state) for _ in range(world.size)]
+    torch.distributed.all_gather(states, state)
+    return [s.tolist() for s in states]
+
+
+if __name__ == "__main__":
+    main()

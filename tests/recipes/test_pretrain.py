@@ -1,0 +1,151 @@
+"""The pretraining recipe end to end on a tiny synthetic dataset: both stages, exact resume after a
+kill, and data-parallel training under torchrun."""
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+from safetensors.torch import load_file
+
+from encoders import load_encoder
+from vtrl.data import build_dataset, write_episode
+
+from ..data.conftest import make_steps
+
+ROOT = Path(__file__).resolve().parents[2]
+TINY_ENCODER = """
+image_size = 16
+tactile_size = [8, 8]
+tactile_image_size = 16
+patch_size = 8
+vit_dim = 32
+vit_depth = 2
+trainable_blocks = 2
+vit_heads = 2
+token_dim = 32
+num_heads = 2
+memory_depth = 1
+latent_depth = 1
+latent_dim = 16
+decoder_channels = 8
+"""
+TINY_TRAIN = """
+encoder = "{encoder}"
+steps = {steps}
+batch_size = 4
+lr = 1e-3
+warmup_steps = 2
+ckpt_every = {ckpt_every}
+log_every = 2
+eval_batches = 1
+"""
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory):
+    root = tmp_path_factory.mktemp("pretrain")
+    files = []
+    for i, task in enumerate(["LiftBottle", "InsertHole"] * 4):
+        files.append(write_episode(root / f"e{i}.npz", make_steps(12, seed=i, image=16, tactile=8), task, i))
+    data = build_dataset(files, root / "data", ["LiftBottle", "InsertHole"], bc_per_task=1, heldout_per_task=1)
+    (root / "tiny_encoder.toml").write_text(TINY_ENCODER)
+    return root, data
+
+
+def preset(root, steps, ckpt_every):
+    path = root / f"train_{steps}_{ckpt_every}.toml"
+    path.write_text(TINY_TRAIN.format(encoder=root / "tiny_encoder.toml", steps=steps, ckpt_every=ckpt_every))
+    return path
+
+
+def pretrain(*args, launcher=(sys.executable, "-m")):
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    return subprocess.run([*launcher, "recipes.pretrain", "--threads", "1", *args], cwd=ROOT, env=env,
+                          check=True, capture_output=True, text=True, timeout=600)
+
+
+def test_both_stages_and_diagnostics(setup):
+    root, data = setup
+    s1, s2 = root / "s1", root / "s2"
+    pretrain("--stage", "1", "--data", str(data), "--out", str(s1), "--preset", str(preset(root, 6, 3)))
+    pretrain("--stage", "2", "--data", str(data), "--out", str(s2), "--init", str(s1 / "checkpoint"),
+             "--preset", str(preset(root, 6, 3)))
+    assert json.loads((s1 / "checkpoint" / "config.json").read_text())["extra"]["step"] == 6
+    diagnostics = json.loads((s2 / "diagnostics.json").read_text())
+    assert diagnostics["split"] == "heldout" and {"rgb_psnr", "rgb_ssim", "rgb_mse", "depth_change_mse"} <= set(diagnostics)
+    assert (s2 / "latents_pca.png").stat().st_size > 0
+    assert list((s1 / "logs").rglob("loss.csv")) and list((s2 / "logs").rglob("rgb_psnr.csv"))
+    encoder = load_encoder(s2 / "checkpoint")
+    batch = {"rgb": torch.zeros(2, 5, 16, 16, 3, dtype=torch.uint8), "tactile_left": torch.zeros(2, 5, 8, 8, 3, dtype=torch.uint8),
+             "tactile_right": torch.zeros(2, 5, 8, 8, 3, dtype=torch.uint8), "task_id": torch.tensor([0, 1])}
+    assert encoder.encode(batch).shape == (2, 16)
+
+
+def test_ablation_reaches_the_encoder_config(setup, tmp_path):
+    root, data = setup
+    s1 = tmp_path / "s1"
+    pretrain("--stage", "1", "--data", str(data), "--out", str(s1), "--preset", str(preset(root, 2, 2)),
+             "--ablation", "no-temporal-contrast", "--window-length", "3")
+    cfg = json.loads((s1 / "checkpoint" / "config.json").read_text())["config"]
+    assert cfg["temporal_contrast"] is False and cfg["window_length"] == 3
+    s2 = tmp_path / "s2"
+    pretrain("--stage", "2", "--data", str(data), "--out", str(s2), "--init", str(s1 / "checkpoint"),
+             "--preset", str(preset(root, 2, 2)), "--ablation", "no-depth-prediction")
+    cfg = json.loads((s2 / "checkpoint" / "config.json").read_text())["config"]
+    assert cfg["depth_prediction"] is False and cfg["window_length"] == 3
+    assert "depth_change_mse" not in json.loads((s2 / "diagnostics.json").read_text())
+
+
+def test_mismatched_dataset_is_refused(setup, tmp_path):
+    root, data = setup
+    with pytest.raises(subprocess.CalledProcessError) as err:
+        pretrain("--stage", "1", "--data", str(data), "--out", str(tmp_path / "x"))  # the 64 px default encoder
+    assert "collect with matching sizes" in err.value.stderr
+
+
+@pytest.mark.slow
+def test_a_killed_run_resumes_exactly(setup, tmp_path):
+    root, data = setup
+    train = preset(root, 24, 4)
+    straight = tmp_path / "straight"
+    pretrain("--stage", "1", "--data", str(data), "--out", str(straight), "--preset", str(train))
+
+    killed = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "recipes.pretrain", "--threads", "1", "--stage", "1", "--data", str(data),
+           "--out", str(killed), "--preset", str(train)]
+    proc = subprocess.Popen(cmd, cwd=ROOT, env={**os.environ, "OMP_NUM_THREADS": "1"}, start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    config = killed / "checkpoint" / "config.json"
+    deadline = time.time() + 300
+    while time.time() < deadline and not (config.exists() and json.loads(config.read_text())["extra"]["step"] >= 8):
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    saved = json.loads(config.read_text())["extra"]["step"]
+    assert 8 <= saved < 24
+    pretrain("--stage", "1", "--data", str(data), "--out", str(killed), "--preset", str(train))
+    assert json.loads((killed / "run.json").read_text())["resumed_at"] == saved
+    a = load_file(killed / "checkpoint" / "model.safetensors")
+    b = load_file(straight / "checkpoint" / "model.safetensors")
+    for key in b:
+        assert torch.equal(a[key], b[key]), key
+
+
+@pytest.mark.slow
+def test_torchrun_data_parallel(setup, tmp_path):
+    root, data = setup
+    torchrun = shutil.which("torchrun", path=str(Path(sys.executable).parent))
+    out = tmp_path / "ddp"
+    pretrain("--stage", "1", "--data", str(data), "--out", str(out), "--preset", str(preset(root, 4, 2)),
+             launcher=(torchrun, "--nproc_per_node", "2", "--master_port", "29517", "-m"))
+    run = json.loads((out / "run.json").read_text())
+    assert run["derived"]["world_size"] == 2 and run["derived"]["windows_per_step"] == 8
+    extra = json.loads((out / "checkpoint" / "config.json").read_text())["extra"]
+    assert extra["step"] == 4 and len(extra["sampler"]) == 2 and extra["sampler"][0] != extra["sampler"][1]

@@ -1,0 +1,1 @@
+"""Shared machinery of the training recipes: presets, loggers, distributed set-up, schedules."""
