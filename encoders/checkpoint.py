@@ -26,11 +26,11 @@ from safetensors.torch import load_file, save_file
 from torch import nn
 
 from encoders.config import VTMuseConfig
+from encoders.optimizer_state import OPTIMIZER_TENSORS, load_optimizer_state, save_optimizer_state
 
 FORMAT = "vtmuse-checkpoint"
 VERSION = 1
 CONFIG_FILE, MODEL_FILE = "config.json", "model.safetensors"
-OPTIMIZER_TENSORS, OPTIMIZER_META = "optimizer.safetensors", "optimizer.json"
 
 
 @dataclass
@@ -50,26 +50,6 @@ def _sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
-def _flatten_optimizer(state: dict) -> tuple[dict[str, torch.Tensor], dict]:
-    tensors, other = {}, {}
-    for param, values in state["state"].items():
-        other[str(param)] = {}
-        for name, value in values.items():
-            if isinstance(value, torch.Tensor):
-                tensors[f"state.{param}.{name}"] = value.detach().cpu().contiguous().clone()
-            else:
-                other[str(param)][name] = value
-    return tensors, {"param_groups": state["param_groups"], "state": other}
-
-
-def _unflatten_optimizer(tensors: dict[str, torch.Tensor], meta: dict) -> dict:
-    state = {int(param): dict(values) for param, values in meta["state"].items()}
-    for key, value in tensors.items():
-        _, param, name = key.split(".", 2)
-        state[int(param)][name] = value
-    return {"state": state, "param_groups": meta["param_groups"]}
-
-
 def save_checkpoint(path: str | Path, model: nn.Module, config: VTMuseConfig, stage: int,
                     optimizer: torch.optim.Optimizer | None = None, extra: dict | None = None) -> Path:
     """Writes ``model`` (and ``optimizer``) atomically to the folder ``path``, replacing any folder there."""
@@ -82,14 +62,11 @@ def save_checkpoint(path: str | Path, model: nn.Module, config: VTMuseConfig, st
     tmp.mkdir()
     save_file({k: v.detach().cpu().contiguous().clone() for k, v in model.state_dict().items()}, str(tmp / MODEL_FILE))
     if optimizer is not None:
-        tensors, meta = _flatten_optimizer(optimizer.state_dict())
-        save_file(tensors, str(tmp / OPTIMIZER_TENSORS))
         try:
-            (tmp / OPTIMIZER_META).write_text(json.dumps(meta, indent=1))
-        except TypeError as e:
+            save_optimizer_state(tmp, optimizer)
+        except TypeError:
             shutil.rmtree(tmp)
-            raise TypeError(f"optimizer state holds a value JSON cannot store ({e}); use an optimizer whose "
-                            f"non-tensor state is numbers, strings, lists or None (Adam, AdamW, SGD)") from None
+            raise
     files = {p.name: _sha256(p) for p in sorted(tmp.iterdir())}
     meta = {"format": FORMAT, "version": VERSION, "stage": stage, "config": config.to_dict(), "files": files,
             "extra": extra or {}}
@@ -170,10 +147,4 @@ def load_optimizer(path: str | Path, optimizer: torch.optim.Optimizer) -> None:
     meta = _read_meta(path)
     if OPTIMIZER_TENSORS not in meta["files"]:
         raise FileNotFoundError(f"checkpoint {path} has no optimiser state; it was saved without one")
-    state = _unflatten_optimizer(load_file(str(path / OPTIMIZER_TENSORS)),
-                                 json.loads((path / OPTIMIZER_META).read_text()))
-    try:
-        optimizer.load_state_dict(state)
-    except ValueError as e:
-        raise ValueError(f"optimiser state in {path} does not fit this optimiser ({e}); build the optimiser over "
-                         f"the same trainable parameters, in the same order, as the run that saved it") from None
+    load_optimizer_state(path, optimizer)

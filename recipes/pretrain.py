@@ -4,8 +4,9 @@
     python -m recipes.pretrain --stage 2 --data data/demos --init runs/enc1/checkpoint --out runs/enc2
     torchrun --nproc_per_node 2 -m recipes.pretrain --stage 1 ...    # data parallel, gathered negatives
 
-Writes ``<out>/checkpoint/`` (config.json + model.safetensors + optimiser state; the same command
-resumes from it after a kill, losing at most ``ckpt_every`` steps), ``<out>/logs/`` (CSV metrics),
+Writes ``<out>/checkpoint/`` (config.json + model.safetensors + optimiser state; ``extra.tasks`` is
+the dataset's task list, which ``task_id`` indexes; the same command resumes from it after a kill,
+losing at most ``ckpt_every`` steps), ``<out>/logs/`` (CSV metrics),
 and for Stage II ``<out>/diagnostics.json`` (PSNR/SSIM/MSE of the masked frames and MSE of the depth
 changes on held-out windows, z = mu_p) and ``<out>/latents_pca.png``.
 """
@@ -152,7 +153,8 @@ def main(argv=None):
             ("sampler", loader.sampler.generator.get_state()), ("masks", masks_gen.get_state()),
             ("torch_rng", torch.get_rng_state()))}
         if world.is_main:
-            save_checkpoint(ckpt_dir, model, cfg, args.stage, optimizer, extra={"step": step, **states})
+            save_checkpoint(ckpt_dir, model, cfg, args.stage, optimizer,
+                            extra={"step": step, "tasks": ds.tasks, **states})
 
     bar = tqdm(range(start, train.steps), initial=start, total=train.steps, disable=not world.is_main, desc=f"stage {args.stage}")
     wait_time = compute_time = 0.0

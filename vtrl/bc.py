@@ -1,0 +1,97 @@
+"""Behaviour cloning's data-side pieces: normalisation statistics, frozen VT-MUSE features for the
+training samples, and a resumable training-state folder.
+
+A BC run folder's ``checkpoint/`` holds the policy (``config.json`` + ``model.safetensors`` with the
+normalisation statistics, readable by ``ACTPolicy.from_pretrained``), ``run.json`` (the task, the
+encoder checkpoint for ``act-vt-muse``, the dataset), and for resuming ``optimizer.*`` and
+``trainer.json`` (step and random-generator states). The folder is written aside and renamed into
+place, so a kill leaves the previous checkpoint whole.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+import torch
+
+from encoders import VTMuseEncoder, load_optimizer_state, read_checkpoint, save_optimizer_state
+from vtrl.data.dataset import Dataset
+from vtrl.data.samplers import WindowSampler
+from vtrl.policies import ACTPolicy
+
+RUN_FILE, TRAINER_FILE = "run.json", "trainer.json"
+
+
+def normalization_stats(ds: Dataset, rows: torch.Tensor) -> dict[str, dict[str, torch.Tensor]]:
+    """Mean and standard deviation of ``proprio`` and ``action`` over the given rows."""
+    stats = {}
+    for key in ("proprio", "action"):
+        values = torch.as_tensor(ds.td[key][rows]).double()  # (N, d)
+        stats[key] = {"mean": values.mean(0).float(), "std": values.std(0, unbiased=False).float()}
+    return stats
+
+
+def encoder_task_id(encoder_path: str | Path, task: str) -> int:
+    """Index of ``task`` in the task list the encoder was pretrained on (stored in its checkpoint)."""
+    tasks = read_checkpoint(encoder_path).extra.get("tasks")
+    if tasks is None:
+        raise ValueError(f"{encoder_path} does not record its task list (extra.tasks); pretrain it with recipes/pretrain.py")
+    if task not in tasks:
+        raise ValueError(f"task {task!r} was not in the encoder's pretraining tasks {tasks}; pretrain on it first")
+    return tasks.index(task)
+
+
+@torch.no_grad()
+def vt_features(ds: Dataset, rows: torch.Tensor, encoder: VTMuseEncoder, task_id: int, batch_size: int = 64) -> torch.Tensor:
+    """The frozen encoder's feature mu_p of the window ending at each row, (len(rows), D) float32.
+
+    Windows are built as in pretraining (``WindowSampler``: L slots at stride s, the first frame
+    repeated before the episode's start), which is also what ``VTMuseTransform`` keeps online.
+    """
+    cfg = encoder.cfg
+    sampler = WindowSampler(rows, ds.episode_start, cfg.window_length, cfg.stride)
+    out = []
+    for chunk in rows.split(batch_size):
+        idx = sampler.window_indices(chunk)  # (b, L)
+        window = {k: torch.as_tensor(ds.td[k][idx.reshape(-1)]).reshape(*idx.shape, *ds.td[k].shape[1:])
+                  for k in ("rgb", "tactile_left", "tactile_right")}
+        window["task_id"] = torch.full((len(chunk),), task_id, dtype=torch.int64)
+        out.append(encoder.encode(window))  # (b, D)
+    return torch.cat(out)
+
+
+def save_training_state(folder: str | Path, policy: ACTPolicy, optimizer, run: dict, trainer: dict) -> Path:
+    """Write the policy, the run description and the optimiser and trainer state atomically to ``folder``."""
+    folder = Path(folder)
+    tmp = folder.with_name(f".{folder.name}.tmp-{os.getpid()}")
+    shutil.rmtree(tmp, ignore_errors=True)
+    policy.save_pretrained(tmp)
+    save_optimizer_state(tmp, optimizer)
+    (tmp / RUN_FILE).write_text(json.dumps(run, indent=1))
+    (tmp / TRAINER_FILE).write_text(json.dumps(trainer))
+    if folder.exists():
+        old = folder.with_name(f".{folder.name}.old-{os.getpid()}")
+        folder.rename(old)
+        tmp.rename(folder)
+        shutil.rmtree(old)
+    else:
+        tmp.rename(folder)
+    return folder
+
+
+def load_training_state(folder: str | Path, optimizer) -> dict:
+    """Restore the optimiser from ``folder`` and return the trainer state (step, generator states)."""
+    folder = Path(folder)
+    load_optimizer_state(folder, optimizer)
+    return json.loads((folder / TRAINER_FILE).read_text())
+
+
+def read_run(folder: str | Path) -> dict:
+    """The run description stored beside a BC policy checkpoint."""
+    path = Path(folder) / RUN_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} is missing: {folder} is not a policy checkpoint written by recipes/bc.py")
+    return json.loads(path.read_text())

@@ -1,0 +1,139 @@
+"""Evaluating a policy on a fixed list of initial conditions, on both cores.
+
+Every method is evaluated on the same seeds (``initial_conditions``), so that results pair up
+episode by episode. An episode runs in a TorchRL env built from the task (``GymEnv`` plus, for
+``act-vt-muse``, the ``VTMuseTransform`` of the policy's encoder), reset with ``reset(seed=s)``,
+which gives exactly the Gymnasium env's ``reset(seed=s)`` state. The policy acts in ``eval()`` mode
+and deterministically (ACT's z = 0). A result file holds the seeds and each episode's success,
+return and length; every summary is computed from those records.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torchrl.envs import GymEnv, TransformedEnv
+from torchrl.envs.utils import step_mdp
+
+import envs
+from vtrl.bc import read_run
+from vtrl.policies import ACTPolicy
+from vtrl.video import write_video
+
+#: Evaluation seeds start here, far from the collection seeds (0, 1, 2, ...).
+EVAL_SEED_BASE = 100_000
+
+
+def initial_conditions(n: int, base: int = EVAL_SEED_BASE) -> list[int]:
+    """The fixed list of reset seeds of an evaluation with ``n`` episodes (the paper: 100 per task)."""
+    return list(range(base, base + n))
+
+
+@dataclass
+class EpisodeRecord:
+    seed: int
+    success: bool
+    ret: float
+    length: int
+
+
+def make_env(task: str, encoder: str | None = None, env_kwargs: dict | None = None):
+    """The TorchRL env a policy of ``task`` acts in (with the VT-MUSE transform if ``encoder`` is given)."""
+    env = GymEnv(envs.TASKS[task][0], **(env_kwargs or {}))
+    if encoder is None:
+        return env
+    from vtrl.transforms import VTMuseTransform
+
+    return TransformedEnv(env, VTMuseTransform.from_checkpoint(encoder, task))
+
+
+def run_episode(env, policy, seed: int, record_frames: bool = False) -> tuple[EpisodeRecord, list]:
+    """One episode of ``policy`` (an ``ACTPolicy``) from ``env.reset(seed=seed)``."""
+    td = env.reset(seed=seed)
+    policy.reset()
+    frames = [_frame(td)] if record_frames else []
+    ret, length = 0.0, 0
+    keys = policy.config.observation_keys
+    while True:
+        td["action"] = policy.select_action({k: td[k] for k in keys}).to(torch.float32)
+        td = env.step(td)
+        ret += float(td["next", "reward"])
+        length += 1
+        if record_frames:
+            frames.append(_frame(td["next"]))
+        if bool(td["next", "done"]):
+            success = bool(td["next", "terminated"])  # the tasks terminate only on success
+            return EpisodeRecord(seed, success, ret, length), frames
+        td = step_mdp(td)
+
+
+def _frame(td) -> np.ndarray:
+    return envs.compose_frame({k: td[k].numpy() for k in ("rgb", "tactile_left", "tactile_right")})
+
+
+def _evaluate_seeds(policy_dir: str, task: str, seeds: list[int], video_seeds: list[int], video_dir: str | None) -> list[dict]:
+    """Worker: load the policy and its env once, run the seeds (one torch thread: the other core has a twin)."""
+    torch.set_num_threads(1)
+    policy = ACTPolicy.from_pretrained(policy_dir).eval()
+    env = make_env(task, read_run(policy_dir)["encoder"])
+    records = []
+    for seed in seeds:
+        record, frames = run_episode(env, policy, seed, record_frames=seed in video_seeds)
+        if frames:
+            write_video(Path(video_dir) / f"{task}_{seed}.mp4", frames, fps=envs.EnvConfig().control_hz)
+        records.append(asdict(record))
+    env.close()
+    return records
+
+
+def evaluate(policy_dir: str | Path, task: str | None = None, episodes: int = 100, workers: int = 2,
+             videos: int = 0, video_dir: str | Path | None = None, seed_base: int = EVAL_SEED_BASE) -> dict:
+    """Evaluate the BC (or RL) policy checkpoint ``policy_dir`` on ``episodes`` fixed initial conditions.
+
+    Returns the result record: ``task``, ``policy`` (its variant), ``checkpoint``, ``seeds``, ``episodes``
+    (per-episode seed, success, return, length) and ``videos`` (files of the first ``videos`` seeds).
+    """
+    run = read_run(policy_dir)
+    task = task or run["task"]
+    if task not in envs.TASKS:
+        raise ValueError(f"unknown task {task!r}; choose from {sorted(envs.TASKS)}")
+    seeds = initial_conditions(episodes, seed_base)
+    video_seeds = seeds[:videos]
+    if videos and video_dir is None:
+        raise ValueError("videos > 0 needs a video_dir")
+    chunks = [seeds[i::workers] for i in range(workers) if seeds[i::workers]]
+    if workers == 1:
+        parts = [_evaluate_seeds(str(policy_dir), task, chunks[0], video_seeds, str(video_dir) if video_dir else None)]
+    else:
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(len(chunks), mp_context=ctx) as pool:
+            futures = [pool.submit(_evaluate_seeds, str(policy_dir), task, c, video_seeds,
+                                   str(video_dir) if video_dir else None) for c in chunks]
+            parts = [f.result() for f in futures]
+    by_seed = {r["seed"]: r for part in parts for r in part}
+    config = ACTPolicy.from_pretrained(policy_dir).config
+    return {
+        "task": task,
+        "policy": config.variant,
+        "checkpoint": str(Path(policy_dir).resolve()),
+        "seeds": seeds,
+        "episodes": [by_seed[s] for s in seeds],
+        "videos": [f"{task}_{s}.mp4" for s in video_seeds],
+    }
+
+
+def write_result(result: dict, path: str | Path) -> Path:
+    """Write a result record as JSON, atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.partial")
+    tmp.write_text(json.dumps(result, indent=1))
+    os.replace(tmp, path)
+    return path

@@ -1,0 +1,160 @@
+"""Reports laid out as the paper's Table 1, computed only from per-episode result files.
+
+Rows are methods, columns are tasks and their average; a cell is the success rate in percent with
+its bootstrap 95 % interval (TorchRL's ``bootstrap_estimate`` over the episodes). Against a
+reference method, each other method gets per task the paired difference of success (TorchRL's
+``paired_comparison`` on the same seeds) and the probability of improvement. Results of one task
+must share their seed list, or the comparison is refused.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections import defaultdict
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import torch  # noqa: E402
+from torchrl.collectors import bootstrap_estimate, paired_comparison  # noqa: E402
+
+RESAMPLES, CONFIDENCE, STAT_SEED = 2000, 0.95, 0
+
+
+def load_results(paths: list[str | Path]) -> list[dict]:
+    """Result records (``vtrl.evaluation.evaluate``) from JSON files, each tagged with its file."""
+    results = []
+    for path in paths:
+        record = json.loads(Path(path).read_text())
+        missing = {"task", "seeds", "episodes"} - set(record)
+        if missing:
+            raise ValueError(f"{path} is not an evaluation result (missing {sorted(missing)})")
+        if [e["seed"] for e in record["episodes"]] != record["seeds"]:
+            raise ValueError(f"{path}: its episodes do not follow its seed list")
+        record["file"] = str(path)
+        results.append(record)
+    return results
+
+
+def _successes(record: dict) -> torch.Tensor:
+    return torch.tensor([float(e["success"]) for e in record["episodes"]])
+
+
+def _interval(values: torch.Tensor) -> dict:
+    g = torch.Generator().manual_seed(STAT_SEED)
+    est = bootstrap_estimate(values, statistic="mean", confidence=CONFIDENCE, num_resamples=RESAMPLES, generator=g)
+    return {"rate": float(est["estimate"]), "ci_low": float(est["ci_low"]), "ci_high": float(est["ci_high"])}
+
+
+def summarize(results: list[dict], method_of, reference: str | None = None) -> dict:
+    """Per method and task: success rate and interval; the average over tasks; paired comparisons.
+
+    Args:
+        results: records from :func:`load_results`.
+        method_of: record -> method name (e.g. its policy variant, or a label).
+        reference: the method every other one is compared against, pairwise per task.
+    """
+    table: dict = defaultdict(dict)
+    seeds_of_task: dict = {}
+    for record in results:
+        method, task = method_of(record), record["task"]
+        if task in table[method]:
+            raise ValueError(f"two results for {method} on {task}: {table[method][task]['file']} and {record['file']}")
+        seeds = seeds_of_task.setdefault(task, record["seeds"])
+        if seeds != record["seeds"]:
+            raise ValueError(f"{record['file']} was evaluated on other initial conditions than the other {task} "
+                             "results: evaluate every method on the same seeds")
+        table[method][task] = {**_interval(_successes(record)), "episodes": len(record["seeds"]), "file": record["file"]}
+    tasks = sorted(seeds_of_task)
+    summary = {"tasks": tasks, "methods": {}, "comparisons": {}}
+    for method, cells in table.items():
+        average = None
+        if all(t in cells for t in tasks) and len({cells[t]["episodes"] for t in tasks}) == 1:
+            # The average of the task rates; its interval from resampling the seed index, all tasks jointly.
+            per_task = torch.stack([_successes(_find(results, method_of, method, t)) for t in tasks])  # (T, N)
+            average = _interval(per_task.mean(0))
+        summary["methods"][method] = {"tasks": cells, "average": average}
+    if reference is not None:
+        if reference not in table:
+            raise ValueError(f"reference method {reference!r} has no results; methods: {sorted(table)}")
+        for method in table:
+            if method == reference:
+                continue
+            comp = {}
+            for task in tasks:
+                if task in table[method] and task in table[reference]:
+                    first = _successes(_find(results, method_of, method, task))
+                    second = _successes(_find(results, method_of, reference, task))
+                    g = torch.Generator().manual_seed(STAT_SEED)
+                    pc = paired_comparison(first, second, statistic="mean", confidence=CONFIDENCE,
+                                           num_resamples=RESAMPLES, generator=g)
+                    comp[task] = {k: float(pc[k]) for k in ("estimate", "ci_low", "ci_high", "probability_of_improvement")}
+            summary["comparisons"][f"{method} vs {reference}"] = comp
+    return summary
+
+
+def _find(results, method_of, method, task):
+    return next(r for r in results if method_of(r) == method and r["task"] == task)
+
+
+def _cell(c: dict | None) -> str:
+    if c is None:
+        return "–"
+    return f"{100 * c['rate']:.0f} [{100 * c['ci_low']:.0f}, {100 * c['ci_high']:.0f}]"
+
+
+def write_report(summary: dict, out: str | Path, title: str = "Success rate (%)", notes: str = "") -> Path:
+    """``report.md``, ``results.json`` and ``success.png`` in ``out``; returns the Markdown file."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    tasks = summary["tasks"]
+    lines = [f"# {title}", "", "Success rate in percent, [95 % bootstrap interval], from the per-episode result files.", ""]
+    lines.append("| method | " + " | ".join(tasks) + " | avg |")
+    lines.append("|---|" + "---|" * (len(tasks) + 1))
+    for method, row in summary["methods"].items():
+        lines.append(f"| {method} | " + " | ".join(_cell(row["tasks"].get(t)) for t in tasks) + f" | {_cell(row['average'])} |")
+    if summary["comparisons"]:
+        lines += ["", "## Paired comparisons (same initial conditions)", "",
+                  "Difference in success rate (percentage points) [95 % interval]; P(improvement) counts ties as half.", "",
+                  "| comparison | task | difference | P(improvement) |", "|---|---|---|---|"]
+        for name, per_task in summary["comparisons"].items():
+            for task, c in per_task.items():
+                lines.append(f"| {name} | {task} | {100 * c['estimate']:+.0f} [{100 * c['ci_low']:+.0f}, {100 * c['ci_high']:+.0f}] "
+                             f"| {c['probability_of_improvement']:.2f} |")
+    if notes:
+        lines += ["", notes]
+    lines += ["", "![success rates](success.png)", ""]
+    _plot(summary, out / "success.png")
+    _atomic_write(out / "results.json", json.dumps(summary, indent=1))
+    return _atomic_write(out / "report.md", "\n".join(lines))
+
+
+def _plot(summary: dict, path: Path) -> None:
+    tasks = summary["tasks"] + ["avg"]
+    methods = list(summary["methods"])
+    width = 0.8 / max(1, len(methods))
+    fig, ax = plt.subplots(figsize=(1.6 + 1.4 * len(tasks), 3.6), dpi=120)
+    for i, method in enumerate(methods):
+        row = summary["methods"][method]
+        cells = [row["tasks"].get(t) for t in summary["tasks"]] + [row["average"]]
+        xs = [j + (i - (len(methods) - 1) / 2) * width for j in range(len(tasks))]
+        rates = [100 * c["rate"] if c else 0.0 for c in cells]
+        errs = [[100 * (c["rate"] - c["ci_low"]) if c else 0 for c in cells], [100 * (c["ci_high"] - c["rate"]) if c else 0 for c in cells]]
+        ax.bar(xs, rates, width, yerr=errs, capsize=2, label=method)
+    ax.set_xticks(range(len(tasks)), tasks)
+    ax.set_ylabel("success (%)")
+    ax.set_ylim(0, 105)
+    ax.legend(fontsize=7, ncol=min(3, len(methods)))
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def _atomic_write(path: Path, text: str) -> Path:
+    tmp = path.with_name(f".{path.name}.partial")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+    return path
