@@ -87,6 +87,8 @@ def main(argv=None):
     loader = ChunkLoader(ds, rows, cfg.chunk_size, train.batch_size, seed=args.seed,
                          keys=tuple(k for k in cfg.observation_keys if k != "vt_feature"))
     run = {"task": args.task, "policy": args.policy, "data": str(Path(args.data).resolve()),
+           # The observation sizes the policy is trained on: evaluation builds its envs with them.
+           "env": {"image_size": ds.meta["keys"]["rgb"]["shape"][0], "tactile_shape": ds.meta["keys"]["tactile_left"]["shape"][:2]},
            "encoder": str(Path(args.encoder).resolve()) if args.encoder else None,
            "bc_episodes": len(ds.episodes(args.task, "bc")), "bc_rows": int(rows.numel()), "train": asdict(train),
            "seed": args.seed}

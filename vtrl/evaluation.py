@@ -25,6 +25,7 @@ from torchrl.envs.utils import step_mdp
 import envs
 from vtrl.bc import read_run
 from vtrl.policies import ACTPolicy
+from vtrl.transforms import VTMuseTransform
 from vtrl.video import write_video
 
 #: Evaluation seeds start here, far from the collection seeds (0, 1, 2, ...).
@@ -49,8 +50,6 @@ def make_env(task: str, encoder: str | None = None, env_kwargs: dict | None = No
     env = GymEnv(envs.TASKS[task][0], **(env_kwargs or {}))
     if encoder is None:
         return env
-    from vtrl.transforms import VTMuseTransform
-
     return TransformedEnv(env, VTMuseTransform.from_checkpoint(encoder, task))
 
 
@@ -82,7 +81,8 @@ def _evaluate_seeds(policy_dir: str, task: str, seeds: list[int], video_seeds: l
     """Worker: load the policy and its env once, run the seeds (one torch thread: the other core has a twin)."""
     torch.set_num_threads(1)
     policy = ACTPolicy.from_pretrained(policy_dir).eval()
-    env = make_env(task, read_run(policy_dir)["encoder"])
+    run = read_run(policy_dir)
+    env = make_env(task, run["encoder"], run.get("env"))
     records = []
     for seed in seeds:
         record, frames = run_episode(env, policy, seed, record_frames=seed in video_seeds)

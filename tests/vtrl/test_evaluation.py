@@ -3,6 +3,7 @@
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch
 from torchrl.envs import GymEnv
 
 import envs
@@ -52,3 +53,20 @@ def test_two_workers_give_the_same_records(policy_dir):
 def test_videos_need_a_folder(policy_dir):
     with pytest.raises(ValueError, match="video_dir"):
         evaluate(policy_dir, episodes=1, workers=1, videos=1)
+
+
+def test_vt_muse_policies_read_the_transform_feature(tmp_path):
+    from encoders import Stage2Model, save_checkpoint
+
+    from ..encoders.conftest import tiny_config as tiny_encoder_config
+
+    cfg = tiny_encoder_config()  # 16 px camera, 8x8 tactile, 16-d features
+    torch.manual_seed(0)
+    encoder = save_checkpoint(tmp_path / "encoder", Stage2Model(cfg), cfg, 2, extra={"tasks": list(envs.TASKS)})
+    policy = tiny_policy("act-vt-muse", vt_feature_dim=cfg.latent_dim).eval()
+    run = {"task": "InsertHDMI", "policy": "act-vt-muse", "encoder": str(encoder),
+           "env": {"image_size": cfg.image_size, "tactile_shape": list(cfg.tactile_size)}}
+    ckpt = save_training_state(tmp_path / "policy", policy, policy.make_optimizer(), run, {"step": 0})
+    first = evaluate(ckpt, episodes=1, workers=1)
+    assert first["policy"] == "act-vt-muse" and first["episodes"][0]["length"] >= 1
+    assert evaluate(ckpt, episodes=1, workers=1)["episodes"] == first["episodes"]

@@ -1,0 +1,294 @@
+"""`VTMuseTransform`: the frozen VT-MUSE encoder as a stateful TorchRL transform writing ``vt_feature``.
+
+Per environment it keeps a history of per-frame tokens, not frames:
+
+    ring buffer of N = (L-1)*s + 1 frames     visual (B, N, D), tactile (B, N, D); slot ``head`` is the newest
+    each step:   v_t, h_t = encode_frames(rgb_t, tactile_left_t, tactile_right_t)      one ViT pass per frame
+                 window = frames t-(L-1)s, ..., t-s, t  (oldest first)  ->  encode_tokens(V, H, c) = mu_p (B, Z)
+    at a reset:  the env's N slots all hold the first frame's tokens (slots before the episode's first
+                 step repeat that step, as ``vtrl/data/samplers.py`` builds training windows)
+
+``encode_tokens`` replaces the visual tokens of the last K slots by the learnt mask tokens, as Stage II
+training does (``VTMuseEncoder.condition``), so the visual tokens of the newest K frames are stored but
+not read until they age into the visible slots.
+
+Built like TorchRL's ``R3MTransform``/``VIPTransform`` (a frozen network under ``no_grad``, an exact
+``transform_observation_spec``, reset observations encoded in ``_reset``, construction separate from
+loading), with three departures: no ``Compose`` of preprocessing, because the encoder takes the env's
+uint8 images and normalises them itself; the encoder is put in ``eval()`` mode and kept there (R3M/VIP
+never call it); and the transform is stateful, like ``CatFrames``, because the feature reads a window.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+from tensordict import TensorDictBase
+from torch import nn
+from torchrl.data.tensor_specs import Composite, TensorSpec, Unbounded
+from torchrl.envs.transforms import Transform
+from torchrl.envs.transforms.utils import _get_reset
+
+from encoders import load_encoder, read_checkpoint
+
+OUT_KEY = "vt_feature"
+
+
+class FrameEncodingCounter:
+    """Counts the images that pass through an encoder's frame ViTs, by forward hooks, while active.
+
+    ``visual``: RGB frames through ``encoder.visual``; ``tactile``: frames (a left + right pair each)
+    through ``encoder.tactile``. Independent of who calls the ViTs (the transform, ``encode``, a test)::
+
+        with FrameEncodingCounter(transform.encoder) as count:
+            env.rollout(10)
+        count.visual, count.tactile
+    """
+
+    def __init__(self, encoder: nn.Module):
+        self.encoder, self.visual, self.tactile, self._hooks = encoder, 0, 0, []
+
+    def _hook(self, name: str):
+        def count(module, args, output):
+            setattr(self, name, getattr(self, name) + output.shape[0])  # output (N, D): N frames
+        return count
+
+    def __enter__(self) -> FrameEncodingCounter:
+        self._hooks = [self.encoder.visual.register_forward_hook(self._hook("visual")),
+                       self.encoder.tactile.register_forward_hook(self._hook("tactile"))]
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for hook in self._hooks:
+            hook.remove()
+        self._hooks = []
+
+
+class VTMuseTransform(Transform):
+    """Writes ``vt_feature`` (*batch, Z) float32, the frozen encoder's feature of the window ending at
+    the current step, into every reset and step output.
+
+    Args:
+        encoder: a deployable encoder (``encoders.load_encoder(path)``: ``VTMuseEncoder``, or the
+            ``Stage1Model`` of the "Stage I only" ablation); anything with ``cfg``, ``feature_dim``,
+            ``encode_frames`` and ``encode_tokens``. It is frozen in place: ``eval()``, no gradients.
+        task_id: the task index c the encoder conditions on (an index into the checkpoint's task list;
+            envs do not emit it): an int for every env, or a tensor of the env's batch shape.
+        rgb_key, tactile_left_key, tactile_right_key: the observation keys read.
+        out_key: where the feature goes.
+
+    Use it on the batched side of a ``SerialEnv``/``ParallelEnv`` so that each step's frames of all
+    envs are encoded in one batch: ``TransformedEnv(ParallelEnv(n, make_env), VTMuseTransform(...))``.
+    Outside an env, ``forward`` computes the same features from recorded trajectories.
+    """
+
+    def __init__(self, encoder: nn.Module, task_id: int | torch.Tensor = 0, *, rgb_key: str = "rgb",
+                 tactile_left_key: str = "tactile_left", tactile_right_key: str = "tactile_right",
+                 out_key: str = OUT_KEY):
+        missing = [a for a in ("cfg", "feature_dim", "encode_frames", "encode_tokens") if not hasattr(encoder, a)]
+        if not isinstance(encoder, nn.Module) or missing:
+            raise TypeError(f"encoder: expected a deployable encoder module (encoders.load_encoder(path)), found "
+                            f"{type(encoder).__name__} lacking {missing}")
+        super().__init__(in_keys=[rgb_key, tactile_left_key, tactile_right_key], out_keys=[out_key])
+        self.encoder = encoder.eval().requires_grad_(False)
+        cfg = encoder.cfg
+        self.window_length, self.stride = cfg.window_length, cfg.stride
+        self.history_length = (cfg.window_length - 1) * cfg.stride + 1  # N frames span one window
+        # Frames back from the newest, per slot, oldest slot first: (L-1)s, ..., s, 0.
+        self.register_buffer("slot_offsets", torch.arange(cfg.window_length - 1, -1, -1) * cfg.stride,
+                             persistent=False)  # (L,)
+        task_id = torch.as_tensor(task_id)
+        if task_id.dtype not in (torch.int64, torch.int32, torch.int16, torch.uint8):
+            raise TypeError(f"task_id: expected an int or an integer tensor, found {task_id.dtype}")
+        if task_id.numel() and (int(task_id.min()) < 0 or int(task_id.max()) >= cfg.num_tasks):
+            raise ValueError(f"task_id: expected values in [0, num_tasks={cfg.num_tasks}), found {task_id.tolist()}; "
+                             f"use the task's index in the checkpoint's task list (VTMuseTransform.from_checkpoint)")
+        self.register_buffer("task_id", task_id.long(), persistent=False)
+        # The history, allocated at the first full reset: tokens (B, N, D) x 2 and the newest slot.
+        self.register_buffer("visual_history", None, persistent=False)
+        self.register_buffer("tactile_history", None, persistent=False)
+        self.head = 0
+        self.batch_shape: torch.Size | None = None
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path, task: str, **kwargs) -> VTMuseTransform:
+        """The transform of the encoder checkpoint at ``path`` for the task named ``task``, whose id is its
+        index in the task list that pretraining stored (``extra["tasks"]`` of the checkpoint's config.json)."""
+        tasks = read_checkpoint(path).extra.get("tasks")
+        if tasks is None:
+            raise ValueError(f"checkpoint {path} stores no task list (extra['tasks']); it was not written by "
+                             f"recipes/pretrain.py: build VTMuseTransform(load_encoder(path), task_id=...) with the "
+                             f"task index it was trained with")
+        if task not in tasks:
+            raise ValueError(f"task {task!r} is not in the task list of checkpoint {path}: expected one of {tasks}; "
+                             f"use an encoder pretrained on this task")
+        return cls(load_encoder(path), task_id=tasks.index(task), **kwargs)
+
+    @property
+    def feature_dim(self) -> int:
+        return self.encoder.feature_dim
+
+    def train(self, mode: bool = True) -> VTMuseTransform:
+        """The transform may switch modes; the frozen encoder stays in eval mode."""
+        super().train(mode)
+        self.encoder.eval()
+        return self
+
+    # --- specs -----------------------------------------------------------------------------------------
+
+    def transform_observation_spec(self, observation_spec: TensorSpec) -> TensorSpec:
+        if not isinstance(observation_spec, Composite):
+            raise ValueError(f"VTMuseTransform: expected a Composite observation spec, found "
+                             f"{type(observation_spec).__name__}")
+        cfg, batch = self.encoder.cfg, observation_spec.shape
+        expected = {self.in_keys[0]: (cfg.image_size, cfg.image_size, 3),
+                    self.in_keys[1]: (*cfg.tactile_size, 3), self.in_keys[2]: (*cfg.tactile_size, 3)}
+        for key, shape in expected.items():
+            if key not in observation_spec.keys(True, True):
+                raise KeyError(f"VTMuseTransform reads {key!r}, which the env's observation spec lacks "
+                               f"(it has {list(observation_spec.keys(True, True))}); pass the right key names")
+            spec = observation_spec[key]
+            if tuple(spec.shape) != (*batch, *shape) or spec.dtype != torch.uint8:
+                raise ValueError(f"observation {key!r}: expected {(*batch, *shape)} uint8 for this encoder, found "
+                                 f"{tuple(spec.shape)} {spec.dtype}; make the env with image_size={cfg.image_size}, "
+                                 f"tactile_shape={tuple(cfg.tactile_size)}")
+        device = observation_spec[self.in_keys[0]].device
+        observation_spec[self.out_keys[0]] = Unbounded(shape=(*batch, self.feature_dim), dtype=torch.float32,
+                                                       device=device)
+        return observation_spec
+
+    # --- the env path: reset and step -----------------------------------------------------------------
+
+    def _frames(self, tensordict: TensorDictBase) -> list[torch.Tensor]:
+        """The frames of ``tensordict``, each flattened to (B, ...) over its batch dims, on the encoder's device."""
+        device = self.slot_offsets.device
+        frames = []
+        for key in self.in_keys:
+            x = tensordict.get(key, None)
+            if x is None:
+                raise KeyError(f"VTMuseTransform: {key!r} missing from the env output (keys "
+                               f"{list(tensordict.keys(True, True))}); pass the env's key names")
+            frames.append(x.reshape(-1, *x.shape[tensordict.batch_dims:]).to(device))  # (B, ...)
+        return frames
+
+    def _task_ids(self, batch_shape: torch.Size) -> torch.Tensor:
+        if self.task_id.ndim and self.task_id.shape != batch_shape:
+            raise ValueError(f"task_id: expected an int or a tensor of the env batch shape {tuple(batch_shape)}, "
+                             f"found shape {tuple(self.task_id.shape)}")
+        return self.task_id.expand(batch_shape).reshape(-1)  # (B,)
+
+    def _features(self) -> torch.Tensor:
+        """mu_p of every env's current window, (B, Z)."""
+        idx = (self.head - self.slot_offsets) % self.history_length  # (L,) ring slots, oldest first
+        V, H = self.visual_history[:, idx], self.tactile_history[:, idx]  # (B, L, D) each
+        return self.encoder.encode_tokens(V, H, self._task_ids(self.batch_shape))  # (B, Z)
+
+    def _write(self, tensordict: TensorDictBase, features: torch.Tensor) -> TensorDictBase:
+        out = features.reshape(*tensordict.batch_size, -1).to(tensordict.device or features.device)  # (*batch, Z)
+        tensordict.set(self.out_keys[0], out)
+        return tensordict
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        """Fills the history of every env that resets with its first frame, then writes the features."""
+        reset_key = self.parent.reset_keys[0] if self.parent is not None and self.parent.reset_keys else "_reset"
+        if self.parent is not None and len(self.parent.reset_keys) > 1:
+            raise RuntimeError(f"VTMuseTransform supports one reset key, the env has {self.parent.reset_keys}")
+        batch_shape = tensordict_reset.batch_size
+        reset = _get_reset(reset_key, tensordict).reshape(-1)  # (B,)
+        rows = reset.nonzero().squeeze(-1).to(self.slot_offsets.device)  # (R,) envs that reset
+        if self.batch_shape != batch_shape:
+            if rows.numel() != reset.numel():
+                raise RuntimeError(f"VTMuseTransform: the first reset (or the first after the batch shape changed to "
+                                   f"{tuple(batch_shape)}) must reset every env, found the reset mask {reset.tolist()}")
+            self.batch_shape = batch_shape
+            self.visual_history = self.tactile_history = None
+        if rows.numel():
+            frames = [x[rows] for x in self._frames(tensordict_reset)]  # only the envs that reset
+            v, h = self.encoder.encode_frames(*frames)  # (R, D) each
+            if self.visual_history is None:
+                shape = (reset.numel(), self.history_length, v.shape[-1])  # (B, N, D)
+                self.visual_history = v.new_zeros(shape)
+                self.tactile_history = h.new_zeros(shape)
+            self.visual_history[rows] = v[:, None]  # (R, N, D): every slot holds the first frame
+            self.tactile_history[rows] = h[:, None]
+        if self.visual_history is None:
+            raise RuntimeError("VTMuseTransform: reset the env before stepping it")
+        return self._write(tensordict_reset, self._features())
+
+    def _reset_on_native_autoreset(self, tensordict: TensorDictBase,
+                                   tensordict_reset: TensorDictBase) -> TensorDictBase:
+        return self._reset(tensordict, tensordict_reset)
+
+    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+        """A step: encodes each env's new frame once, pushes its tokens, writes the features."""
+        if self.visual_history is None or next_tensordict.batch_size != self.batch_shape:
+            raise RuntimeError(f"VTMuseTransform: no history for batch shape {tuple(next_tensordict.batch_size)}; "
+                               f"reset the env before stepping it")
+        v, h = self.encoder.encode_frames(*self._frames(next_tensordict))  # (B, D) each
+        self.head = (self.head + 1) % self.history_length
+        self.visual_history[:, self.head] = v
+        self.tactile_history[:, self.head] = h
+        return self._write(next_tensordict, self._features())
+
+    # --- outside an env: trajectories -----------------------------------------------------------------
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """Features of recorded trajectories (a rollout, or trajectories sampled from a replay buffer), equal
+        to what the env path writes on the same steps.
+
+        ``tensordict`` (*batch, T): the time dim is the one named "time", else the last. Each row's first step
+        starts an episode, and so does every step after a ``("next", "done")``. Writes ``out_key`` and, when
+        the ``("next", ...)`` frames are there, ``("next", out_key)``. Frames are encoded one time step at a
+        time (the rows in one batch), as the env path encodes them, so that the two agree bit for bit when
+        no env was reset alone mid-rollout.
+        """
+        if not tensordict.batch_dims:
+            raise ValueError("VTMuseTransform.forward: expected a trajectory with a time dim, found batch size []; "
+                             "unsqueeze a lone step to (1,) to treat it as an episode's first step")
+        names = tensordict.names
+        tdim = names.index("time") if "time" in names else tensordict.batch_dims - 1
+        td = tensordict.transpose(tdim, -1) if tdim != tensordict.batch_dims - 1 else tensordict
+        batch = td.batch_size
+        td = td.reshape(-1, batch[-1])  # (R, T)
+        R, T = td.batch_size
+        t = torch.arange(T, device=self.slot_offsets.device)  # (T,)
+        done = td.get(("next", "done"), None)
+        start = torch.zeros(R, T, dtype=torch.bool, device=t.device)  # (R, T) first steps of episodes
+        start[:, 0] = True
+        if done is not None:
+            start[:, 1:] = done.reshape(R, T, -1).any(-1)[:, :-1].to(t.device)
+        episode_start = torch.where(start, t, 0).cummax(dim=1).values  # (R, T) first step of each step's episode
+        task = self._task_ids(torch.Size(batch[:-1])).reshape(-1, 1).expand(-1, T).reshape(R, T)  # (R, T)
+        v, h = self._encode_steps(td)  # (R, T, D) each
+        rows = torch.arange(R, device=t.device)[:, None]  # (R, 1)
+        root, nxt = [], []
+        next_frames = all(("next", key) in td.keys(True, True) for key in self.in_keys)
+        if next_frames:
+            v_next, h_next = self._encode_steps(td.get("next"))  # (R, T, D) each
+        for i in range(T):
+            slots = torch.maximum(i - self.slot_offsets, episode_start[:, i:i + 1])  # (R, L) steps, oldest first
+            root.append(self.encoder.encode_tokens(v[rows, slots], h[rows, slots], task[:, i]))  # (R, Z)
+            if next_frames:
+                # The next frame is the newest slot; the older slots are this episode's steps up to i.
+                slots = torch.maximum(i + 1 - self.slot_offsets[:-1], episode_start[:, i:i + 1])  # (R, L-1)
+                V = torch.cat([v[rows, slots], v_next[:, i, None]], dim=1)  # (R, L, D)
+                H = torch.cat([h[rows, slots], h_next[:, i, None]], dim=1)  # (R, L, D)
+                nxt.append(self.encoder.encode_tokens(V, H, task[:, i]))  # (R, Z)
+        out_key = self.out_keys[0]
+        td.set(out_key, torch.stack(root, dim=1).to(td.device or t.device))  # (R, T, Z)
+        if next_frames:
+            td.set(("next", out_key), torch.stack(nxt, dim=1).to(td.device or t.device))  # (R, T, Z)
+        td = td.reshape(batch)
+        td = td.transpose(tdim, -1) if tdim != tensordict.batch_dims - 1 else td
+        tensordict.set(out_key, td.get(out_key))
+        if next_frames:
+            tensordict.set(("next", out_key), td.get(("next", out_key)))
+        return tensordict
+
+    def _encode_steps(self, td: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
+        """(R, T) frames -> tokens (R, T, D) x 2, one encode_frames call of R frames per time step."""
+        frames = [td.get(key).to(self.slot_offsets.device) for key in self.in_keys]  # (R, T, ...) each
+        tokens = [self.encoder.encode_frames(*(x[:, i] for x in frames)) for i in range(td.shape[1])]
+        v, h = zip(*tokens)
+        return torch.stack(v, dim=1), torch.stack(h, dim=1)  # (R, T, D) each
