@@ -26,6 +26,7 @@ from safetensors.torch import load_file, save_file
 from torch import nn
 
 from encoders.config import VTMuseConfig
+from encoders.folders import replace_folder
 from encoders.optimizer_state import OPTIMIZER_TENSORS, load_optimizer_state, save_optimizer_state
 
 FORMAT = "vtmuse-checkpoint"
@@ -71,15 +72,7 @@ def save_checkpoint(path: str | Path, model: nn.Module, config: VTMuseConfig, st
     meta = {"format": FORMAT, "version": VERSION, "stage": stage, "config": config.to_dict(), "files": files,
             "extra": extra or {}}
     (tmp / CONFIG_FILE).write_text(json.dumps(meta, indent=2))
-    if path.exists():
-        old = path.with_name(f".{path.name}.old-{os.getpid()}")
-        shutil.rmtree(old, ignore_errors=True)
-        path.rename(old)
-        tmp.rename(path)
-        shutil.rmtree(old)
-    else:
-        tmp.rename(path)
-    return path
+    return replace_folder(tmp, path)
 
 
 def _read_meta(path: Path) -> dict:

@@ -18,6 +18,7 @@ from pathlib import Path
 import torch
 
 from encoders import VTMuseEncoder, load_optimizer_state, read_checkpoint, save_optimizer_state
+from encoders.folders import replace_folder
 from vtrl.data.dataset import Dataset
 from vtrl.data.samplers import WindowSampler
 from vtrl.policies import ACTPolicy
@@ -72,14 +73,7 @@ def save_training_state(folder: str | Path, policy: ACTPolicy, optimizer, run: d
     save_optimizer_state(tmp, optimizer)
     (tmp / RUN_FILE).write_text(json.dumps(run, indent=1))
     (tmp / TRAINER_FILE).write_text(json.dumps(trainer))
-    if folder.exists():
-        old = folder.with_name(f".{folder.name}.old-{os.getpid()}")
-        folder.rename(old)
-        tmp.rename(folder)
-        shutil.rmtree(old)
-    else:
-        tmp.rename(folder)
-    return folder
+    return replace_folder(tmp, folder)
 
 
 def load_training_state(folder: str | Path, optimizer) -> dict:

@@ -1,0 +1,54 @@
+"""Behaviour cloning overfits one demonstration: the loss falls and the policy replays the expert on
+the demonstration's own seed (a real collection, real training, a real rollout)."""
+
+import csv
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from vtrl.evaluation import evaluate
+
+ROOT = Path(__file__).resolve().parents[2]
+# A small ACT with a high learning rate and no dropout: one demonstration is learnt in a few minutes.
+OVERFIT_ACT = """
+chunk_size = 20
+n_action_steps = 10
+d_model = 64
+n_heads = 4
+dim_feedforward = 256
+n_vae_encoder_layers = 2
+backbone_channels = [16, 32, 64]
+backbone_groups = 8
+optimizer_lr = 1e-3
+dropout = 0.0
+"""
+OVERFIT_BC = """
+policy = "{act}"
+steps = 1500
+batch_size = 32
+ckpt_every = 1500
+log_every = 50
+"""
+
+
+@pytest.mark.slow
+def test_bc_replays_its_demonstration(tmp_path):
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+
+    def run(*args):
+        subprocess.run([sys.executable, "-m", *args], cwd=ROOT, env=env, check=True, capture_output=True, timeout=1200)
+
+    run("recipes.collect", "--tasks", "LiftBottle", "--episodes", "1", "--noise", "0", "--out", str(tmp_path / "data"),
+        "--bc-per-task", "1", "--heldout-per-task", "0", "--workers", "1")
+    (tmp_path / "act.toml").write_text(OVERFIT_ACT)
+    (tmp_path / "bc.toml").write_text(OVERFIT_BC.format(act=tmp_path / "act.toml"))
+    run("recipes.bc", "--policy", "act-vision", "--task", "LiftBottle", "--data", str(tmp_path / "data"),
+        "--out", str(tmp_path / "bc"), "--preset", str(tmp_path / "bc.toml"), "--threads", "1")
+    with open(next((tmp_path / "bc" / "logs").rglob("l1_loss.csv"))) as f:
+        l1 = [float(row[1]) for row in csv.reader(f)]
+    assert l1[-1] < 0.25 * l1[0], l1
+    replay = evaluate(tmp_path / "bc" / "checkpoint", episodes=1, workers=1, seed_base=0)  # the demo's seed
+    assert replay["episodes"][0]["success"], replay
