@@ -23,10 +23,11 @@ import torch
 from tqdm import tqdm
 
 from encoders import load_encoder
-from vtrl.bc import encoder_task_id, load_training_state, normalization_stats, save_training_state, vt_features
+from vtrl.bc import load_training_state, normalization_stats, save_training_state, vt_features
 from vtrl.data import ChunkLoader, open_dataset
 from vtrl.policies import VARIANTS, ACTConfig, ACTPolicy
 from vtrl.training.logging import make_logger
+from vtrl.transforms import encoder_task_id
 from vtrl.training.presets import load_preset, preset_path
 
 

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import torch
 
-from encoders import VTMuseEncoder, load_optimizer_state, read_checkpoint, save_optimizer_state
+from encoders import VTMuseEncoder, load_optimizer_state, save_optimizer_state
 from encoders.folders import replace_folder
 from vtrl.data.dataset import Dataset
 from vtrl.data.samplers import WindowSampler
@@ -33,16 +33,6 @@ def normalization_stats(ds: Dataset, rows: torch.Tensor) -> dict[str, dict[str, 
         values = torch.as_tensor(ds.td[key][rows]).double()  # (N, d)
         stats[key] = {"mean": values.mean(0).float(), "std": values.std(0, unbiased=False).float()}
     return stats
-
-
-def encoder_task_id(encoder_path: str | Path, task: str) -> int:
-    """Index of ``task`` in the task list the encoder was pretrained on (stored in its checkpoint)."""
-    tasks = read_checkpoint(encoder_path).extra.get("tasks")
-    if tasks is None:
-        raise ValueError(f"{encoder_path} does not record its task list (extra.tasks); pretrain it with recipes/pretrain.py")
-    if task not in tasks:
-        raise ValueError(f"task {task!r} was not in the encoder's pretraining tasks {tasks}; pretrain on it first")
-    return tasks.index(task)
 
 
 @torch.no_grad()

@@ -107,4 +107,4 @@ def test_an_encoder_of_other_tasks_is_refused(setup, tmp_path):
     with pytest.raises(subprocess.CalledProcessError) as err:
         bc("--policy", "act-vt-muse", "--task", "LiftBottle", "--data", str(data), "--out", str(tmp_path / "o"),
            "--preset", str(bc_preset(root, 2)), "--encoder", str(other))
-    assert "pretraining tasks" in err.value.stderr
+    assert "is not in the task list" in err.value.stderr

@@ -7,6 +7,6 @@ Import ``vtrl`` (or ``envs``) before torchrl: ``envs`` chooses MuJoCo's GL backe
 """
 
 import vtrl  # noqa: F401  (first: sets MUJOCO_GL before torchrl imports mujoco)
-from vtrl.transforms.vt_muse import OUT_KEY, FrameEncodingCounter, VTMuseTransform
+from vtrl.transforms.vt_muse import OUT_KEY, FrameEncodingCounter, VTMuseTransform, encoder_task_id
 
-__all__ = ["OUT_KEY", "FrameEncodingCounter", "VTMuseTransform"]
+__all__ = ["OUT_KEY", "FrameEncodingCounter", "VTMuseTransform", "encoder_task_id"]

@@ -65,6 +65,20 @@ class FrameEncodingCounter:
         self._hooks = []
 
 
+def encoder_task_id(path: str | Path, task: str) -> int:
+    """Index of the task named ``task`` in the task list that pretraining stored with the encoder
+    checkpoint at ``path`` (``extra["tasks"]`` of its config.json): the ``task_id`` it conditions on."""
+    tasks = read_checkpoint(path).extra.get("tasks")
+    if tasks is None:
+        raise ValueError(f"checkpoint {path} stores no task list (extra['tasks']); it was not written by "
+                         f"recipes/pretrain.py: build VTMuseTransform(load_encoder(path), task_id=...) with the "
+                         f"task index it was trained with")
+    if task not in tasks:
+        raise ValueError(f"task {task!r} is not in the task list of checkpoint {path}: expected one of {tasks}; "
+                         f"use an encoder pretrained on this task")
+    return tasks.index(task)
+
+
 class VTMuseTransform(Transform):
     """Writes ``vt_feature`` (*batch, Z) float32, the frozen encoder's feature of the window ending at
     the current step, into every reset and step output.
@@ -115,15 +129,7 @@ class VTMuseTransform(Transform):
     def from_checkpoint(cls, path: str | Path, task: str, **kwargs) -> VTMuseTransform:
         """The transform of the encoder checkpoint at ``path`` for the task named ``task``, whose id is its
         index in the task list that pretraining stored (``extra["tasks"]`` of the checkpoint's config.json)."""
-        tasks = read_checkpoint(path).extra.get("tasks")
-        if tasks is None:
-            raise ValueError(f"checkpoint {path} stores no task list (extra['tasks']); it was not written by "
-                             f"recipes/pretrain.py: build VTMuseTransform(load_encoder(path), task_id=...) with the "
-                             f"task index it was trained with")
-        if task not in tasks:
-            raise ValueError(f"task {task!r} is not in the task list of checkpoint {path}: expected one of {tasks}; "
-                             f"use an encoder pretrained on this task")
-        return cls(load_encoder(path), task_id=tasks.index(task), **kwargs)
+        return cls(load_encoder(path), task_id=encoder_task_id(path, task), **kwargs)
 
     @property
     def feature_dim(self) -> int:
