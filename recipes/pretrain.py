@@ -182,6 +182,8 @@ def main(argv=None):
         if (step + 1) % train.ckpt_every == 0 or step + 1 == train.steps:
             checkpoint(step + 1)
 
+    del net  # the DDP wrapper holds the process group: release it while every rank is alive
+
     # ---------------------------------------------------------------- diagnostics
     if world.is_main and args.stage == 2:
         held = ds.rows(split="heldout")

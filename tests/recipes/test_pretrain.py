@@ -65,10 +65,10 @@ def preset(root, steps, ckpt_every):
     return path
 
 
-def pretrain(*args, launcher=(sys.executable, "-m")):
+def pretrain(*args, launcher=(sys.executable, "-m"), timeout=600):
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     return subprocess.run([*launcher, "recipes.pretrain", "--threads", "1", *args], cwd=ROOT, env=env,
-                          check=True, capture_output=True, text=True, timeout=600)
+                          check=True, capture_output=True, text=True, timeout=timeout)
 
 
 def test_both_stages_and_diagnostics(setup):
@@ -144,7 +144,7 @@ def test_torchrun_data_parallel(setup, tmp_path):
     torchrun = shutil.which("torchrun", path=str(Path(sys.executable).parent))
     out = tmp_path / "ddp"
     pretrain("--stage", "1", "--data", str(data), "--out", str(out), "--preset", str(preset(root, 4, 2)),
-             launcher=(torchrun, "--nproc_per_node", "2", "--master_port", "29517", "-m"))
+             launcher=(torchrun, "--nproc_per_node", "2", "--master_port", "29517", "-m"), timeout=120)
     run = json.loads((out / "run.json").read_text())
     assert run["derived"]["world_size"] == 2 and run["derived"]["windows_per_step"] == 8
     extra = json.loads((out / "checkpoint" / "config.json").read_text())["extra"]

@@ -36,5 +36,8 @@ def init_world() -> World:
 
 
 def close_world(world: World) -> None:
+    """Leave the process group once every rank is here. Release DDP wrappers first: a gloo group
+    destroyed at interpreter exit, after a peer has left, hangs in its destructor."""
     if world.size > 1 and dist.is_initialized():
+        dist.barrier()
         dist.destroy_process_group()
