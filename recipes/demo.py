@@ -1,4 +1,4 @@
-"""Main job (until the learning stages land): expert episodes of every task, videos and a summary.
+"""Expert episodes of every task: videos and a summary (a look at the tasks; the main job is recipes/pipeline.py).
 
     python -m recipes.demo --episodes 3 --out runs/demo
 

@@ -77,5 +77,5 @@ def read_run(folder: str | Path) -> dict:
     """The run description stored beside a BC policy checkpoint."""
     path = Path(folder) / RUN_FILE
     if not path.is_file():
-        raise FileNotFoundError(f"{path} is missing: {folder} is not a policy checkpoint written by recipes/bc.py")
+        raise FileNotFoundError(f"{path} is missing: {folder} is not a policy checkpoint written by recipes/bc.py or recipes/rl.py")
     return json.loads(path.read_text())

@@ -1,5 +1,10 @@
 """Evaluating a policy on a fixed list of initial conditions, on both cores.
 
+A policy is a checkpoint folder: ``config.json`` names its ``kind`` (``POLICY_KINDS``: BC's ACT, the
+RL-tuned residual, the SB3 baseline) and ``run.json`` its task, encoder and env sizes. Loaded, it follows
+one protocol: ``observation_keys``, ``env_transforms()`` (transforms appended after the VT-MUSE transform,
+e.g. the residual's base policy), ``reset()`` at every episode start and ``select_action(obs)``.
+
 Every method is evaluated on the same seeds (``initial_conditions``), so that results pair up
 episode by episode. An episode runs in a TorchRL env built from the task (``GymEnv`` plus, for
 ``act-vt-muse``, the ``VTMuseTransform`` of the policy's encoder), reset with ``reset(seed=s)``,
@@ -10,6 +15,7 @@ return and length; every summary is computed from those records.
 
 from __future__ import annotations
 
+import importlib
 import json
 import multiprocessing
 import os
@@ -19,12 +25,11 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from torchrl.envs import GymEnv, TransformedEnv
+from torchrl.envs import Compose, GymEnv, TransformedEnv
 from torchrl.envs.utils import step_mdp
 
 import envs
 from vtrl.bc import read_run
-from vtrl.policies import ACTPolicy
 from vtrl.transforms import VTMuseTransform
 from vtrl.video import write_video
 
@@ -37,6 +42,26 @@ def initial_conditions(n: int, base: int = EVAL_SEED_BASE) -> list[int]:
     return list(range(base, base + n))
 
 
+#: Policy checkpoint kinds -> "module:class" with ``from_pretrained(folder)`` (imported when first needed).
+POLICY_KINDS = {
+    "act": "vtrl.policies.act_policy:ACTPolicy",
+    "residual": "vtrl.rl.residual:ResidualPolicy",
+    "sb3-ppo": "vtrl.rl.sb3_baseline:SB3Policy",
+}
+
+
+def load_policy(folder: str | Path):
+    """The deployable policy saved in ``folder``, in ``eval()`` mode, whatever its kind."""
+    path = Path(folder) / "config.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} not found: {folder} is not a policy checkpoint (recipes/bc.py, recipes/rl.py)")
+    kind = json.loads(path.read_text()).get("kind")
+    if kind not in POLICY_KINDS:
+        raise ValueError(f"{path}: policy kind {kind!r} is not one of {sorted(POLICY_KINDS)}")
+    module, name = POLICY_KINDS[kind].split(":")
+    return getattr(importlib.import_module(module), name).from_pretrained(folder).eval()
+
+
 @dataclass
 class EpisodeRecord:
     seed: int
@@ -45,21 +70,21 @@ class EpisodeRecord:
     length: int
 
 
-def make_env(task: str, encoder: str | None = None, env_kwargs: dict | None = None):
-    """The TorchRL env a policy of ``task`` acts in (with the VT-MUSE transform if ``encoder`` is given)."""
+def make_env(task: str, encoder: str | None = None, env_kwargs: dict | None = None, transforms: list | None = None):
+    """The TorchRL env a policy of ``task`` acts in: with the VT-MUSE transform if ``encoder`` is given,
+    then ``transforms`` (a policy's ``env_transforms()``)."""
     env = GymEnv(envs.TASKS[task][0], **(env_kwargs or {}))
-    if encoder is None:
-        return env
-    return TransformedEnv(env, VTMuseTransform.from_checkpoint(encoder, task))
+    chain = ([VTMuseTransform.from_checkpoint(encoder, task)] if encoder is not None else []) + list(transforms or [])
+    return TransformedEnv(env, Compose(*chain)) if chain else env
 
 
 def run_episode(env, policy, seed: int, record_frames: bool = False) -> tuple[EpisodeRecord, list]:
-    """One episode of ``policy`` (an ``ACTPolicy``) from ``env.reset(seed=seed)``."""
+    """One episode of ``policy`` (see the module docstring) from ``env.reset(seed=seed)``."""
     td = env.reset(seed=seed)
     policy.reset()
     frames = [_frame(td)] if record_frames else []
     ret, length = 0.0, 0
-    keys = policy.config.observation_keys
+    keys = policy.observation_keys
     while True:
         td["action"] = policy.select_action({k: td[k] for k in keys}).to(torch.float32)
         td = env.step(td)
@@ -80,9 +105,9 @@ def _frame(td) -> np.ndarray:
 def _evaluate_seeds(policy_dir: str, task: str, seeds: list[int], video_seeds: list[int], video_dir: str | None) -> list[dict]:
     """Worker: load the policy and its env once, run the seeds (one torch thread: the other core has a twin)."""
     torch.set_num_threads(1)
-    policy = ACTPolicy.from_pretrained(policy_dir).eval()
+    policy = load_policy(policy_dir)
     run = read_run(policy_dir)
-    env = make_env(task, run["encoder"], run.get("env"))
+    env = make_env(task, run["encoder"], run.get("env"), policy.env_transforms())
     records = []
     for seed in seeds:
         record, frames = run_episode(env, policy, seed, record_frames=seed in video_seeds)
@@ -95,9 +120,9 @@ def _evaluate_seeds(policy_dir: str, task: str, seeds: list[int], video_seeds: l
 
 def evaluate(policy_dir: str | Path, task: str | None = None, episodes: int = 100, workers: int = 2,
              videos: int = 0, video_dir: str | Path | None = None, seed_base: int = EVAL_SEED_BASE) -> dict:
-    """Evaluate the BC (or RL) policy checkpoint ``policy_dir`` on ``episodes`` fixed initial conditions.
+    """Evaluate the policy checkpoint ``policy_dir`` (BC, RL-tuned, SB3) on ``episodes`` fixed initial conditions.
 
-    Returns the result record: ``task``, ``policy`` (its variant), ``checkpoint``, ``seeds``, ``episodes``
+    Returns the result record: ``task``, ``policy`` (its method: ``run.json``'s ``policy``), ``checkpoint``, ``seeds``, ``episodes``
     (per-episode seed, success, return, length) and ``videos`` (files of the first ``videos`` seeds).
     """
     run = read_run(policy_dir)
@@ -118,10 +143,9 @@ def evaluate(policy_dir: str | Path, task: str | None = None, episodes: int = 10
                                    str(video_dir) if video_dir else None) for c in chunks]
             parts = [f.result() for f in futures]
     by_seed = {r["seed"]: r for part in parts for r in part}
-    config = ACTPolicy.from_pretrained(policy_dir).config
     return {
         "task": task,
-        "policy": config.variant,
+        "policy": run["policy"],
         "checkpoint": str(Path(policy_dir).resolve()),
         "seeds": seeds,
         "episodes": [by_seed[s] for s in seeds],

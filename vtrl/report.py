@@ -43,7 +43,8 @@ def _successes(record: dict) -> torch.Tensor:
     return torch.tensor([float(e["success"]) for e in record["episodes"]])
 
 
-def _interval(values: torch.Tensor) -> dict:
+def interval(values: torch.Tensor) -> dict:
+    """Mean of ``values`` with its bootstrap interval: ``{"rate", "ci_low", "ci_high"}`` (fixed resampling seed)."""
     g = torch.Generator().manual_seed(STAT_SEED)
     est = bootstrap_estimate(values, statistic="mean", confidence=CONFIDENCE, num_resamples=RESAMPLES, generator=g)
     return {"rate": float(est["estimate"]), "ci_low": float(est["ci_low"]), "ci_high": float(est["ci_high"])}
@@ -67,7 +68,7 @@ def summarize(results: list[dict], method_of, reference: str | None = None) -> d
         if seeds != record["seeds"]:
             raise ValueError(f"{record['file']} was evaluated on other initial conditions than the other {task} "
                              "results: evaluate every method on the same seeds")
-        table[method][task] = {**_interval(_successes(record)), "episodes": len(record["seeds"]), "file": record["file"]}
+        table[method][task] = {**interval(_successes(record)), "episodes": len(record["seeds"]), "file": record["file"]}
     tasks = sorted(seeds_of_task)
     summary = {"tasks": tasks, "methods": {}, "comparisons": {}}
     for method, cells in table.items():
@@ -75,7 +76,7 @@ def summarize(results: list[dict], method_of, reference: str | None = None) -> d
         if all(t in cells for t in tasks) and len({cells[t]["episodes"] for t in tasks}) == 1:
             # The average of the task rates; its interval from resampling the seed index, all tasks jointly.
             per_task = torch.stack([_successes(_find(results, method_of, method, t)) for t in tasks])  # (T, N)
-            average = _interval(per_task.mean(0))
+            average = interval(per_task.mean(0))
         summary["methods"][method] = {"tasks": cells, "average": average}
     if reference is not None:
         if reference not in table:

@@ -140,6 +140,15 @@ class ACTPolicy(nn.Module):
         )
 
     # --- Inference --------------------------------------------------------------------------------
+    @property
+    def observation_keys(self) -> tuple[str, ...]:
+        """The observation keys ``select_action`` reads (the evaluation protocol, ``vtrl.evaluation``)."""
+        return self.config.observation_keys
+
+    def env_transforms(self) -> list:
+        """Transforms evaluation appends after the VT-MUSE transform: none, ACT reads the env's own keys."""
+        return []
+
     def reset(self) -> None:
         """Forget queued and ensembled actions; call at the start of every episode."""
         self._action_queue.clear()

@@ -1,0 +1,112 @@
+"""Environment steps/s of the residual PPO loop against Stable-Baselines3 PPO, side by side in one run.
+
+    python benchmarks/rl.py [--frames 4096] [--repeats 2] [--task LiftBottle] [--profile]
+
+Both learn on the same task, observation and number of envs, through the same env stack
+(``make_rl_env``: a 2-worker ``ParallelEnv`` with the VT-MUSE transform on the batched side), for the
+same number of frames, collection and updates together, with one learner thread each:
+
+* residual PPO (``ResidualPPO``: TorchRL ``Collector``, ``GAE``, ``ClipPPOLoss``), which also runs the
+  frozen ACT base policy in the env (``BaseActionTransform``, one chunk per 20 steps);
+* SB3 PPO (``train_sb3_ppo``: SB3's ``PPO`` on ``TorchRLVecEnv``), no base policy;
+* residual PPO again with TorchRL's multi-process collectors (``backend="process"``): 2 collector processes
+  of 1 env each, each running its env, the encoder and the base policy; the learner waits for both.
+
+Both use 1024-frame rollouts, minibatches of 256 and 4 epochs. The encoder and ACT are the CPU quick
+presets' architectures with random weights (their cost does not depend on the weights); evaluations are
+off. Runs alternate (ours, ours with process collectors, SB3, ours, ...) and each side's best run counts. ``--profile`` prints
+the residual loop's top functions (cProfile, cumulative time) after the table. Prints Markdown.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import pstats
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import vtrl  # noqa: F401  (first: ``envs`` sets MUJOCO_GL before torchrl imports mujoco)
+import torch
+
+import envs
+from encoders import Stage2Model, load_config, save_checkpoint
+from vtrl.bc import save_training_state
+from vtrl.policies import ACTConfig, ACTPolicy
+from vtrl.rl.ppo import PPOConfig, ResidualPPO
+from vtrl.rl.sb3_baseline import train_sb3_ppo
+from vtrl.training.presets import load_preset, preset_path
+
+ENV = {"image_size": 64, "tactile_shape": [32, 32]}
+#: TorchRL's multi-process collection: 2 collectors of 1 env, each running the env, encoder and base policy.
+PROCESS = {"backend": "process", "num_collectors": 2, "num_envs": 1}
+
+
+def checkpoints(root: Path, task: str) -> tuple[str, str]:
+    """A random-weight quick-preset encoder and act-vt-muse BC checkpoint (with its run.json)."""
+    cfg = load_config(preset_path("encoder_cpu_quick"))
+    torch.manual_seed(0)
+    encoder = save_checkpoint(root / "encoder", Stage2Model(cfg), cfg, 2, extra={"tasks": list(envs.TASKS)})
+    act = ACTConfig.from_toml(preset_path("act_cpu_quick"), variant="act-vt-muse")
+    stats = {"proprio": {"mean": torch.zeros(act.proprio_dim), "std": torch.ones(act.proprio_dim)},
+             "action": {"mean": torch.zeros(act.action_dim), "std": 0.3 * torch.ones(act.action_dim)}}
+    policy = ACTPolicy(act, stats).eval()
+    run = {"task": task, "policy": "act-vt-muse", "encoder": str(encoder), "env": ENV}
+    bc = save_training_state(root / "bc", policy, policy.make_optimizer(), run, {"step": 0})
+    return str(encoder), str(bc)
+
+
+def residual_ppo(bc: str, out: Path, frames: int, profile: cProfile.Profile | None = None, **layout) -> float:
+    config = load_preset(PPOConfig, "rl_cpu_quick", eval_at_start=False, eval_every=0, **layout)
+    trainer = ResidualPPO.from_bc(config, bc, out)
+    tic = time.perf_counter()
+    if profile:
+        profile.enable()
+    trainer.fit(frames)
+    if profile:
+        profile.disable()
+    return frames / (time.perf_counter() - tic)
+
+
+def sb3_ppo(task: str, encoder: str, out: Path, frames: int) -> float:
+    tic = time.perf_counter()
+    train_sb3_ppo(task, encoder, out, frames, num_envs=2, env_kwargs=ENV)
+    return frames / (time.perf_counter() - tic)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--task", default="LiftBottle", choices=list(envs.TASKS))
+    parser.add_argument("--frames", type=int, default=4096)
+    parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--profile", action="store_true")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(1)
+    root = Path(tempfile.mkdtemp(prefix="vtrl-bench-rl-"))
+    try:
+        encoder, bc = checkpoints(root, args.task)
+        ours, ours_process, theirs = [], [], []
+        profile = cProfile.Profile() if args.profile else None
+        for i in range(args.repeats):
+            ours.append(residual_ppo(bc, root / f"ours{i}", args.frames, profile if i == 0 else None))
+            ours_process.append(residual_ppo(bc, root / f"process{i}", args.frames, **PROCESS))
+            theirs.append(sb3_ppo(args.task, encoder, root / f"sb3{i}", args.frames))
+        print(f"\n{args.task}, {args.frames} frames, 2 envs, best of {args.repeats} (every run, frames/s: ours "
+              f"{[round(x) for x in ours]}, ours with process collectors {[round(x) for x in ours_process]}, "
+              f"SB3 {[round(x) for x in theirs]})\n")
+        print("| learner | collection | frames / s | vs SB3 |\n|---|---|---|---|")
+        print(f"| SB3 PPO | ParallelEnv of 2, encoder in the learner | {max(theirs):.0f} | 1.00x |")
+        print(f"| residual PPO (TorchRL) | ParallelEnv of 2, encoder in the learner | {max(ours):.0f} | "
+              f"{max(ours) / max(theirs):.2f}x |")
+        print(f"| residual PPO (TorchRL) | 2 process collectors of 1 env, encoder in each | {max(ours_process):.0f} | "
+              f"{max(ours_process) / max(theirs):.2f}x |")
+        if profile:
+            pstats.Stats(profile).sort_stats("cumulative").print_stats(25)
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,122 @@
+"""Compare BC-only against RL-tuned success per task, with baselines, and write the report.
+
+    python -m recipes.compare --root runs/main --tasks LiftBottle --episodes 50 --out runs/main/report
+
+Reads the run layout the main job writes (``recipes/pipeline.py``), per task:
+
+    <root>/<task>/bc/<variant>/checkpoint     act-vision, act-visuotactile, act-vt-muse (BC only)
+    <root>/<task>/rl/                         residual PPO over act-vt-muse (policy/, evals/, episodes.csv)
+    <root>/<task>/sb3/                        SB3 PPO from scratch on the same observation (policy/, episodes.csv)
+
+Every method is evaluated on the same ``--episodes`` fixed initial conditions (one result file per method
+and task under ``<out>/results/``, reused when present); the table, the paired comparisons against BC-only
+act-vt-muse, the verdicts and the learning curves are all computed from those files and from the RL run's
+own per-episode evaluation files. Writes ``report.md``, ``results.json``, ``success.png``,
+``curves_<task>.png`` and rollout videos of BC-only and RL-tuned act-vt-muse under ``<out>/videos/``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import envs
+from vtrl.comparison import evaluation_curve, plot_curves, training_curve, verdicts
+from vtrl.evaluation import evaluate, initial_conditions, write_result
+from vtrl.report import load_results, summarize, write_report
+
+OURS, TUNED, SB3 = "act-vt-muse (BC)", "act-vt-muse + residual PPO", "SB3 PPO from scratch"
+#: method -> its policy folder under <root>/<task>/
+METHODS = {
+    "act-vision (BC)": "bc/act-vision/checkpoint",
+    "act-visuotactile (BC)": "bc/act-visuotactile/checkpoint",
+    OURS: "bc/act-vt-muse/checkpoint",
+    TUNED: "rl/policy",
+    SB3: "sb3/policy",
+}
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--root", required=True, help="the main job's run folder")
+    parser.add_argument("--tasks", nargs="+", required=True, choices=list(envs.TASKS))
+    parser.add_argument("--episodes", type=int, default=100, help="initial conditions per task (the paper: 100)")
+    parser.add_argument("--videos", type=int, default=2, help="rollout videos per task of BC-only and RL-tuned ours")
+    parser.add_argument("--workers", type=int, default=2, help="evaluation processes (1: in this process)")
+    parser.add_argument("--out", required=True)
+    args = parser.parse_args(argv)
+    root, out = Path(args.root), Path(args.out)
+
+    # ---------------------------------------------------------------- evaluate every method on the same seeds
+    files, labels = [], {}
+    for task in args.tasks:
+        for method, rel in METHODS.items():
+            folder = root / task / rel
+            if not folder.exists():
+                print(f"{task}: no {method} at {folder}; left out")
+                continue
+            path = out / "results" / task / f"{method.split(' ')[0]}{'-tuned' if method == TUNED else ''}.json"
+            if not _is_current(path, args.episodes):
+                videos = args.videos if method in (OURS, TUNED) else 0
+                result = evaluate(folder, task, args.episodes, args.workers, videos, out / "videos" / path.stem)
+                write_result(result, path)
+            files.append(path)
+            labels[str(path)] = method
+    results = load_results(files)
+
+    # ---------------------------------------------------------------- table, paired comparisons, verdicts
+    summary = summarize(results, lambda r: labels[r["file"]], reference=OURS)
+    lines = ["## Verdicts", ""]
+    for method in (TUNED, SB3, "act-vision (BC)", "act-visuotactile (BC)"):
+        if f"{method} vs {OURS}" in summary["comparisons"]:
+            lines += [f"- {line}" for line in verdicts(summary, method, OURS)]
+
+    # ---------------------------------------------------------------- learning curves
+    curves = {}
+    for task in args.tasks:
+        rl, sb3 = root / task / "rl", root / task / "sb3"
+        if not (rl / "evals").exists():
+            continue
+        run = json.loads((rl / "run.json").read_text())
+        bin_frames = run["ppo"]["frames_per_batch"] * 2
+        curves[task] = {
+            f"{TUNED}, evaluation": evaluation_curve(rl),
+            f"{TUNED}, training episodes": training_curve(rl / "episodes.csv", bin_frames),
+        }
+        if (sb3 / "episodes.csv").exists():
+            curves[task][f"{SB3}, training episodes"] = training_curve(sb3 / "episodes.csv", bin_frames)
+        levels = {f"{m}, final evaluation": summary["methods"][m]["tasks"][task]["rate"]
+                  for m in (OURS, "act-vision (BC)") if task in summary["methods"].get(m, {}).get("tasks", {})}
+        plot_curves(curves[task], out / f"curves_{task}.png", levels, title=task)
+        first = curves[task][f"{TUNED}, evaluation"][0]
+        lines += ["", f"### {task}: learning curve", "",
+                  f"Residual PPO ran {run['frames']} frames "
+                  f"({run['ppo']['num_envs'] * run['ppo']['num_collectors']} envs). Its evaluation at "
+                  f"{first['frames']} frames (the residual is zero there, so this is the BC policy) succeeded in "
+                  f"{100 * first['rate']:.0f} % of {first['episodes']} episodes.", "",
+                  f"![learning curves](curves_{task}.png)"]
+    (out / "curves.json").write_text(json.dumps(curves, indent=1))
+    videos = sorted((out / "videos").glob("*/*.mp4"))
+    if videos:
+        lines += ["", "Rollout videos (camera image beside both tactile images): "
+                  + ", ".join(f"[{v.parent.name}/{v.name}](videos/{v.parent.name}/{v.name})" for v in videos)]
+
+    # ---------------------------------------------------------------- the report
+    notes = "\n".join(lines + ["", f"Initial conditions: reset seeds {initial_conditions(args.episodes)[0]} to "
+                               f"{initial_conditions(args.episodes)[-1]}, the same for every method. Result files: "
+                               "`results/<task>/*.json`."])
+    path = write_report(summary, out, title="BC-only against RL-tuned, with baselines: success rate (%)", notes=notes)
+    print(f"report: {path}")
+    return path
+
+
+def _is_current(path: Path, episodes: int) -> bool:
+    """A result file already evaluated on exactly these initial conditions (a resumed comparison)."""
+    if not path.exists():
+        return False
+    return json.loads(path.read_text()).get("seeds") == initial_conditions(episodes)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,88 @@
+"""The main job end to end on a tiny budget: every stage runs, the report's numbers are those of the
+per-episode files, and a second run skips the finished stages."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+TINY_RL = """
+num_envs = 2
+frames_per_batch = 256
+minibatch_size = 128
+eval_every = 256
+eval_episodes = 2
+eval_workers = 1
+"""
+
+TINY_PIPELINE = """
+tasks = ["LiftBottle"]
+episodes = 7
+bc_per_task = 3
+heldout_per_task = 2
+stage1_steps = 2
+stage2_steps = 2
+bc_steps = 2
+rl_preset = "{rl}"
+rl_frames = 512
+sb3_frames = 256
+eval_episodes = 3
+eval_workers = 1
+videos = 1
+threads = 1
+"""
+
+
+def _mean(values):
+    return sum(values) / len(values)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(900)
+def test_main_job_writes_a_report_computed_from_its_episode_files(tmp_path):
+    (tmp_path / "rl.toml").write_text(TINY_RL)
+    preset = tmp_path / "pipeline.toml"
+    preset.write_text(TINY_PIPELINE.format(rl=tmp_path / "rl.toml"))
+    out = tmp_path / "main"
+    cmd = [sys.executable, "-m", "recipes.pipeline", "--preset", str(preset), "--out", str(out)]
+    first = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=800)
+    assert first.returncode == 0, first.stderr[-3000:]
+    report = out / "report" / "report.md"
+    assert f"report: {report}" in first.stdout.splitlines()[-1]
+
+    summary = json.loads((out / "report" / "results.json").read_text())
+    files = sorted((out / "report" / "results" / "LiftBottle").glob("*.json"))
+    assert len(files) == 5  # three BC variants, RL-tuned, SB3
+    successes = {}
+    for method, row in summary["methods"].items():
+        cell = row["tasks"]["LiftBottle"]
+        record = json.loads(Path(cell["file"]).read_text())
+        assert record["seeds"] == [100_000, 100_001, 100_002]
+        successes[method] = [float(e["success"]) for e in record["episodes"]]
+        assert cell["rate"] == pytest.approx(_mean(successes[method]))
+        assert cell["ci_low"] <= cell["rate"] <= cell["ci_high"]
+    for name, per_task in summary["comparisons"].items():
+        method, reference = name.split(" vs ")
+        diff = [a - b for a, b in zip(successes[method], successes[reference])]
+        assert per_task["LiftBottle"]["estimate"] == pytest.approx(_mean(diff))
+    assert "act-vt-muse + residual PPO vs act-vt-muse (BC)" in summary["comparisons"]
+
+    curves = json.loads((out / "report" / "curves.json").read_text())["LiftBottle"]
+    evaluation = curves["act-vt-muse + residual PPO, evaluation"]
+    assert [p["frames"] for p in evaluation] == [0, 256, 512]
+    for point in evaluation:
+        record = json.loads(Path(point["file"]).read_text())
+        assert point["rate"] == pytest.approx(_mean([float(e["success"]) for e in record["episodes"]]))
+    text = report.read_text()
+    assert "## Verdicts" in text and "curves_LiftBottle.png" in text
+    assert (out / "report" / "curves_LiftBottle.png").stat().st_size > 0
+    assert list((out / "report" / "videos").glob("*/LiftBottle_100000.mp4"))
+    assert "(videos/act-vt-muse-tuned/LiftBottle_100000.mp4)" in text
+
+    again = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert again.stdout.count("done before, skipped") == len(list((out / "stages").glob("*.json"))) == 9

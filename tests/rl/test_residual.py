@@ -1,0 +1,133 @@
+"""The residual policy: it is the BC policy at initialisation, its base actions are ACT's own, and it saves
+and loads exactly (no pickle)."""
+
+from pathlib import Path
+
+import pytest
+import torch
+from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
+
+from vtrl.evaluation import evaluate, load_policy
+from vtrl.policies import ACTPolicy
+from vtrl.rl import ResidualAgent, ResidualConfig, ResidualPolicy, make_rl_env
+from vtrl.rl.residual import BASE_FOLDER
+from vtrl.transforms import BaseActionTransform
+
+from .conftest import TASK
+
+
+def _env(bc_dir, tiny_encoder, env_kwargs, num_envs=2):
+    base = ACTPolicy.from_pretrained(bc_dir)
+    return make_rl_env(TASK, tiny_encoder, num_envs, env_kwargs, base=base, parallel=False), base
+
+
+def test_at_initialisation_the_action_is_the_base_action(bc_dir, tiny_encoder, env_kwargs):
+    env, base = _env(bc_dir, tiny_encoder, env_kwargs)
+    agent = ResidualAgent.for_base(base, vt_feature_dim=16)
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        td = env.rollout(12, agent.policy, break_when_any_done=False)
+    assert torch.equal(td["action"], td["base_action"])
+    assert td["base_action"].abs().max() > 0  # a real action, not a zero placeholder
+    with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+        td = env.rollout(12, agent.policy, break_when_any_done=False)
+    expected = (td["base_action"] + 0.1 * td["residual"]).clamp(-1, 1)
+    torch.testing.assert_close(td["action"], expected, rtol=0, atol=0)
+    assert 0 < (td["action"] - td["base_action"]).abs().max() < 0.1  # explores around the base, close to it
+    std = td["scale"][0, 0]
+    torch.testing.assert_close(std, torch.full((7,), torch.tensor(-2.0).exp().item()))
+
+
+def test_base_actions_are_what_act_selects_step_by_step(bc_dir, tiny_encoder, env_kwargs):
+    env, base = _env(bc_dir, tiny_encoder, env_kwargs, num_envs=1)
+    td = env.rollout(13, break_when_any_done=False)  # random actions; chunks of 5: re-plans at steps 5, 10
+    reference = ACTPolicy.from_pretrained(bc_dir)
+    reference.reset()
+    for t in range(13):
+        obs = {k: td[0, t][k] for k in reference.observation_keys}
+        torch.testing.assert_close(td[0, t]["base_action"], reference.select_action(obs).clamp(-1, 1),
+                                   rtol=0, atol=1e-6)
+
+
+def test_an_env_that_resets_alone_replans_alone(bc_dir, tiny_encoder, env_kwargs):
+    env, base = _env(bc_dir, tiny_encoder, env_kwargs)
+    transform = next(t for t in env.transform if isinstance(t, BaseActionTransform))
+    td = env.reset()
+    for _ in range(3):
+        td = step_mdp(env.step(td.set("action", env.action_spec.rand())))
+    before = transform.index.clone()
+    chunk_1 = transform.chunk[1].clone()
+    assert before.tolist() == [3, 3]
+    out = env.reset(td.clone().set("_reset", torch.tensor([[True], [False]])))
+    assert transform.index.tolist() == [0, 3]
+    assert torch.equal(transform.chunk[1], chunk_1)  # env 1 keeps its chunk
+    obs = {k: out[0][k] for k in base.observation_keys}
+    torch.testing.assert_close(out[0]["base_action"], base.predict_chunk(obs)[0].clamp(-1, 1), rtol=0, atol=1e-6)
+    nxt = env.step(out.set("action", env.action_spec.rand()))["next"]
+    assert torch.equal(nxt[1]["base_action"], chunk_1[4])  # env 1 goes on with its chunk's next action
+    assert torch.equal(nxt[0]["base_action"], transform.chunk[0, 1])
+
+
+def test_the_base_must_execute_chunks():
+    from ..policies.tiny_act import tiny_policy
+
+    with pytest.raises(ValueError, match="temporal_ensembling"):
+        BaseActionTransform(tiny_policy("act-vision", temporal_ensembling=True))
+
+
+def test_input_statistics_merge_like_one_pass():
+    agent = ResidualAgent(ResidualConfig(vt_feature_dim=3, proprio_dim=2, action_dim=2, hidden_sizes=(8,)))
+    g = torch.Generator().manual_seed(0)
+    batches = [(torch.randn(n, 3, generator=g) * 4 + 1, torch.randn(n, 2, generator=g) - 3) for n in (5, 17, 40)]
+    for vt, proprio in batches:
+        agent.actor_net.inputs.update(vt, proprio)
+    x = torch.cat([torch.cat(b, dim=-1) for b in batches]).double()  # (62, 5)
+    inputs = agent.actor_net.inputs
+    torch.testing.assert_close(inputs.mean.double(), x.mean(0), rtol=1e-6, atol=1e-6)
+    torch.testing.assert_close(inputs.var.double(), x.var(0, unbiased=False), rtol=1e-5, atol=1e-6)
+    assert inputs.count.item() == 62
+    assert agent.critic_net.inputs is inputs  # the critic reads the same normalisation
+
+
+def test_residual_policy_round_trip_is_exact(bc_dir, tmp_path):
+    base = ACTPolicy.from_pretrained(bc_dir)
+    agent = ResidualAgent.for_base(base, vt_feature_dim=16)
+    with torch.no_grad():
+        for p in agent.parameters():
+            p.add_(torch.randn_like(p) * 0.1)
+    agent.actor_net.inputs.update(torch.randn(10, 16), torch.randn(10, 15))
+    folder = ResidualPolicy(base, agent).save_pretrained(tmp_path / "policy")
+    assert sorted(p.name for p in folder.iterdir()) == [BASE_FOLDER, "config.json", "model.safetensors"]
+    loaded = load_policy(folder)
+    assert isinstance(loaded, ResidualPolicy)
+    for name, tensor in agent.tensors().items():
+        assert torch.equal(loaded.agent.tensors()[name], tensor), name
+    obs = {"vt_feature": torch.randn(16), "proprio": torch.randn(15), "base_action": torch.rand(7) * 2 - 1}
+    assert torch.equal(loaded.select_action(obs), ResidualPolicy(base, agent).select_action(obs))
+    assert not torch.equal(loaded.select_action(obs), obs["base_action"])
+
+
+def test_corrupted_or_mismatched_residual_checkpoints_are_refused(bc_dir, tmp_path):
+    base = ACTPolicy.from_pretrained(bc_dir)
+    folder = ResidualPolicy(base, ResidualAgent.for_base(base, vt_feature_dim=16)).save_pretrained(tmp_path / "p")
+    with pytest.raises(ValueError, match="another config"):
+        ResidualPolicy.from_pretrained(folder, expected_config=ResidualConfig(vt_feature_dim=16, residual_scale=0.2))
+    weights = folder / "model.safetensors"
+    weights.write_bytes(weights.read_bytes()[:100])
+    with pytest.raises(ValueError):
+        ResidualPolicy.from_pretrained(folder)
+
+
+def test_missing_observations_are_named(bc_dir):
+    base = ACTPolicy.from_pretrained(bc_dir)
+    policy = ResidualPolicy(base, ResidualAgent.for_base(base, vt_feature_dim=16))
+    with pytest.raises(KeyError, match="base_action"):
+        policy.select_action({"vt_feature": torch.zeros(16), "proprio": torch.zeros(15)})
+
+
+def test_untrained_residual_evaluates_exactly_as_its_bc_policy(bc_dir, tmp_path):
+    base = ACTPolicy.from_pretrained(bc_dir)
+    folder = ResidualPolicy(base, ResidualAgent.for_base(base, vt_feature_dim=16)).save_pretrained(tmp_path / "p")
+    (folder / "run.json").write_text((Path(bc_dir) / "run.json").read_text())
+    bc = evaluate(bc_dir, episodes=2, workers=1)
+    tuned = evaluate(folder, episodes=2, workers=1)
+    assert tuned["seeds"] == bc["seeds"] and tuned["episodes"] == bc["episodes"]

@@ -1,0 +1,282 @@
+"""The SB3 PPO baseline: the SB3 ``VecEnv`` contract on the TorchRL env stack, training, and the pickle-free
+policy folder under the evaluation protocol. A tiny random-weight encoder, 16 px camera, 8x8 tactile, two
+envs in one process (``SerialEnv``)."""
+
+import csv
+import functools
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+from torchrl.envs import Compose, InitTracker, RewardSum, SerialEnv, StepCounter, TransformedEnv
+
+import envs
+from vtrl.evaluation import evaluate, make_env
+from vtrl.policies.checkpoint import read_checkpoint, write_checkpoint
+from vtrl.rl.env import make_rl_env, make_task_env
+from vtrl.rl.sb3_baseline import (
+    CHECKPOINT_KIND,
+    EPISODE_COLUMNS,
+    OBSERVATION_KEYS,
+    ROLLOUT_FRAMES,
+    SB3Policy,
+    TorchRLVecEnv,
+    learn_sb3_ppo,
+    ppo_settings,
+    train_sb3_ppo,
+)
+from vtrl.transforms import VTMuseTransform
+
+from ..encoders.conftest import tiny_config
+
+TASK = "LiftBottle"
+HORIZON = envs.TASKS[TASK][2]  # 120 steps, then truncation
+TINY_PPO = {"n_steps": 64, "batch_size": 64}  # 128-frame rollouts: 256 frames = 2 rollouts, 8 gradient epochs
+
+
+@pytest.fixture(scope="module")
+def encoder(tiny_encoder) -> str:
+    """The tiny Stage II encoder checkpoint of ``conftest.py`` (16-d features, every task)."""
+    return tiny_encoder
+
+
+@pytest.fixture
+def vec_env(encoder, env_kwargs):
+    vec = TorchRLVecEnv(make_rl_env(TASK, encoder, 2, env_kwargs, parallel=False))
+    yield vec
+    vec.close()
+
+
+@pytest.fixture(scope="module")
+def trained(encoder, env_kwargs, tmp_path_factory) -> Path:
+    """The policy folder of a 256-frame ``train_sb3_ppo`` run (two episodes end, at frame 240)."""
+    out = tmp_path_factory.mktemp("sb3") / "run"
+    return train_sb3_ppo(TASK, encoder, out, frames=256, env_kwargs=env_kwargs, ppo_kwargs=TINY_PPO, parallel=False)
+
+
+def _split(obs: np.ndarray, feature_dim: int) -> dict[str, torch.Tensor]:
+    """(*B, D) observation vectors -> the policy's observation keys."""
+    obs = torch.as_tensor(obs)
+    return {"vt_feature": obs[..., :feature_dim], "proprio": obs[..., feature_dim:]}
+
+
+# --- the VecEnv contract ----------------------------------------------------------------------------------
+
+
+def test_spaces_and_seeded_reset_match_the_evaluation_env(vec_env, encoder, env_kwargs):
+    z = tiny_config().latent_dim
+    assert vec_env.num_envs == 2 and vec_env.observation_dims == (z, 15)
+    assert vec_env.observation_space.shape == (z + 15,) and vec_env.observation_space.dtype == np.float32
+    assert vec_env.action_space.shape == (7,) and vec_env.action_space.dtype == np.float32
+    assert (vec_env.action_space.low == -1).all() and (vec_env.action_space.high == 1).all()
+    assert vec_env.seed(7) == [7, 8]
+    obs = vec_env.reset()
+    assert obs.shape == (2, z + 15) and obs.dtype == np.float32
+    single = make_env(TASK, encoder, env_kwargs)  # what evaluation runs: env i got reset(seed=7 + i)
+    for i, seed in enumerate((7, 8)):
+        td = single.reset(seed=seed)
+        np.testing.assert_array_equal(obs[i, z:], td["proprio"].numpy())
+        np.testing.assert_allclose(obs[i, :z], td["vt_feature"].numpy(), atol=1e-5)  # batch of 2 vs 1
+    vec_env.seed(7)
+    np.testing.assert_array_equal(vec_env.reset(), obs)  # the seeds apply again
+    assert not np.array_equal(vec_env.reset(), obs)  # used once: the next reset continues the generators
+
+
+def test_step_truncates_at_the_horizon_and_resets_with_terminal_observation(vec_env, encoder, env_kwargs):
+    z = tiny_config().latent_dim
+    vec_env.seed(3)
+    vec_env.reset()
+    zeros = np.zeros((2, 7), dtype=np.float32)
+    for _ in range(HORIZON - 1):
+        obs, reward, done, infos = vec_env.step(zeros)
+        assert not done.any() and infos == [{}, {}]
+    obs, reward, done, infos = vec_env.step(zeros)
+    assert reward.shape == (2,) and reward.dtype == np.float32 and done.dtype == bool
+    assert done.all()
+    single = make_env(TASK, encoder, env_kwargs)  # env 0's episode, replayed alone
+    td = single.reset(seed=3)
+    for _ in range(HORIZON):
+        td = single.step(td.set("action", torch.zeros(7)))["next"]
+    for i, info in enumerate(infos):
+        assert info["TimeLimit.truncated"] is True and info["is_success"] is False
+        assert info["episode"] == {"r": 0.0, "l": HORIZON}
+        assert info["terminal_observation"].shape == (z + 15,)
+        assert not np.array_equal(info["terminal_observation"], obs[i])  # obs[i] is the next episode's first
+    np.testing.assert_array_equal(infos[0]["terminal_observation"][z:], td["proprio"].numpy())
+    np.testing.assert_array_equal(obs[0, z:], single.reset()["proprio"].numpy())  # the generator's next state
+    assert vec_env.env_is_wrapped(nn.Module) == [False, False]
+    obs, reward, done, infos = vec_env.step(zeros)
+    assert not done.any() and infos == [{}, {}]
+
+
+def test_only_the_finished_env_resets(encoder, env_kwargs):
+    """make_rl_env's stack with per-env horizons 3 and 5: each env restarts alone, the other keeps going
+    (had env 1 restarted with env 0 at step 3, its episode would end at step 8, not 5)."""
+    factories = [functools.partial(make_task_env, TASK, {**env_kwargs, "max_episode_steps": h}) for h in (3, 5)]
+    transforms = Compose(VTMuseTransform.from_checkpoint(encoder, TASK), InitTracker(), RewardSum(), StepCounter())
+    vec = TorchRLVecEnv(TransformedEnv(SerialEnv(2, factories), transforms))
+    vec.reset()
+    dones, lengths = [], []
+    for _ in range(6):
+        _, _, done, infos = vec.step(np.zeros((2, 7), dtype=np.float32))
+        dones.append(done.tolist())
+        lengths += [(i, info["episode"]["l"]) for i, info in enumerate(infos) if info]
+    vec.close()
+    assert dones == [[False, False], [False, False], [True, False], [False, False], [False, True], [True, False]]
+    assert lengths == [(0, 3), (1, 5), (0, 3)]
+
+
+def test_step_rejects_malformed_actions(vec_env):
+    with pytest.raises(RuntimeError, match="call reset"):
+        vec_env.step_wait()
+    vec_env.reset()
+    with pytest.raises(ValueError, match=r"shape \(2, 7\), found float32 \(2, 6\)"):
+        vec_env.step_async(np.zeros((2, 6), dtype=np.float32))
+    with pytest.raises(ValueError, match="float array"):
+        vec_env.step_async(np.zeros((2, 7), dtype=np.int64))
+    with pytest.raises(AttributeError, match="vec_env.env"):
+        vec_env.get_attr("np_random")
+
+
+# --- training and the policy ------------------------------------------------------------------------------
+
+
+class _ActionSpy(TorchRLVecEnv):
+    """Records the dtype, shape and range of the actions SB3 sends."""
+
+    def __init__(self, env):
+        super().__init__(env)
+        self.seen: set[tuple[str, tuple[int, ...]]] = set()
+        self.extremes = [np.inf, -np.inf]
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self.seen.add((str(actions.dtype), actions.shape))
+        self.extremes = [min(self.extremes[0], actions.min()), max(self.extremes[1], actions.max())]
+        super().step_async(actions)
+
+
+def test_trained_policy_round_trips_to_the_same_deterministic_actions(encoder, env_kwargs, tmp_path):
+    z = tiny_config().latent_dim
+    vec = _ActionSpy(make_rl_env(TASK, encoder, 2, env_kwargs, parallel=False))
+    model = learn_sb3_ppo(vec, tmp_path, frames=256, ppo_kwargs=TINY_PPO)
+    assert model.num_timesteps == 256
+    assert vec.seen == {("float32", (2, 7))} and -1 <= vec.extremes[0] <= vec.extremes[1] <= 1  # clipped by SB3
+    observations = [vec.reset()]  # (2, D) each
+    for _ in range(3):
+        observations.append(vec.step(np.random.default_rng(0).uniform(-1, 1, (2, 7)).astype(np.float32))[0])
+    vec.close()
+    observations.append(np.random.default_rng(1).normal(0.0, 3.0, (16, z + 15)).astype(np.float32))
+    obs = np.concatenate(observations)  # (24, D)
+
+    folder = SB3Policy.from_model(model).save_pretrained(tmp_path / "policy")
+    loaded = SB3Policy.from_pretrained(folder)
+    expected, _ = model.policy.predict(obs, deterministic=True)  # (24, 7), SB3's own clipped mean
+    found = loaded.select_action(_split(obs, z))
+    assert found.dtype == torch.float32 and found.shape == (24, 7)
+    np.testing.assert_array_equal(found.numpy(), expected)
+    one = loaded.select_action(_split(obs[0], z))  # one env step, as evaluation calls it
+    assert one.shape == (7,)
+    np.testing.assert_array_equal(one.numpy(), model.policy.predict(obs[0], deterministic=True)[0])
+    for name, tensor in model.policy.state_dict().items():
+        assert torch.equal(loaded.policy.state_dict()[name], tensor), name
+
+    with torch.no_grad():
+        loaded.policy.action_net.bias.fill_(5.0)  # a mean far outside the action bounds
+    assert torch.equal(loaded.select_action(_split(obs[0], z)), torch.ones(7))
+
+
+def test_train_writes_a_pickle_free_policy_folder_that_evaluation_can_run(trained, encoder, env_kwargs):
+    out = trained.parent
+    files = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
+    assert files == ["episodes.csv", "policy/config.json", "policy/model.safetensors", "policy/run.json",
+                     "progress.csv"]
+    for path in out.rglob("*"):
+        if path.is_file():
+            head = path.read_bytes()[:2]
+            assert head[:1] != b"\x80" and head != b"PK", f"{path} looks like a pickle / torch.save archive"
+    assert json.loads((trained / "config.json").read_text())["kind"] == CHECKPOINT_KIND
+
+    run = json.loads((trained / "run.json").read_text())
+    assert run["task"] == TASK and run["policy"] == "sb3-ppo" and run["frames"] == 256
+    assert run["encoder"] == str(Path(encoder).resolve()) and Path(run["encoder"]).is_absolute()
+    assert run["env"] == env_kwargs and run["reward_type"] == "sparse"
+    assert run["ppo"]["n_steps"] == 64 and run["ppo"]["n_epochs"] == 4
+
+    with open(out / "episodes.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert tuple(rows[0]) == EPISODE_COLUMNS
+    assert [(r["frames"], r["env"], r["success"], float(r["return"]), r["length"]) for r in rows] == [
+        ("240", "0", "0", 0.0, str(HORIZON)), ("240", "1", "0", 0.0, str(HORIZON))]
+    with open(out / "progress.csv", newline="") as f:
+        progress = list(csv.DictReader(f))
+    assert [int(r["time/total_timesteps"]) for r in progress] == [128, 256]
+    # SB3 writes a row before each rollout's update: the second row holds the first update's 4 epochs.
+    assert float(progress[-1]["train/n_updates"]) == 4
+
+    policy = SB3Policy.from_pretrained(trained)
+    assert policy.eval() is policy and not policy.policy.training
+    assert policy.observation_keys == OBSERVATION_KEYS and policy.env_transforms() == []
+    env = make_env(run["task"], run["encoder"], run["env"])  # as evaluation builds it from run.json
+    td = env.reset(seed=100_000)
+    policy.reset()
+    action = policy.select_action({k: td[k] for k in policy.observation_keys})
+    assert action.shape == (7,) and action.dtype == torch.float32 and action.abs().max() <= 1
+    assert torch.equal(policy.select_action({k: td[k] for k in policy.observation_keys}), action)
+    assert env.step(td.set("action", action))["next", "proprio"].shape == (15,)
+
+
+def test_evaluation_runs_the_policy_folder_deterministically(trained):
+    first = evaluate(trained, episodes=1, workers=1)  # loads it by config.json's kind, builds the env from run.json
+    assert first["policy"] == "sb3-ppo" and first["episodes"][0]["length"] == HORIZON  # no success: truncated
+    assert evaluate(trained, episodes=1, workers=1)["episodes"] == first["episodes"]
+
+
+def test_a_corrupted_weights_file_gives_a_clear_error(trained, tmp_path):
+    folder = shutil.copytree(trained, tmp_path / "policy")
+    weights = folder / "model.safetensors"
+    weights.write_bytes(weights.read_bytes()[: weights.stat().st_size // 2])
+    with pytest.raises(ValueError, match="corrupted or truncated"):
+        SB3Policy.from_pretrained(folder)
+
+
+def test_weights_that_do_not_fit_the_config_are_named(trained, tmp_path):
+    folder = shutil.copytree(trained, tmp_path / "policy")
+    config, tensors = read_checkpoint(folder, CHECKPOINT_KIND)
+    del tensors["action_net.bias"]
+    tensors["value_net.weight"] = torch.zeros(1, 32)
+    write_checkpoint(folder, CHECKPOINT_KIND, config, tensors)
+    named = r"missing \['action_net.bias'\].*'value_net.weight': \(\(1, 64\), \(1, 32\)\)"  # (expected, found)
+    with pytest.raises(ValueError, match=named):
+        SB3Policy.from_pretrained(folder)
+
+
+def test_select_action_rejects_observations_of_another_encoder(trained):
+    policy = SB3Policy.from_pretrained(trained)
+    with pytest.raises(ValueError, match=r"vt_feature: expected shape \(\.\.\., 16\).*found \(8,\)"):
+        policy.select_action({"vt_feature": torch.zeros(8), "proprio": torch.zeros(15)})
+    with pytest.raises(KeyError, match="lacks \\['vt_feature'\\]"):
+        policy.select_action({"proprio": torch.zeros(15)})
+
+
+def test_ppo_settings_defaults_and_rejections():
+    for num_envs in (1, 2, 4, 8):
+        settings = ppo_settings(num_envs)
+        assert settings["n_steps"] * num_envs == ROLLOUT_FRAMES == 1024
+    assert {k: settings[k] for k in ("batch_size", "n_epochs", "gamma", "device")} == {
+        "batch_size": 256, "n_epochs": 4, "gamma": 0.99, "device": "cpu"}
+    assert settings["policy_kwargs"]["net_arch"] == {"pi": [64, 64], "vf": [64, 64]}
+    assert ppo_settings(2, {"policy_kwargs": {"activation_fn": nn.ReLU}})["policy_kwargs"]["activation_fn"] == "ReLU"
+    with pytest.raises(ValueError, match="'seed' is set by train_sb3_ppo"):
+        ppo_settings(2, {"seed": 1})
+    with pytest.raises(ValueError, match="use_sde"):
+        ppo_settings(2, {"use_sde": True})
+    with pytest.raises(ValueError, match=r"found \['features_extractor_class'\]"):
+        ppo_settings(2, {"policy_kwargs": {"features_extractor_class": nn.Flatten}})
+    with pytest.raises(ValueError, match="activation_fn: expected one of"):
+        ppo_settings(2, {"policy_kwargs": {"activation_fn": "Softsign"}})
+    with pytest.raises(TypeError, match="JSON-ready"):
+        ppo_settings(2, {"learning_rate": lambda progress: 3e-4 * progress})

@@ -1,0 +1,46 @@
+"""The batched TorchRL env that RL trains in: ``ParallelEnv`` of a task, the frozen encoder on the batched side.
+
+    env = make_rl_env("LiftBottle", encoder="runs/enc/checkpoint", num_envs=2, base=act_policy)
+    td = env.reset()        # rgb, tactile_*, proprio, vt_feature, base_action, is_init, episode_reward, step_count
+
+Transforms, in order: ``VTMuseTransform`` (``vt_feature``; one encoder batch for all envs), then with a
+``base`` policy the ``BaseActionTransform`` (``base_action``: the frozen BC policy's action for the current
+observation), ``InitTracker`` (``is_init``), ``RewardSum`` (``episode_reward``) and ``StepCounter``.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import torch
+from torchrl.envs import Compose, EnvBase, GymEnv, InitTracker, ParallelEnv, RewardSum, SerialEnv, StepCounter, TransformedEnv
+
+import envs
+from vtrl.policies import ACTPolicy
+from vtrl.transforms import BaseActionTransform, VTMuseTransform
+
+
+def make_task_env(task: str, env_kwargs: dict | None = None) -> GymEnv:
+    """One task env as a TorchRL ``GymEnv`` (picklable through ``functools.partial``: ``ParallelEnv`` workers
+    import this module, hence ``envs`` first, which chooses MuJoCo's GL backend before mujoco loads)."""
+    if task not in envs.TASKS:
+        raise ValueError(f"unknown task {task!r}; choose from {sorted(envs.TASKS)}")
+    torch.set_num_threads(1)  # a worker's torch only converts arrays; spare the core its twin needs
+    return GymEnv(envs.TASKS[task][0], **(env_kwargs or {}))
+
+
+def make_rl_env(task: str, encoder: str | None, num_envs: int = 2, env_kwargs: dict | None = None,
+                base: ACTPolicy | None = None, parallel: bool = True) -> EnvBase:
+    """``num_envs`` copies of ``task`` (``ParallelEnv`` workers, or a ``SerialEnv`` with ``parallel=False``)
+    with the VT-MUSE transform of the encoder checkpoint ``encoder`` and, given ``base``, its base actions."""
+    if num_envs < 1:
+        raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+    factory = functools.partial(make_task_env, task, env_kwargs)
+    batched = (ParallelEnv if parallel else SerialEnv)(num_envs, factory)
+    transforms = []
+    if encoder is not None:
+        transforms.append(VTMuseTransform.from_checkpoint(encoder, task))
+    if base is not None:
+        transforms.append(BaseActionTransform(base))
+    transforms += [InitTracker(), RewardSum(), StepCounter()]
+    return TransformedEnv(batched, Compose(*transforms))

@@ -1,0 +1,255 @@
+"""The residual policy: a Gaussian correction on top of a frozen BC policy (ResiP), and its critic.
+
+    a = clip(a_base + alpha * r, -1, 1),     r ~ N(mu(s), diag(sigma^2)),     s = (vt_feature, proprio, a_base)
+
+``a_base`` comes from the env (``BaseActionTransform``), so the actor, the critic and GAE all read it as an
+observation. PPO's ratio is taken on ``r`` (the key ``residual``); the clip to the action box is the env's.
+At initialisation mu's last layer is zero, so the deterministic policy *is* the BC policy, and sigma is
+state-independent and small (``log_std_init``), so that exploration starts close to it.
+
+Inputs are normalised without learnt parameters: ``vt_feature`` and ``proprio`` by running means and
+variances of what the agent has seen (ResiP's running normaliser; SB3's ``VecNormalize`` clip at +-10),
+which PPO updates between iterations and which are saved with the agent; ``a_base`` is already in [-1, 1].
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torch import Tensor, nn
+from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
+
+from vtrl.policies import ACTPolicy
+from vtrl.policies.checkpoint import config_differences, read_checkpoint, write_checkpoint
+from vtrl.transforms import BaseActionTransform
+
+CHECKPOINT_KIND = "residual"
+BASE_FOLDER = "base"
+OBSERVATION_KEYS = ("vt_feature", "proprio", "base_action")
+RESIDUAL_KEY = "residual"
+LOG_PROB_KEY = "residual_log_prob"
+
+
+@dataclass
+class ResidualConfig:
+    """The residual actor and critic (ResiP's settings where they apply)."""
+
+    hidden_sizes: tuple[int, ...] = (256, 256)
+    """MLP widths of the actor and of the critic (separate networks; Tanh activations)."""
+    residual_scale: float = 0.1
+    """alpha in a = a_base + alpha * r: ResiP and ResFiT use 0.1."""
+    log_std_init: float = -2.0
+    """Initial log sigma of r (state-independent, learnt). ResiP: -2 to -3.5 over 1e8 GPU frames; we take
+    the top of that range because our CPU budgets are 1e4-1e5 frames and need exploration to show."""
+    vt_feature_dim: int = 512
+    proprio_dim: int = 15
+    action_dim: int = 7
+
+    def __post_init__(self):
+        self.hidden_sizes = tuple(int(h) for h in self.hidden_sizes)
+        if not self.hidden_sizes or min(self.hidden_sizes) < 1:
+            raise ValueError(f"hidden_sizes must be positive widths, got {self.hidden_sizes}")
+        if not self.residual_scale > 0:
+            raise ValueError(f"residual_scale must be > 0, got {self.residual_scale}")
+
+    @property
+    def input_dim(self) -> int:
+        return self.vt_feature_dim + self.proprio_dim + self.action_dim
+
+    def to_dict(self) -> dict[str, Any]:
+        values = asdict(self)
+        values["hidden_sizes"] = list(self.hidden_sizes)
+        return values
+
+
+def _mlp(sizes: list[int]) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for i, (n_in, n_out) in enumerate(zip(sizes[:-1], sizes[1:])):
+        layers.append(nn.Linear(n_in, n_out))
+        if i < len(sizes) - 2:
+            layers.append(nn.Tanh())
+    return nn.Sequential(*layers)
+
+
+class ResidualInputs(nn.Module):
+    """(vt_feature, proprio, base_action) -> one input vector (*, vt + P + A): the state normalised by running
+    statistics (``update``), clipped to +-``clip``; the base action as it is."""
+
+    def __init__(self, config: ResidualConfig, clip: float = 10.0, eps: float = 1e-8):
+        super().__init__()
+        self.config, self.clip, self.eps = config, clip, eps
+        dim = config.vt_feature_dim + config.proprio_dim
+        self.register_buffer("mean", torch.zeros(dim))
+        self.register_buffer("var", torch.ones(dim))
+        self.register_buffer("count", torch.zeros((), dtype=torch.float64))
+
+    @torch.no_grad()
+    def update(self, vt_feature: Tensor, proprio: Tensor) -> None:
+        """Merge the moments of a batch of states (*, vt) and (*, P) into the running ones (Chan et al.)."""
+        x = torch.cat([vt_feature, proprio], dim=-1).reshape(-1, self.mean.numel()).double()  # (N, vt + P)
+        n, mean, var = x.shape[0], x.mean(0), x.var(0, unbiased=False)
+        total = self.count + n
+        delta = mean - self.mean.double()
+        new_mean = self.mean.double() + delta * n / total
+        m2 = self.var.double() * self.count + var * n + delta.pow(2) * self.count * n / total
+        self.mean.copy_(new_mean)
+        self.var.copy_(m2 / total)
+        self.count.copy_(total)
+
+    def forward(self, vt_feature: Tensor, proprio: Tensor, base_action: Tensor) -> Tensor:
+        state = torch.cat([vt_feature, proprio], dim=-1)  # (*, vt + P)
+        state = ((state - self.mean) / (self.var + self.eps).sqrt()).clamp(-self.clip, self.clip)
+        return torch.cat([state, base_action], dim=-1)  # (*, vt + P + A)
+
+
+class ResidualActorNet(nn.Module):
+    """Inputs -> (loc, scale) of r, each (*, A); loc's last layer starts at zero, scale is state-independent."""
+
+    def __init__(self, config: ResidualConfig, inputs: ResidualInputs):
+        super().__init__()
+        self.inputs = inputs
+        self.mlp = _mlp([config.input_dim, *config.hidden_sizes, config.action_dim])
+        nn.init.zeros_(self.mlp[-1].weight)
+        nn.init.zeros_(self.mlp[-1].bias)
+        self.log_std = nn.Parameter(torch.full((config.action_dim,), float(config.log_std_init)))
+
+    def forward(self, vt_feature: Tensor, proprio: Tensor, base_action: Tensor) -> tuple[Tensor, Tensor]:
+        loc = self.mlp(self.inputs(vt_feature, proprio, base_action))  # (*, A)
+        return loc, self.log_std.exp().expand_as(loc)
+
+
+class CriticNet(nn.Module):
+    """Inputs -> V(s), (*, 1)."""
+
+    def __init__(self, config: ResidualConfig, inputs: ResidualInputs):
+        super().__init__()
+        self.inputs = inputs
+        self.mlp = _mlp([config.input_dim, *config.hidden_sizes, 1])
+
+    def forward(self, vt_feature: Tensor, proprio: Tensor, base_action: Tensor) -> Tensor:
+        return self.mlp(self.inputs(vt_feature, proprio, base_action))  # (*, 1)
+
+
+class Combine(nn.Module):
+    """(a_base, r) -> clip(a_base + alpha * r, -1, 1)."""
+
+    def __init__(self, scale: float):
+        super().__init__()
+        self.scale = scale
+
+    def forward(self, base_action: Tensor, residual: Tensor) -> Tensor:
+        return (base_action + self.scale * residual).clamp(-1.0, 1.0)  # (*, A)
+
+
+class ResidualAgent(nn.Module):
+    """The trainable part: actor (``actor``, a TorchRL ``ProbabilisticActor`` writing ``residual`` and its
+    log-prob), critic (``critic``, writing ``state_value``) and the acting policy (``policy``: actor, then
+    ``action`` = a_base + alpha * r), as PPO and the collectors expect them."""
+
+    def __init__(self, config: ResidualConfig):
+        super().__init__()
+        self.config = config
+        inputs = ResidualInputs(config)
+        self.actor_net = ResidualActorNet(config, inputs)
+        self.critic_net = CriticNet(config, inputs)
+        keys = list(OBSERVATION_KEYS)
+        self.actor = ProbabilisticActor(
+            TensorDictModule(self.actor_net, in_keys=keys, out_keys=["loc", "scale"]),
+            in_keys=["loc", "scale"], out_keys=[RESIDUAL_KEY], distribution_class=IndependentNormal,
+            return_log_prob=True, log_prob_key=LOG_PROB_KEY)
+        self.critic = ValueOperator(self.critic_net, in_keys=keys)
+        self.policy = TensorDictSequential(
+            self.actor, TensorDictModule(Combine(config.residual_scale), in_keys=["base_action", RESIDUAL_KEY],
+                                         out_keys=["action"]))
+
+    def tensors(self) -> dict[str, Tensor]:
+        """Every weight and buffer once (the TorchRL wrappers and the shared inputs alias them), for saving."""
+        return {**{f"actor.{k}": v for k, v in self.actor_net.state_dict().items()},
+                **{f"critic.{k}": v for k, v in self.critic_net.mlp.state_dict().items()}}
+
+    def load_tensors(self, tensors: Mapping[str, Tensor], source: str = "the checkpoint") -> None:
+        """Load what ``tensors()`` wrote, strictly; the error names the missing, unexpected and misshapen entries."""
+        own = {n: tuple(t.shape) for n, t in self.tensors().items()}
+        found = {n: tuple(t.shape) for n, t in tensors.items()}
+        if own != found:
+            shapes = {n: (own[n], found[n]) for n in set(own) & set(found) if own[n] != found[n]}
+            raise ValueError(f"{source}: the weights do not fit the residual agent its config describes; missing "
+                             f"{sorted(set(own) - set(found))}, unexpected {sorted(set(found) - set(own))}, shapes "
+                             f"(expected, found) {shapes}. The files are inconsistent: save again")
+        self.actor_net.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("actor.")})
+        self.critic_net.mlp.load_state_dict({k[7:]: v for k, v in tensors.items() if k.startswith("critic.")})
+
+    def update_statistics(self, data) -> None:
+        """Fold the states of a collected batch (a TensorDict) into the input normaliser."""
+        self.actor_net.inputs.update(data.get("vt_feature"), data.get("proprio"))
+
+    @classmethod
+    def for_base(cls, base: ACTPolicy, config: ResidualConfig | None = None, vt_feature_dim: int | None = None
+                 ) -> ResidualAgent:
+        """An agent sized for ``base`` (its proprio and action sizes) and a ``vt_feature_dim``-d encoder
+        (default: the base's own, for act-vt-muse)."""
+        values = (config or ResidualConfig()).to_dict()
+        values.update(proprio_dim=base.config.proprio_dim, action_dim=base.config.action_dim,
+                      vt_feature_dim=vt_feature_dim or base.config.vt_feature_dim)
+        return cls(ResidualConfig(**values))
+
+
+class ResidualPolicy(nn.Module):
+    """The deployable RL-tuned policy: the frozen BC ``base`` (run in the env by ``BaseActionTransform``) and
+    the residual ``agent``, acting deterministically (r = mu(s)). Follows the evaluation protocol:
+    ``observation_keys``, ``env_transforms()``, ``reset()``, ``select_action(obs)``, save/load."""
+
+    def __init__(self, base: ACTPolicy, agent: ResidualAgent):
+        super().__init__()
+        self.base = base.eval().requires_grad_(False)
+        self.agent = agent
+        self.config = agent.config
+
+    observation_keys = OBSERVATION_KEYS
+
+    def env_transforms(self) -> list:
+        """Transforms evaluation appends after ``VTMuseTransform``: the base policy, writing ``base_action``."""
+        return [BaseActionTransform(self.base)]
+
+    def reset(self) -> None:
+        """Nothing to forget: the base policy's chunk state lives in its env transform."""
+
+    @torch.no_grad()
+    def select_action(self, obs: Mapping[str, Any]) -> Tensor:
+        """clip(a_base + alpha * mu(s), -1, 1), (A,) or (B, A)."""
+        missing = [k for k in OBSERVATION_KEYS if k not in obs]
+        if missing:
+            raise KeyError(f"the residual policy reads {list(OBSERVATION_KEYS)}; missing {missing} (build the env "
+                           "with env_transforms() after the VTMuseTransform)")
+        x = [torch.as_tensor(obs[k]).float() for k in OBSERVATION_KEYS]
+        loc, _ = self.agent.actor_net(*x)  # (*, A)
+        return (x[2] + self.config.residual_scale * loc).clamp(-1.0, 1.0)
+
+    def save_pretrained(self, folder: str | Path) -> Path:
+        """``config.json`` + ``model.safetensors`` (the agent) and ``base/`` (the BC policy), self-contained."""
+        folder = Path(folder)
+        self.base.save_pretrained(folder / BASE_FOLDER)
+        return write_checkpoint(folder, CHECKPOINT_KIND, self.config.to_dict(), self.agent.tensors())
+
+    @classmethod
+    def from_pretrained(cls, folder: str | Path, expected_config: ResidualConfig | None = None) -> ResidualPolicy:
+        folder = Path(folder)
+        agent = load_agent(folder, expected_config)
+        return cls(ACTPolicy.from_pretrained(folder / BASE_FOLDER), agent).eval()
+
+
+def load_agent(folder: str | Path, expected_config: ResidualConfig | None = None) -> ResidualAgent:
+    """The ``ResidualAgent`` saved in ``folder`` (``ResidualPolicy.save_pretrained``)."""
+    values, tensors = read_checkpoint(folder, CHECKPOINT_KIND)
+    config = ResidualConfig(**values)
+    if expected_config is not None and expected_config != config:
+        raise ValueError(f"{folder} holds a residual agent with another config; {{field: (expected, found)}}: "
+                         f"{config_differences(expected_config.to_dict(), config.to_dict())}")
+    agent = ResidualAgent(config)
+    agent.load_tensors(tensors, str(folder))
+    return agent
