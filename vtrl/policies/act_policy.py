@@ -23,7 +23,7 @@ from torch import Tensor, nn
 
 from vtrl.policies.act_config import ACTConfig
 from vtrl.policies.act_network import ACTNetwork
-from vtrl.policies.checkpoint import config_differences, read_checkpoint, write_checkpoint
+from vtrl.policies.checkpoint import check_weights_fit, config_differences, read_checkpoint, write_checkpoint
 from vtrl.policies.normalization import Normalizer
 from vtrl.policies.temporal_ensembler import TemporalEnsembler
 
@@ -231,16 +231,7 @@ class ACTPolicy(nn.Module):
                 "Load it without expected_config, or pass the config it was trained with"
             )
         policy = cls(config)
-        own = {name: tuple(t.shape) for name, t in policy.state_dict().items()}
-        found = {name: tuple(t.shape) for name, t in tensors.items()}
-        if own != found:
-            missing = sorted(set(own) - set(found))
-            unexpected = sorted(set(found) - set(own))
-            shapes = {n: (own[n], found[n]) for n in sorted(set(own) & set(found)) if own[n] != found[n]}
-            raise ValueError(
-                f"{folder}: the weights do not fit the model its config.json describes; missing {missing}, "
-                f"unexpected {unexpected}, shapes (expected, found) {shapes}. The files are inconsistent: save again"
-            )
+        check_weights_fit(policy.state_dict(), tensors, str(folder), "the model its config.json describes")
         policy.load_state_dict(tensors, strict=True)
         return policy.eval()
 

@@ -106,3 +106,19 @@ def config_differences(expected: dict[str, Any], found: dict[str, Any]) -> dict[
         for k in keys
         if expected.get(k, missing) != found.get(k, missing)
     }
+
+
+def check_weights_fit(own: dict[str, torch.Tensor], found: dict[str, torch.Tensor], source: str, what: str) -> None:
+    """Raise unless ``found`` has exactly the names and shapes of ``own`` (a model's state dict); the error
+    lists the missing, unexpected and misshapen tensors of ``source`` against the ``what`` it should fit."""
+    own_shapes = {name: tuple(t.shape) for name, t in own.items()}
+    found_shapes = {name: tuple(t.shape) for name, t in found.items()}
+    if own_shapes == found_shapes:
+        return
+    missing = sorted(set(own_shapes) - set(found_shapes))
+    unexpected = sorted(set(found_shapes) - set(own_shapes))
+    shapes = {n: (own_shapes[n], found_shapes[n]) for n in sorted(set(own_shapes) & set(found_shapes))
+              if own_shapes[n] != found_shapes[n]}
+    raise ValueError(f"{source}: the weights do not fit {what}; missing {missing}, unexpected {unexpected}, shapes "
+                     f"(expected, found) {shapes}. The files are inconsistent: save again")
+

@@ -25,7 +25,7 @@ from torch import Tensor, nn
 from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
 
 from vtrl.policies import ACTPolicy
-from vtrl.policies.checkpoint import config_differences, read_checkpoint, write_checkpoint
+from vtrl.policies.checkpoint import check_weights_fit, config_differences, read_checkpoint, write_checkpoint
 from vtrl.transforms import BaseActionTransform
 
 CHECKPOINT_KIND = "residual"
@@ -174,13 +174,7 @@ class ResidualAgent(nn.Module):
 
     def load_tensors(self, tensors: Mapping[str, Tensor], source: str = "the checkpoint") -> None:
         """Load what ``tensors()`` wrote, strictly; the error names the missing, unexpected and misshapen entries."""
-        own = {n: tuple(t.shape) for n, t in self.tensors().items()}
-        found = {n: tuple(t.shape) for n, t in tensors.items()}
-        if own != found:
-            shapes = {n: (own[n], found[n]) for n in set(own) & set(found) if own[n] != found[n]}
-            raise ValueError(f"{source}: the weights do not fit the residual agent its config describes; missing "
-                             f"{sorted(set(own) - set(found))}, unexpected {sorted(set(found) - set(own))}, shapes "
-                             f"(expected, found) {shapes}. The files are inconsistent: save again")
+        check_weights_fit(self.tensors(), dict(tensors), source, "the residual agent its config describes")
         self.actor_net.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("actor.")})
         self.critic_net.mlp.load_state_dict({k[7:]: v for k, v in tensors.items() if k.startswith("critic.")})
 

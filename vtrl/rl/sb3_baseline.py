@@ -39,7 +39,7 @@ from torch import nn
 from torchrl.envs import EnvBase
 
 from vtrl.bc import RUN_FILE
-from vtrl.policies.checkpoint import read_checkpoint, write_checkpoint
+from vtrl.policies.checkpoint import check_weights_fit, read_checkpoint, write_checkpoint
 from vtrl.rl.env import make_rl_env
 
 #: What the SB3 policy observes, concatenated in this order: the frozen encoder's feature, then proprioception.
@@ -433,15 +433,7 @@ class SB3Policy(nn.Module):
                                       np.asarray(config["action_high"], dtype=np.float32), dtype=np.float32)
         sb3_policy = ActorCriticPolicy(observation_space, action_space, _constant_schedule,
                                        **_policy_kwargs_to_sb3(config["policy_kwargs"]))
-        own = {name: tuple(t.shape) for name, t in sb3_policy.state_dict().items()}
-        found = {name: tuple(t.shape) for name, t in tensors.items()}
-        if own != found:
-            missing = sorted(set(own) - set(found))
-            unexpected = sorted(set(found) - set(own))
-            shapes = {n: (own[n], found[n]) for n in sorted(set(own) & set(found)) if own[n] != found[n]}
-            raise ValueError(f"{folder}: the weights do not fit the policy its config.json describes; missing "
-                             f"{missing}, unexpected {unexpected}, shapes (expected, found) {shapes}. The files are "
-                             f"inconsistent: save the policy again")
+        check_weights_fit(sb3_policy.state_dict(), tensors, str(folder), "the policy its config.json describes")
         sb3_policy.load_state_dict(tensors, strict=True)
         return cls(sb3_policy, config["observation_keys"], config["observation_dims"],
                    config["policy_kwargs"]).eval()
