@@ -24,6 +24,7 @@ import gymnasium as gym  # noqa: E402
 from envs.base import VisuoTactileEnv, compose_frame  # noqa: E402
 from envs.config import EnvConfig  # noqa: E402
 from envs.experts import ScriptedExpert, make_expert  # noqa: E402
+from envs.touch import blank_touch  # noqa: E402
 
 #: Task name -> (env id, entry point, max_episode_steps).
 TASKS = {
@@ -43,4 +44,4 @@ def register_envs() -> None:
 
 register_envs()
 
-__all__ = ["TASKS", "EnvConfig", "ScriptedExpert", "VisuoTactileEnv", "compose_frame", "make_expert", "register_envs"]
+__all__ = ["TASKS", "EnvConfig", "blank_touch", "ScriptedExpert", "VisuoTactileEnv", "compose_frame", "make_expert", "register_envs"]

@@ -9,6 +9,21 @@ Hooks a task implements:
     ``_dense_reward()``    the documented shaping reward in [0, 1];
     ``privileged_state()`` the simulator state a scripted expert may read (a dict of arrays).
 
+A task declares its randomisation as data: ``ranges`` maps each randomised variable to the
+(low, high) of its uniform draw, in the units of the task docstring's table, and ``hidden_variables``
+names those that only touch reveals. At every reset the base draws every variable of ``ranges`` from
+``self.np_random`` in the declared order into ``self.sample`` (so that overriding one never changes
+another's value for the same seed), then calls ``_reset_task()``, which reads ``self.sample``.
+
+Hidden variables are data, never observations:
+    ``hidden_space``                        a ``gymnasium.spaces.Dict`` of the hidden variables;
+    ``reset(seed=..., options={"hidden": {name: value}})``  sets some or all of them (validated
+                                            against ``hidden_space``: unknown names or out-of-range
+                                            values raise ``ValueError``);
+    ``info["hidden"]``                      their values, returned by ``reset``.
+``config.extra[name] = (low, high)`` overrides a range; unknown names or malformed ranges raise
+``ValueError`` at construction.
+
 Common specification (each task's docstring adds its own):
 
 Action space ``Box(-1, 1, (7,), float32)``; values outside [-1, 1] are clipped, NaN, infinite or
@@ -20,10 +35,17 @@ wrongly shaped actions raise ``ValueError`` before the simulation is touched.
 | 3-5 | end-effector rotation vector, world frame | ``max_rotation`` rad per step (0.1 rad) |
 | 6 | gripper: -1 fully open (9 cm), +1 fully closed | target gap ``0.09 * (1 - a) / 2`` m |
 
-The translation and rotation are applied to the hand's current pose and the result is the target
-of a mocap body welded to the hand; the target is clipped to the task's workspace. Each finger is
-a position servo (1500 N/m, at most 40 N) on its half of the gap, so closing on an object squeezes
-it with a force that grows with the command.
+The arm is position-controlled, as a real arm's Cartesian controller is: the action moves a
+commanded target pose, ``target <- clip(target + delta)`` (the rotation composed in the world frame,
+``q_target <- rotvec(delta_rot) * q_target``), and the hand tracks that target stiffly through a weld to
+a mocap body. The target is clipped to the task's workspace, and to within ``MAX_TRACKING_ERROR``
+(1.5 cm) and ``MAX_TRACKING_ROTATION`` (0.15 rad) of the measured pose, the error limit of a real
+controller, which bounds the force the hand exerts when it is blocked. A static load does not
+ratchet the target down: under the heaviest load of any task the hand stays within 2 mm and 1° of
+its target (``tests/envs/test_controller.py``). ``target_pos`` and ``target_quat`` expose the
+commanded pose (what an agent can integrate from its own actions); ``proprio`` reports the measured
+one, as a real arm's encoders do. Each finger is a position servo (1500 N/m, at most 40 N) on its
+half of the gap, so closing on an object squeezes it with a force that grows with the command.
 
 Observation space ``Dict``:
 
@@ -58,12 +80,14 @@ from gymnasium import spaces
 
 from envs.config import EnvConfig
 from envs.gel_shading import GelShader
-from envs.rotations import canonical, quat_mul, rotvec_to_quat
+from envs.rotations import canonical, quat_error, quat_mul, rotvec_to_quat
 from envs.tactile import GelPadSensor
 
 ASSETS = Path(__file__).resolve().parent / "assets"
 
 MAX_GAP = 0.09  # m, fully open
+MAX_TRACKING_ERROR = 0.015  # m, largest distance of the commanded target from the measured hand position
+MAX_TRACKING_ROTATION = 0.15  # rad, largest angle of the commanded target from the measured hand orientation
 MIN_HALF_GAP = 0.0005  # m, each finger's closest approach to the centre line
 PROPRIO_DIM = 15
 _DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC)
@@ -81,6 +105,10 @@ class VisuoTactileEnv(gym.Env):
     workspace_high = np.array([0.25, 0.25, 0.35])
     #: Physics steps run at reset so that objects come to rest before the first observation.
     settle_steps: int = 50
+    #: Randomised variables: name -> (low, high) of a uniform draw, drawn in this order at reset.
+    ranges: dict[str, tuple[float, float]] = {}
+    #: Names in ``ranges`` that only touch reveals (``hidden_space``, ``options["hidden"]``).
+    hidden_variables: tuple[str, ...] = ()
 
     def __init__(self, config: EnvConfig | None = None, render_mode: str | None = None, **overrides):
         if config is not None and overrides:
@@ -103,6 +131,14 @@ class VisuoTactileEnv(gym.Env):
         self._finger_qpos = self.model.jnt_qposadr[fingers]
         self._finger_qvel = self.model.jnt_dofadr[fingers]
         self._finger_act = [self._id(mujoco.mjtObj.mjOBJ_ACTUATOR, f"finger_{s}") for s in ("left", "right")]
+
+        self.ranges = self._resolve_ranges(self.config.extra)
+        self.hidden_space = spaces.Dict(
+            {k: spaces.Box(*self.ranges[k], shape=(), dtype=np.float64) for k in self.hidden_variables}
+        )
+        self.sample: dict[str, float] = {}
+        self._target_pos = np.zeros(3)
+        self._target_quat = np.array([1.0, 0.0, 0.0, 0.0])
 
         cfg = self.config
         self._pads = {
@@ -132,6 +168,64 @@ class VisuoTactileEnv(gym.Env):
             raise ValueError(f"{self.xml_file}: no {kind.name[6:].lower()} named {name!r}")
         return idx
 
+    def _resolve_ranges(self, extra: dict) -> dict[str, tuple[float, float]]:
+        """The class's ``ranges`` with ``config.extra``'s overrides, validated."""
+        name = type(self).__name__
+        missing = [k for k in self.hidden_variables if k not in type(self).ranges]
+        if missing:
+            raise TypeError(f"{name}.hidden_variables names {missing}, which are not in {name}.ranges")
+        unknown = sorted(set(extra) - set(type(self).ranges))
+        if unknown:
+            raise ValueError(
+                f"unknown config.extra keys for {name}: {unknown}; expected some of {sorted(type(self).ranges)} "
+                f"(see the task's docstring for their units)"
+            )
+        ranges = {}
+        for key, default in type(self).ranges.items():
+            value = extra.get(key, default)
+            try:
+                low, high = (float(v) for v in value)
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"config.extra[{key!r}] must be a (low, high) pair of numbers; got {value!r}"
+                ) from None
+            if not (np.isfinite(low) and np.isfinite(high) and low <= high):
+                raise ValueError(f"config.extra[{key!r}] must be finite with low <= high; got {(low, high)}")
+            ranges[key] = (low, high)
+        return ranges
+
+    def _draw_sample(self, options: dict | None) -> dict[str, float]:
+        """Every variable of ``ranges`` drawn in order, then ``options["hidden"]`` applied (validated)."""
+        sample = {k: float(self.np_random.uniform(lo, hi)) for k, (lo, hi) in self.ranges.items()}
+        options = {} if options is None else options
+        if not isinstance(options, dict) or set(options) - {"hidden"}:
+            raise ValueError(
+                f"reset options must be a dict with at most the key 'hidden'; got {options!r}. "
+                f"Set hidden variables with options={{'hidden': {{name: value}}}}"
+            )
+        overrides = options.get("hidden", {})
+        if not isinstance(overrides, dict):
+            raise ValueError(f"options['hidden'] must be a dict name -> value; got {overrides!r}")
+        unknown = sorted(set(overrides) - set(self.hidden_variables))
+        if unknown:
+            raise ValueError(
+                f"unknown hidden variables for {type(self).__name__}: {unknown}; expected some of "
+                f"{list(self.hidden_variables)}"
+            )
+        for key, value in overrides.items():
+            space = self.hidden_space[key]
+            try:
+                v = float(value)
+            except (TypeError, ValueError):
+                raise ValueError(f"hidden variable {key!r} must be a number; got {value!r}") from None
+            if not space.contains(np.asarray(v, dtype=space.dtype)):
+                raise ValueError(
+                    f"hidden variable {key!r} must lie in [{space.low}, {space.high}]; got {v}. "
+                    f"Widen the range with config.extra[{key!r}] = (low, high) if you need it"
+                )
+            sample[key] = v
+        return sample
+
     def _make_observation_space(self) -> spaces.Dict:
         cfg = self.config
         h, w = cfg.tactile_shape
@@ -156,6 +250,8 @@ class VisuoTactileEnv(gym.Env):
         self.data.qvel[self._hand_qvel : self._hand_qvel + 6] = 0.0
         self.data.mocap_pos[self._mocap] = pos
         self.data.mocap_quat[self._mocap] = quat
+        self._target_pos = np.array(pos, dtype=np.float64)
+        self._target_quat = np.array(quat, dtype=np.float64)
         self.data.qpos[self._finger_qpos] = half
         self.data.ctrl[self._finger_act] = half
 
@@ -166,6 +262,21 @@ class VisuoTactileEnv(gym.Env):
     @property
     def hand_quat(self) -> np.ndarray:
         return self.data.qpos[self._hand_qpos + 3 : self._hand_qpos + 7].copy()
+
+    @property
+    def target_pos(self) -> np.ndarray:
+        """The commanded hand position (m, world): what the actions integrate."""
+        return self._target_pos.copy()
+
+    @property
+    def target_quat(self) -> np.ndarray:
+        """The commanded hand orientation (quaternion w, x, y, z)."""
+        return self._target_quat.copy()
+
+    @property
+    def hidden(self) -> dict[str, float]:
+        """This episode's hidden variables (name -> value)."""
+        return {k: self.sample[k] for k in self.hidden_variables}
 
     @property
     def gap(self) -> float:
@@ -188,6 +299,7 @@ class VisuoTactileEnv(gym.Env):
 
     # ----------------------------------------------------------------- hooks
     def _reset_task(self) -> None:
+        """Build the episode's scene from ``self.sample`` (and further draws from ``self.np_random``)."""
         raise NotImplementedError
 
     def _is_success(self) -> bool:
@@ -203,6 +315,7 @@ class VisuoTactileEnv(gym.Env):
     # ----------------------------------------------------------------- Gymnasium API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
+        self.sample = self._draw_sample(options)
         mujoco.mj_resetData(self.model, self.data)
         self._reset_task()
         mujoco.mj_forward(self.model, self.data)
@@ -212,7 +325,7 @@ class VisuoTactileEnv(gym.Env):
         self._needs_reset = False
         self._sync_geometry()
         self._obs = self._get_obs()
-        return self._obs, {"is_success": bool(self._is_success())}
+        return self._obs, {"is_success": bool(self._is_success()), "hidden": self.hidden}
 
     def step(self, action):
         if self._needs_reset:
@@ -259,9 +372,23 @@ class VisuoTactileEnv(gym.Env):
 
     def _apply_action(self, a: np.ndarray) -> None:
         cfg = self.config
-        target = self.hand_pos + a[:3] * cfg.max_translation
-        self.data.mocap_pos[self._mocap] = np.clip(target, self.workspace_low, self.workspace_high)
-        self.data.mocap_quat[self._mocap] = quat_mul(rotvec_to_quat(a[3:6] * cfg.max_rotation), self.hand_quat)
+        hand_pos, hand_quat = self.hand_pos, self.hand_quat
+        # Integrate the commanded pose, then keep it in the workspace and within the controller's
+        # error limit of the measured pose.
+        target = self._target_pos + a[:3] * cfg.max_translation
+        error = target - hand_pos
+        norm = np.linalg.norm(error)
+        if norm > MAX_TRACKING_ERROR:
+            target = hand_pos + error * (MAX_TRACKING_ERROR / norm)
+        self._target_pos = np.clip(target, self.workspace_low, self.workspace_high)
+        quat = quat_mul(rotvec_to_quat(a[3:6] * cfg.max_rotation), self._target_quat)
+        rot_error = quat_error(quat, hand_quat)  # (3,) rotation vector from the measured to the target
+        angle = np.linalg.norm(rot_error)
+        if angle > MAX_TRACKING_ROTATION:
+            quat = quat_mul(rotvec_to_quat(rot_error * (MAX_TRACKING_ROTATION / angle)), hand_quat)
+        self._target_quat = canonical(quat / np.linalg.norm(quat))
+        self.data.mocap_pos[self._mocap] = self._target_pos
+        self.data.mocap_quat[self._mocap] = self._target_quat
         half = MIN_HALF_GAP + (MAX_GAP / 2.0 - MIN_HALF_GAP) * (1.0 - a[6]) / 2.0
         self.data.ctrl[self._finger_act] = half
 

@@ -55,6 +55,11 @@ def gel_background(shape: tuple[int, int]) -> np.ndarray:
     return (base * vignette[..., None] + tint).astype(np.float32)
 
 
+def no_contact_image(shape: tuple[int, int]) -> np.ndarray:
+    """The tactile image a pad of ``shape`` shows without contact and without noise, (h, w, 3) uint8."""
+    return _to_uint8(gel_background(tuple(shape)))
+
+
 class GelShader:
     """Renders indentation maps of one size into tactile RGB images.
 

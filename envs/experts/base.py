@@ -1,9 +1,18 @@
-"""Scripted experts: phase machines over privileged simulator state, with action noise.
+"""Scripted experts: phase machines that feel, with action noise.
 
 An expert is called with an observation and returns an action; ``reset()`` starts a new episode.
-It reads ``env.unwrapped.privileged_state()`` and the hand's pose (never the observation's
-images), so that demonstrations are good whatever the sensors show. Gaussian noise of standard
-deviation ``noise`` (action units) is added to the six motion dimensions, never to the gripper.
+What it may read (suite v1):
+- touch only from the observation it is given: the tactile images, indentation maps and shear
+  fields (``tactile_*`` keys);
+- from the simulator (``env.unwrapped.privileged_state()``), only what the camera sees: object
+  poses and geometry, never a hidden variable;
+- the hand's measured pose and the controller's commanded target.
+
+``touch=False`` makes the touch-blind variant: it never reads a ``tactile_*`` key and acts on its
+prior where the full expert would act on what it feels. Fed ``envs.blank_touch(obs)``, the full
+expert must behave like it (``tests/envs/test_suite_v1.py``): that is how we check that touch
+reaches the expert only through the observation. Gaussian noise of standard deviation ``noise``
+(action units) is added to the six motion dimensions, never to the gripper.
 """
 
 from __future__ import annotations
@@ -20,8 +29,9 @@ class ScriptedExpert:
     #: Proportional gain from pose error to action (per step, in units of the step limits).
     gain: float = 1.0
 
-    def __init__(self, env, noise: float = 0.1, seed: int | None = None):
+    def __init__(self, env, noise: float = 0.1, seed: int | None = None, touch: bool = True):
         self.env: VisuoTactileEnv = env.unwrapped
+        self.touch = bool(touch)
         if noise < 0:
             raise ValueError(f"expert noise must be >= 0, got {noise}")
         self.noise = float(noise)
@@ -61,12 +71,15 @@ class ScriptedExpert:
         return self.t - getattr(self, "_phase_start", 0)
 
     def servo(self, pos, quat, gripper: float, max_speed: float = 1.0) -> np.ndarray:
-        """Action moving the hand towards ``pos``/``quat`` (world), saturated at ``max_speed``."""
+        """Action moving the commanded pose towards ``pos``/``quat`` (world), saturated at ``max_speed``.
+
+        It servos the controller's target (``env.target_pos``, what the actions integrate), not
+        the measured pose, so that a lagging or loaded hand does not make the target wind up."""
         cfg = self.env.config
         action = np.zeros(7)
-        action[:3] = self.gain * (np.asarray(pos) - self.env.hand_pos) / cfg.max_translation
+        action[:3] = self.gain * (np.asarray(pos) - self.env.target_pos) / cfg.max_translation
         if quat is not None:
-            action[3:6] = self.gain * quat_error(np.asarray(quat), self.env.hand_quat) / cfg.max_rotation
+            action[3:6] = self.gain * quat_error(np.asarray(quat), self.env.target_quat) / cfg.max_rotation
         for part in (slice(0, 3), slice(3, 6)):
             norm = np.linalg.norm(action[part])
             if norm > max_speed:

@@ -60,6 +60,14 @@ class LiftBottleEnv(VisuoTactileEnv):
     """
 
     xml_file = "lift_bottle.xml"
+    ranges = {
+        "yaw": (-np.radians(10), np.radians(10)),
+        "wall_gap": (0.0, 0.02),
+        "y": (-0.06, 0.06),
+        "com_offset": (-0.035, 0.035),
+        "mass": (0.6, 1.4),
+    }
+    hidden_variables = ("com_offset", "mass")
     workspace_low = np.array([-0.2, -0.2, 0.0])
     workspace_high = np.array([0.09, 0.2, 0.3])
 
@@ -75,18 +83,13 @@ class LiftBottleEnv(VisuoTactileEnv):
         self._bottle_geoms = {
             i for i in range(self.model.ngeom) if self.model.geom_bodyid[i] == self._bottle
         }
-        extra = self.config.extra
-        self._com_range = float(extra.get("com_offset", 0.035))
-        self._mass_range = tuple(extra.get("mass", (0.6, 1.4)))
 
     # ----------------------------------------------------------------- hooks
     def _reset_task(self) -> None:
         rng = self.np_random
-        yaw = rng.uniform(-np.radians(10), np.radians(10))
-        gap = rng.uniform(0.0, 0.02)
-        y = rng.uniform(-0.06, 0.06)
-        self.com_offset = rng.uniform(-self._com_range, self._com_range)
-        mass = rng.uniform(*self._mass_range)
+        s = self.sample
+        yaw, gap, y, mass = s["yaw"], s["wall_gap"], s["y"], s["mass"]
+        self.com_offset = s["com_offset"]
         axis = np.array([np.cos(yaw), np.sin(yaw), 0.0])
         # Base centre on the wall side; with yaw the base's corner must clear the wall too.
         base = np.array([WALL_X - gap - RADIUS * abs(np.sin(yaw)), y, RADIUS])
