@@ -40,7 +40,7 @@ def steady_rate(task: str, episodes: int, workers: int) -> float:
             if first is None:
                 first = time.perf_counter()
             else:
-                steps += len(future.result()["action"])
+                steps += len(future.result()[0]["action"])
         return steps / (time.perf_counter() - first)
 
 

@@ -37,12 +37,15 @@ wrongly shaped actions raise ``ValueError`` before the simulation is touched.
 
 The arm is position-controlled, as a real arm's Cartesian controller is: the action moves a
 commanded target pose, ``target <- clip(target + delta)`` (the rotation composed in the world frame,
-``q_target <- rotvec(delta_rot) * q_target``), and the hand tracks that target stiffly through a weld to
-a mocap body. The target is clipped to the task's workspace, and to within ``MAX_TRACKING_ERROR``
-(1.5 cm) and ``MAX_TRACKING_ROTATION`` (0.15 rad) of the measured pose, the error limit of a real
-controller, which bounds the force the hand exerts when it is blocked. A static load does not
-ratchet the target down: under the heaviest load of any task the hand stays within 2 mm and 1° of
-its target (``tests/envs/test_controller.py``). ``target_pos`` and ``target_quat`` expose the
+``q_target <- rotvec(delta_rot) * q_target``), and the hand tracks that target through a weld to a
+mocap body (static stiffness about 20 N/mm and 2 N m/deg). The target is clipped to the task's
+workspace, and before each increment it is brought back to within ``MAX_TRACKING_ERROR`` (4 mm) and
+``MAX_TRACKING_ROTATION`` (0.05 rad) of the measured pose: the error limit of a real controller, so
+that a blocked hand's target never winds up (it pushes with about 100 N held, a few hundred newtons
+for one step when driven into an obstacle at full speed). At full speed (1 cm and 0.1 rad a step)
+the hand lags its target by about 3.3 mm and 0.9°, within the limit. A static load does not ratchet
+the target down: under the heaviest load of any task the hand stays within 2 mm and 1° of its target
+(``tests/envs/test_controller.py``). ``target_pos`` and ``target_quat`` expose the
 commanded pose (what an agent can integrate from its own actions); ``proprio`` reports the measured
 one, as a real arm's encoders do. Each finger is a position servo (1500 N/m, at most 40 N) on its
 half of the gap, so closing on an object squeezes it with a force that grows with the command.
@@ -81,13 +84,15 @@ from gymnasium import spaces
 from envs.config import EnvConfig
 from envs.gel_shading import GelShader
 from envs.rotations import canonical, quat_error, quat_mul, rotvec_to_quat
-from envs.tactile import GelPadSensor
+from envs.tactile import MAX_SHEAR_MM, GelPadSensor
 
 ASSETS = Path(__file__).resolve().parent / "assets"
 
 MAX_GAP = 0.09  # m, fully open
-MAX_TRACKING_ERROR = 0.015  # m, largest distance of the commanded target from the measured hand position
-MAX_TRACKING_ROTATION = 0.15  # rad, largest angle of the commanded target from the measured hand orientation
+#: The controller's error limit: the largest distance (m) and angle (rad) of the commanded target
+#: from the measured pose before each increment (above the lag at full speed, 3.3 mm and 0.9 deg).
+MAX_TRACKING_ERROR = 0.004
+MAX_TRACKING_ROTATION = 0.05
 MIN_HALF_GAP = 0.0005  # m, each finger's closest approach to the centre line
 PROPRIO_DIM = 15
 _DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC)
@@ -145,8 +150,7 @@ class VisuoTactileEnv(gym.Env):
             "left": GelPadSensor(self.model, "pad_left", -1, cfg.tactile_shape),
             "right": GelPadSensor(self.model, "pad_right", +1, cfg.tactile_shape),
         }
-        pad_mm = 2000.0 * float(self.model.geom_size[self._pads["left"].geom_id][0])
-        self._shader = GelShader(cfg.tactile_shape, pad_mm / cfg.tactile_shape[1], cfg.tactile_noise_std)
+        self._shader = GelShader(cfg.tactile_shape, self._pads["left"].mm_per_pixel, cfg.tactile_noise_std)
         self._renderer = None
         self._camera = self._id(mujoco.mjtObj.mjOBJ_CAMERA, "ext")
         self.observation_space = self._make_observation_space()
@@ -237,6 +241,7 @@ class VisuoTactileEnv(gym.Env):
             for side in ("left", "right"):
                 keys[f"tactile_{side}"] = spaces.Box(0, 255, (h, w, 3), np.uint8)
                 keys[f"tactile_depth_{side}"] = spaces.Box(0.0, thickness_mm, (h, w), np.float32)
+                keys[f"tactile_shear_{side}"] = spaces.Box(-MAX_SHEAR_MM, MAX_SHEAR_MM, (h, w, 2), np.float32)
         keys["proprio"] = spaces.Box(-np.inf, np.inf, (PROPRIO_DIM,), np.float32)
         return spaces.Dict(keys)
 
@@ -373,19 +378,19 @@ class VisuoTactileEnv(gym.Env):
     def _apply_action(self, a: np.ndarray) -> None:
         cfg = self.config
         hand_pos, hand_quat = self.hand_pos, self.hand_quat
-        # Integrate the commanded pose, then keep it in the workspace and within the controller's
-        # error limit of the measured pose.
-        target = self._target_pos + a[:3] * cfg.max_translation
-        error = target - hand_pos
+        # Anti-windup first: the target is kept within the controller's error limit of the measured
+        # pose (a blocked hand's target does not run away); then the commanded increment.
+        error = self._target_pos - hand_pos
         norm = np.linalg.norm(error)
         if norm > MAX_TRACKING_ERROR:
-            target = hand_pos + error * (MAX_TRACKING_ERROR / norm)
-        self._target_pos = np.clip(target, self.workspace_low, self.workspace_high)
-        quat = quat_mul(rotvec_to_quat(a[3:6] * cfg.max_rotation), self._target_quat)
-        rot_error = quat_error(quat, hand_quat)  # (3,) rotation vector from the measured to the target
+            self._target_pos = hand_pos + error * (MAX_TRACKING_ERROR / norm)
+        rot_error = quat_error(self._target_quat, hand_quat)  # (3,) rotation vector
         angle = np.linalg.norm(rot_error)
         if angle > MAX_TRACKING_ROTATION:
-            quat = quat_mul(rotvec_to_quat(rot_error * (MAX_TRACKING_ROTATION / angle)), hand_quat)
+            self._target_quat = quat_mul(rotvec_to_quat(rot_error * (MAX_TRACKING_ROTATION / angle)), hand_quat)
+        target = self._target_pos + a[:3] * cfg.max_translation
+        self._target_pos = np.clip(target, self.workspace_low, self.workspace_high)
+        quat = quat_mul(rotvec_to_quat(a[3:6] * cfg.max_rotation), self._target_quat)
         self._target_quat = canonical(quat / np.linalg.norm(quat))
         self.data.mocap_pos[self._mocap] = self._target_pos
         self.data.mocap_quat[self._mocap] = self._target_quat
@@ -419,6 +424,7 @@ class VisuoTactileEnv(gym.Env):
                 depth = pad.read(self.model, self.data)
                 obs[f"tactile_{side}"] = self._shader.render(depth, self.np_random)
                 obs[f"tactile_depth_{side}"] = depth
+                obs[f"tactile_shear_{side}"] = np.zeros((*cfg.tactile_shape, 2), np.float32)
         obs["proprio"] = self._proprio()
         return obs
 

@@ -21,9 +21,12 @@
     <default class="hidden">
       <geom group="3"/>
     </default>
-    <!-- Soft gel: grip forces of 1-30 N indent it by about 1-4 mm. -->
+    <!-- The gel pad of a GelSight Mini: active area 14.3 mm across (x) x 18.6 mm along the finger
+         (z), 4 mm thick (y). MuJoCo's soft contact here only carries the physics (grip, friction);
+         the sensor's indentation comes from the material model in envs/tactile.py (elastic
+         foundation driven by the measured contact force), not from this contact's penetration. -->
     <default class="gel">
-      <geom type="box" size="0.011 0.002 0.011" friction="1.2 0.02 0.002" condim="4"
+      <geom type="box" size="0.00715 0.002 0.0093" friction="1.2 0.02 0.002" condim="4"
             solref="0.025 1" solimp="0.3 0.95 0.004" rgba="0.25 0.25 0.3 1"/>
     </default>
     <default class="finger">
@@ -38,7 +41,8 @@
     <body name="mocap" mocap="true" pos="0 0 0.2"/>
   </worldbody>
   <equality>
-    <weld body1="mocap" body2="hand" solref="0.02 1" solimp="0.9 0.95 0.001"/>
+    <!-- The hand tracks the commanded target through this weld (envs/base.py states the controller). -->
+    <weld body1="mocap" body2="hand" solref="0.02 1" solimp="0.9 0.95 0.001" torquescale="4"/>
   </equality>
   <contact>
     <exclude body1="finger_left" body2="finger_right"/>

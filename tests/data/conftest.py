@@ -14,6 +14,8 @@ def make_steps(length: int, seed: int, image: int = 8, tactile: int = 4) -> dict
         "tactile_right": rng.integers(0, 256, (length, tactile, tactile, 3), dtype=np.uint8),
         "tactile_depth_left": rng.random((length, tactile, tactile), dtype=np.float32),
         "tactile_depth_right": rng.random((length, tactile, tactile), dtype=np.float32),
+        "tactile_shear_left": rng.standard_normal((length, tactile, tactile, 2)).astype(np.float32),
+        "tactile_shear_right": rng.standard_normal((length, tactile, tactile, 2)).astype(np.float32),
         "proprio": rng.standard_normal((length, 15)).astype(np.float32),
         "action": rng.uniform(-1, 1, (length, 7)).astype(np.float32),
         "success": np.arange(length) == length - 1,

@@ -29,7 +29,8 @@ def test_collected_rows_equal_a_direct_expert_rollout(tmp_path):
     env = gym.make("vtrl/LiftBottle-v0")
     for episode in ds.episodes():
         expert = envs.make_expert(env, noise=0.1, seed=episode.seed)
-        obs, _ = env.reset(seed=episode.seed)
+        obs, info = env.reset(seed=episode.seed)
+        assert episode.hidden == info["hidden"] and set(episode.hidden) == set(env.unwrapped.hidden_variables)
         expert.reset()
         for row in range(episode.start, episode.start + episode.length):
             action = expert(obs)

@@ -18,9 +18,11 @@ def build(tmp_path, files, **kw):
 
 def test_episode_file_round_trip(tmp_path):
     steps = make_steps(4, seed=0)
-    path = write_episode(tmp_path / "e.npz", steps, "A", 7)
-    back, task, seed = read_episode(path)
+    path = write_episode(tmp_path / "e.npz", steps, "A", 7, hidden={"com_offset": -0.0125, "mass": 1.25})
+    back, task, seed, hidden = read_episode(path)
     assert task == "A" and seed == 7
+    assert hidden == {"com_offset": -0.0125, "mass": 1.25}
+    assert read_episode(write_episode(tmp_path / "f.npz", steps, "A", 8))[3] == {}
     for k, v in steps.items():
         np.testing.assert_array_equal(back[k], v)
     assert not list(tmp_path.glob(".*partial"))

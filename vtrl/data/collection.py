@@ -115,8 +115,8 @@ def collect(cfg: CollectConfig, progress: bool = True) -> Path:
             done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
             for fut in done:
                 task, seed = in_flight.pop(fut)
-                steps = fut.result()
-                write_episode(staging / task / f"{seed:07d}.npz", steps, task, seed)
+                steps, hidden = fut.result()
+                write_episode(staging / task / f"{seed:07d}.npz", steps, task, seed, hidden)
                 outcomes[task][seed] = (bool(steps["success"][-1]), len(steps["action"]))
     bar.close()
 

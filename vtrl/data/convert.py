@@ -3,12 +3,12 @@
 Input: a folder with one file per episode, either ``.npz`` in the episode-file format
 (``vtrl.data.episode_file``) or HDF5 (``.h5``/``.hdf5``) holding datasets of the same names and
 shapes (``rgb``, ``tactile_left``, ``tactile_right``, ``tactile_depth_left``, ``tactile_depth_right``,
-``proprio``, ``action``, ``success``) and the attributes ``task`` (str) and optionally ``seed``
+``tactile_shear_left``, ``tactile_shear_right``, ``proprio``, ``action``, ``success``) and the attributes ``task`` (str) and optionally ``seed``
 (int). Episodes are taken in file-name order. Example HDF5 layout::
 
     episode_0007.h5
       rgb                  (T, 64, 64, 3) uint8
-      tactile_left         (T, 32, 32, 3) uint8    ... and the other keys
+      tactile_left         (T, 48, 36, 3) uint8    ... and the other keys
       attrs: task = "InsertHole", seed = 7
 
 Reading HDF5 needs ``h5py`` (``pip install h5py``).
@@ -51,7 +51,7 @@ def import_episodes(src: str | Path, out: str | Path, tasks: list[str] | None = 
                 npz.append(write_episode(Path(tmp) / f"{i:07d}.npz", steps, task, seed))
         found = []
         for path in npz:
-            _, task, _ = read_episode(path)
+            _, task, _, _ = read_episode(path)
             if task not in found:
                 found.append(task)
         task_list = list(tasks) if tasks is not None else found

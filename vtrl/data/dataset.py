@@ -22,7 +22,7 @@ import json
 import os
 import shutil
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -51,6 +51,8 @@ class Episode:
     start: int
     length: int
     success: bool
+    hidden: dict = field(default_factory=dict)
+    """The episode's hidden variables (name -> value), for probes and counterfactual tests; {} if unknown."""
 
 
 def build_dataset(
@@ -77,7 +79,7 @@ def build_dataset(
     if not episode_files:
         raise DatasetError("no episodes to write: collect or convert at least one episode")
     # Pass 1: lengths and shapes, from the files' cheap keys and the first file's arrays.
-    first, _, _ = read_episode(episode_files[0])
+    first, _, _, _ = read_episode(episode_files[0])
     tails = {k: tuple(v.shape[1:]) for k, v in first.items()}
     lengths = []
     for path in episode_files:
@@ -98,7 +100,7 @@ def build_dataset(
     )
     episodes, start = [], 0
     for index, path in enumerate(episode_files):
-        steps, task, seed = read_episode(path)
+        steps, task, seed, hidden = read_episode(path)
         for key, tail in tails.items():
             if steps[key].shape[1:] != tail:
                 raise DatasetError(f"{path}: {key} has shape {steps[key].shape[1:]} per step, the first episode {tail}")
@@ -113,7 +115,7 @@ def build_dataset(
         td["step"][rows] = torch.arange(n)
         td["is_first"][rows] = torch.arange(n) == 0
         td["is_last"][rows] = torch.arange(n) == n - 1
-        episodes.append(Episode(index, task, seed, start, n, bool(steps["success"][-1])).__dict__)
+        episodes.append(Episode(index, task, seed, start, n, bool(steps["success"][-1]), hidden).__dict__)
         start += n
     td.memmap_(tmp / "td", existsok=True)  # writes tensordict's own index of the memmap files
 

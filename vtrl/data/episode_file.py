@@ -7,11 +7,13 @@ An episode file holds, for T steps (one row per action taken):
 | ``rgb`` | (T, H, W, 3) | uint8 |
 | ``tactile_left``, ``tactile_right`` | (T, h, w, 3) | uint8 |
 | ``tactile_depth_left``, ``tactile_depth_right`` | (T, h, w) | float32 (mm) |
+| ``tactile_shear_left``, ``tactile_shear_right`` | (T, h, w, 2) | float32 (mm, in-plane gel displacement) |
 | ``proprio`` | (T, d) | float32 |
 | ``action`` | (T, 7) | float32, the action taken after observing row t |
 | ``success`` | (T,) | bool, the task's success after that action |
 | ``task`` | () | str, the task's name (e.g. ``"InsertHole"``) |
 | ``seed`` | () | int64, the reset seed (-1 if unknown, e.g. real-robot data) |
+| ``hidden`` | () | str, JSON of the episode's hidden variables (optional; ``{}`` if absent) |
 
 Files are read with ``allow_pickle=False``: object arrays are refused, nothing in a file is executed.
 Real-robot recordings can be brought in by writing this format (see ``vtrl.data.convert``).
@@ -19,6 +21,7 @@ Real-robot recordings can be brought in by writing this format (see ``vtrl.data.
 
 from __future__ import annotations
 
+import json
 import os
 import zipfile
 from pathlib import Path
@@ -32,6 +35,8 @@ OBS_KEYS = {
     "tactile_right": np.uint8,
     "tactile_depth_left": np.float32,
     "tactile_depth_right": np.float32,
+    "tactile_shear_left": np.float32,
+    "tactile_shear_right": np.float32,
     "proprio": np.float32,
 }
 STEP_KEYS = {**OBS_KEYS, "action": np.float32, "success": np.bool_}
@@ -42,6 +47,8 @@ RANKS = {
     "tactile_right": (None, None, 3),
     "tactile_depth_left": (None, None),
     "tactile_depth_right": (None, None),
+    "tactile_shear_left": (None, None, 2),
+    "tactile_shear_right": (None, None, 2),
     "proprio": (None,),
     "action": (7,),
     "success": (),
@@ -52,19 +59,29 @@ class EpisodeFileError(ValueError):
     """An episode file is missing keys, has wrong shapes or dtypes, or cannot be read."""
 
 
-def write_episode(path: str | Path, steps: dict[str, np.ndarray], task: str, seed: int) -> Path:
-    """Write one episode atomically (a temporary file renamed into place)."""
+def write_episode(
+    path: str | Path, steps: dict[str, np.ndarray], task: str, seed: int, hidden: dict | None = None
+) -> Path:
+    """Write one episode atomically (a temporary file renamed into place).
+
+    ``hidden``: the episode's hidden variables (name -> number), kept as JSON beside the arrays,
+    never as an observation."""
     path = Path(path)
     validate_steps(steps, source=str(path))
+    hidden = {} if hidden is None else {str(k): float(v) for k, v in hidden.items()}
     tmp = path.with_name(f".{path.name}.partial")
     with open(tmp, "wb") as f:
-        np.savez(f, task=np.array(task), seed=np.array(seed, np.int64), **{k: steps[k] for k in STEP_KEYS})
+        np.savez(
+            f, task=np.array(task), seed=np.array(seed, np.int64), hidden=np.array(json.dumps(hidden, sort_keys=True)),
+            **{k: steps[k] for k in STEP_KEYS},
+        )
     os.replace(tmp, path)
     return path
 
 
-def read_episode(path: str | Path) -> tuple[dict[str, np.ndarray], str, int]:
-    """(steps, task, seed) of an episode file; raises ``EpisodeFileError`` naming what is wrong."""
+def read_episode(path: str | Path) -> tuple[dict[str, np.ndarray], str, int, dict]:
+    """(steps, task, seed, hidden) of an episode file; raises ``EpisodeFileError`` naming what is
+    wrong. ``hidden`` is {} for files written without hidden variables."""
     path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as f:
@@ -73,12 +90,13 @@ def read_episode(path: str | Path) -> tuple[dict[str, np.ndarray], str, int]:
                 raise EpisodeFileError(f"{path}: missing keys {missing}; an episode file needs {sorted(STEP_KEYS)}, task, seed")
             steps = {k: f[k] for k in STEP_KEYS}
             task, seed = str(f["task"]), int(f["seed"])
+            hidden = json.loads(str(f["hidden"])) if "hidden" in f.files else {}
     except (OSError, zipfile.BadZipFile, EOFError, ValueError) as e:
         if isinstance(e, EpisodeFileError):
             raise
         raise EpisodeFileError(f"{path}: not a readable episode file ({e}); rewrite or delete it") from e
     validate_steps(steps, source=str(path))
-    return steps, task, seed
+    return steps, task, seed, hidden
 
 
 def validate_steps(steps: dict[str, np.ndarray], source: str) -> int:
