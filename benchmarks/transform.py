@@ -34,7 +34,7 @@ FRAME_KEYS = ("rgb", "tactile_left", "tactile_right")
 
 
 def make_env() -> GymEnv:
-    return GymEnv("vtrl/LiftBottle-v0")
+    return GymEnv("vtrl/LiftBottle-v1")
 
 
 def record(num_envs: int, steps: int) -> TensorDict:

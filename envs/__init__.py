@@ -5,7 +5,7 @@ Importing ``envs`` registers the tasks::
     import gymnasium as gym
     import envs
 
-    env = gym.make("vtrl/InsertHole-v0")            # EnvConfig fields as keyword overrides
+    env = gym.make("vtrl/InsertHole-v1")            # EnvConfig fields as keyword overrides
     expert = envs.make_expert(env)
 
 Rendering uses MuJoCo's offscreen renderer; set ``MUJOCO_GL=egl`` (the default chosen here when
@@ -28,10 +28,10 @@ from envs.touch import blank_touch  # noqa: E402
 
 #: Task name -> (env id, entry point, max_episode_steps).
 TASKS = {
-    "LiftBottle": ("vtrl/LiftBottle-v0", "envs.tasks.lift_bottle:LiftBottleEnv", 120),
-    "PullOutKey": ("vtrl/PullOutKey-v0", "envs.tasks.pull_out_key:PullOutKeyEnv", 120),
-    "InsertHole": ("vtrl/InsertHole-v0", "envs.tasks.insert_hole:InsertHoleEnv", 120),
-    "InsertHDMI": ("vtrl/InsertHDMI-v0", "envs.tasks.insert_hdmi:InsertHDMIEnv", 120),
+    "LiftBottle": ("vtrl/LiftBottle-v1", "envs.tasks.lift_bottle:LiftBottleEnv", 120),
+    "PullOutKey": ("vtrl/PullOutKey-v1", "envs.tasks.pull_out_key:PullOutKeyEnv", 120),
+    "InsertHole": ("vtrl/InsertHole-v1", "envs.tasks.insert_hole:InsertHoleEnv", 120),
+    "InsertHDMI": ("vtrl/InsertHDMI-v1", "envs.tasks.insert_hdmi:InsertHDMIEnv", 120),
 }
 
 

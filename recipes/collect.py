@@ -22,7 +22,8 @@ def main(argv=None):
     parser.add_argument("--seed-start", type=int, default=0, help="first reset seed")
     parser.add_argument("--max-seeds", type=int, default=None, help="seeds tried per task at most")
     parser.add_argument("--image-size", type=int, default=64)
-    parser.add_argument("--tactile-size", type=int, nargs=2, default=(32, 32), metavar=("ROWS", "COLS"))
+    parser.add_argument("--tactile-size", type=int, nargs=2, default=envs.EnvConfig.tactile_shape,
+                        metavar=("ROWS", "COLS"), help="tactile image size (default: the suite's)")
     parser.add_argument("--noise", type=float, default=0.1, help="expert action noise")
     parser.add_argument("--keep-failures", action="store_true", help="keep failed episodes (always counted)")
     parser.add_argument("--workers", type=int, default=2)

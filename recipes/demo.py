@@ -4,6 +4,8 @@
 
 Writes ``<out>/<Task>.mp4`` (camera image beside the left and right tactile images) and
 ``<out>/summary.json`` (per-episode seed, success, length and return; success rate per task).
+``--grids`` also writes ``<out>/<Task>_touch.png``: camera, tactile images, indentation and shear at
+the key moments of the first episode (``vtrl.touch_figure``; the README's pictures).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import gymnasium as gym
 
 import envs
 from vtrl.rollout import run_expert
+from vtrl.touch_figure import key_moments, touch_grid
 from vtrl.video import write_video
 
 
@@ -27,6 +30,7 @@ def main(argv=None) -> Path:
     parser.add_argument("--seed", type=int, default=0, help="first seed; episode i uses seed + i")
     parser.add_argument("--noise", type=float, default=0.1, help="expert action noise")
     parser.add_argument("--out", type=Path, default=Path("runs/demo"))
+    parser.add_argument("--grids", action="store_true", help="also draw the key moments of touch (PNG per task)")
     args = parser.parse_args(argv)
 
     args.out.mkdir(parents=True, exist_ok=True)
@@ -35,11 +39,17 @@ def main(argv=None) -> Path:
         env_id = envs.TASKS[task][0]
         env = gym.make(env_id)
         start = time.perf_counter()
-        episodes = [run_expert(env, args.seed + i, args.noise, record_frames=True) for i in range(args.episodes)]
+        episodes = [run_expert(env, args.seed + i, args.noise, record_frames=True, record_observations=args.grids and i == 0)
+                    for i in range(args.episodes)]
         elapsed = time.perf_counter() - start
         frames = [f for ep in episodes for f in ep.frames]
         video = write_video(args.out / f"{task}.mp4", frames, fps=env.unwrapped.config.control_hz)
         env.close()
+        if args.grids:
+            observations = episodes[0].observations
+            outcome = "success" if episodes[0].success else "failure"
+            touch_grid(observations, key_moments(observations), args.out / f"{task}_touch.png",
+                       title=f"{env_id}, expert, seed {args.seed} ({outcome})")
         steps = sum(ep.length for ep in episodes)
         summary["tasks"][task] = {
             "env_id": env_id,

@@ -27,7 +27,8 @@ def main(argv=None):
     parser.add_argument("--out", required=True)
     parser.add_argument("--num-envs", type=int, default=2)
     parser.add_argument("--image-size", type=int, default=64)
-    parser.add_argument("--tactile-size", type=int, nargs=2, default=(32, 32), metavar=("ROWS", "COLS"))
+    parser.add_argument("--tactile-size", type=int, nargs=2, default=envs.EnvConfig.tactile_shape,
+                        metavar=("ROWS", "COLS"), help="tactile image size (default: the suite's)")
     parser.add_argument("--reward", default="sparse", choices=("sparse", "dense"))
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)

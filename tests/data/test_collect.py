@@ -25,8 +25,8 @@ def config(out, **kw):
 def test_collected_rows_equal_a_direct_expert_rollout(tmp_path):
     ds = open_dataset(collect(config(tmp_path / "ds"), progress=False), verify="full")
     assert ds.meta["seeds"] == {"LiftBottle": [0, 1]} and ds.meta["failures"] == {"LiftBottle": 0}
-    assert ds.meta["env_ids"] == {"LiftBottle": "vtrl/LiftBottle-v0"} and ds.meta["expert"]["noise"] == 0.1
-    env = gym.make("vtrl/LiftBottle-v0")
+    assert ds.meta["env_ids"] == {"LiftBottle": "vtrl/LiftBottle-v1"} and ds.meta["expert"]["noise"] == 0.1
+    env = gym.make("vtrl/LiftBottle-v1")
     for episode in ds.episodes():
         expert = envs.make_expert(env, noise=0.1, seed=episode.seed)
         obs, info = env.reset(seed=episode.seed)

@@ -167,6 +167,7 @@ def test_splits(tmp_path, episode_files):
 
 def test_row_keys_are_the_documented_vocabulary():
     assert set(ROW_KEYS) == {
-        "rgb", "tactile_left", "tactile_right", "tactile_depth_left", "tactile_depth_right", "proprio",
+        "rgb", "tactile_left", "tactile_right", "tactile_depth_left", "tactile_depth_right",
+        "tactile_shear_left", "tactile_shear_right", "proprio",
         "action", "success", "task_id", "episode", "step", "is_first", "is_last",
     }

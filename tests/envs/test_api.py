@@ -50,7 +50,7 @@ def test_spaces_exposure_and_limits(env_id):
 
 
 def test_image_sizes_are_configurable():
-    env = gym.make("vtrl/LiftBottle-v0", image_size=128, tactile_shape=(24, 40))
+    env = gym.make("vtrl/LiftBottle-v1", image_size=128, tactile_shape=(24, 40))
     obs, _ = env.reset(seed=0)
     assert obs["rgb"].shape == (128, 128, 3)
     assert obs["tactile_left"].shape == (24, 40, 3) and obs["tactile_depth_right"].shape == (24, 40)
@@ -58,7 +58,7 @@ def test_image_sizes_are_configurable():
 
 
 def test_render_frame_shows_camera_and_both_pads():
-    env = gym.make("vtrl/LiftBottle-v0", render_mode="rgb_array")
+    env = gym.make("vtrl/LiftBottle-v1", render_mode="rgb_array")
     obs, _ = env.reset(seed=0)
     frame = env.render()
     assert frame.shape == (64, 96, 3) and frame.dtype == np.uint8
@@ -76,6 +76,6 @@ def test_bad_config_is_refused_with_the_values():
 
 
 def test_envs_imports_without_torch():
-    code = "import sys, envs, gymnasium as gym; gym.make('vtrl/LiftBottle-v0').reset(seed=0); print('torch' in sys.modules)"
+    code = "import sys, envs, gymnasium as gym; gym.make('vtrl/LiftBottle-v1').reset(seed=0); print('torch' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"

@@ -9,7 +9,7 @@ import envs  # noqa: F401
 
 @pytest.fixture
 def env():
-    env = gym.make("vtrl/LiftBottle-v0")
+    env = gym.make("vtrl/LiftBottle-v1")
     env.reset(seed=0)
     yield env
     env.close()
@@ -56,6 +56,6 @@ def test_divergence_truncates_with_a_flag_and_requires_reset(env):
 
 
 def test_step_before_reset_raises():
-    env = gym.make("vtrl/LiftBottle-v0")
+    env = gym.make("vtrl/LiftBottle-v1")
     with pytest.raises(RuntimeError, match="reset"):
         env.unwrapped.step(np.zeros(7, np.float32))

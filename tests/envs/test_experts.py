@@ -30,7 +30,7 @@ def test_expert_reaches_90_percent_on_seeds_0_to_99(env_id):
 
 
 def test_expert_noise_is_seeded_and_configurable():
-    env = gym.make("vtrl/LiftBottle-v0")
+    env = gym.make("vtrl/LiftBottle-v1")
     a = run_expert(env, 5, noise=0.2)
     b = run_expert(env, 5, noise=0.2)
     assert a.record() == b.record()

@@ -50,7 +50,7 @@ def test_torchrl_rollout_and_collector():
 
     import envs  # noqa: F401  (registers the tasks)
 
-    env = TransformedEnv(GymWrapper(gym.make("vtrl/LiftBottle-v0")), InitTracker())
+    env = TransformedEnv(GymWrapper(gym.make("vtrl/LiftBottle-v1")), InitTracker())
     policy = tiny_policy("act-visuotactile", n_action_steps=3).eval()
     module = policy.as_tensordict_module(reset_key="is_init")
     rollout = env.rollout(4, module)

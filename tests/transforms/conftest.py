@@ -10,14 +10,9 @@ TASKS = ["LiftBottle", "PullOutKey", "InsertHole", "InsertHDMI"]
 
 
 @pytest.fixture(autouse=True)
-def _seed_and_one_thread():
-    """Tiny tensors gain nothing from intra-op threads; on a shared 2-core machine their spin-waits
-    make each op many times slower when another process holds a core."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
+def _seed():
+    """(torch runs on one thread in every test: tests/conftest.py.)"""
     torch.manual_seed(0)
-    yield
-    torch.set_num_threads(threads)
 
 
 @pytest.fixture

@@ -8,4 +8,4 @@ IMAGE_SIZE, TACTILE_SHAPE = 16, (8, 8)
 
 
 def make_env(task: str = "LiftBottle", image_size: int = IMAGE_SIZE) -> GymEnv:
-    return GymEnv(f"vtrl/{task}-v0", image_size=image_size, tactile_shape=TACTILE_SHAPE)
+    return GymEnv(f"vtrl/{task}-v1", image_size=image_size, tactile_shape=TACTILE_SHAPE)

@@ -22,8 +22,8 @@ def policy_dir(tmp_path):
 
 
 def test_torchrl_reset_with_a_seed_is_the_gymnasium_reset():
-    obs, _ = gym.make("vtrl/PullOutKey-v0").reset(seed=7)
-    td = GymEnv("vtrl/PullOutKey-v0").reset(seed=7)
+    obs, _ = gym.make("vtrl/PullOutKey-v1").reset(seed=7)
+    td = GymEnv("vtrl/PullOutKey-v1").reset(seed=7)
     for key in obs:
         np.testing.assert_array_equal(td[key].numpy(), obs[key], err_msg=key)
 

@@ -44,8 +44,8 @@ class CollectConfig:
     """Seeds tried per task at most (default 2 x episodes + 20) before giving up."""
     image_size: int = 64
     """Side of the ``rgb`` image."""
-    tactile_shape: tuple[int, int] = (32, 32)
-    """(rows, cols) of the tactile images and maps."""
+    tactile_shape: tuple[int, int] = envs.EnvConfig.tactile_shape
+    """(rows, cols) of the tactile images and maps (the suite's default, ``envs.EnvConfig``)."""
     noise: float = 0.1
     """Expert action noise (its generator is seeded with the episode's seed)."""
     keep_failures: bool = False
