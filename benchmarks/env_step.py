@@ -1,13 +1,18 @@
 """Environment steps per second on one core, against the floor of the raw MuJoCo calls.
 
 For each task, one scripted-expert episode (seed 0) is recorded and replayed in three modes:
-physics only, plus tactile, plus the RGB camera (the default, full observation). Each mode's
-floor replays the same trajectory calling only what MuJoCo must do for it, timed the same way:
-``n_substeps`` x ``mj_step`` + ``mj_kinematics`` + ``mj_collision``, plus ``mj_multiRay`` for each
-pad in contact (tactile), plus ``update_scene`` + ``render`` (RGB). Everything else in a step
-(action handling, shading, observation assembly) is our overhead, so ``ratio = step time / floor``.
+physics only, plus tactile (indentation maps, shear fields, shaded images with markers), plus the
+RGB camera (the default, full observation). Each mode's floor replays the same trajectory calling
+only what MuJoCo must do for it, timed the same way: ``n_substeps`` x ``mj_step`` +
+``mj_kinematics`` + ``mj_collision``, plus ``mj_multiRay`` over the pad's ray grid for each pad in
+contact (tactile; 23 x 18 rays at the default 0.8 mm pitch), plus ``update_scene`` + ``render``
+(RGB). Everything else in a step (action handling, force capture, the material model, shear,
+shading, markers, observation assembly) is our overhead, so ``ratio = step time / floor``.
 
-    python benchmarks/env_step.py [--tasks ...] [--repeats 3] [--out BENCHMARKS.md section printed]
+``--clock cpu`` times with the process's CPU time instead of the wall clock: on a machine shared
+with other jobs, preemption then does not count (cache contention still does).
+
+    python benchmarks/env_step.py [--tasks ...] [--repeats 3] [--clock wall|cpu]
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ import gymnasium as gym  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
+_clock = time.perf_counter
 MODES = {"physics": dict(rgb=False, tactile=False), "+tactile": dict(rgb=False, tactile=True), "+rgb (full)": dict()}
 
 
@@ -42,10 +48,10 @@ def record_actions(env_id: str, seed: int) -> list[np.ndarray]:
 def time_env(env_id: str, mode: dict, actions, seed: int) -> float:
     env = gym.make(env_id, **mode).unwrapped
     env.reset(seed=seed)
-    start = time.perf_counter()
+    start = _clock()
     for a in actions:
         env.step(a)
-    return (time.perf_counter() - start) / len(actions)
+    return (_clock() - start) / len(actions)
 
 
 def time_floor(env_id: str, mode: dict, actions, seed: int) -> float:
@@ -55,31 +61,33 @@ def time_floor(env_id: str, mode: dict, actions, seed: int) -> float:
     total = 0.0
     for a in actions:
         env._apply_action(env._check_action(a))  # our code: not part of the floor
-        start = time.perf_counter()
+        start = _clock()
         for _ in range(env.n_substeps):
             mujoco.mj_step(m, d)
         mujoco.mj_kinematics(m, d)
         mujoco.mj_collision(m, d)
-        total += time.perf_counter() - start
+        total += _clock() - start
         if env.config.tactile:
-            for pad in env._pads.values():
+            gel = env._gel
+            for p, pad in enumerate(gel.pads):
                 pairs = d.contact.geom[: d.ncon]
                 if not (pairs == pad.geom_id).any():
                     continue
                 rot = d.geom_xmat[pad.geom_id].reshape(3, 3)
                 origin = d.geom_xpos[pad.geom_id] + rot @ pad._origin_local
                 vec = (pad._dirs_local @ rot.T).reshape(-1)
-                start = time.perf_counter()
+                geomid, dist = gel._geomid[p], gel._dist[p]
+                start = _clock()
                 mujoco.mj_multiRay(m, d, origin, vec, envs.tactile.RAY_GROUPS, True, pad.body_id,
-                                   pad._geomid, pad._dist, None, pad._dist.size, pad._cutoff)
-                total += time.perf_counter() - start
+                                   geomid, dist, None, dist.size, pad._cutoff)
+                total += _clock() - start
         if env.config.rgb:
             if env._renderer is None:
                 env._get_obs()  # creates the renderer (untimed, once)
-            start = time.perf_counter()
+            start = _clock()
             env._renderer.update_scene(d, env._camera)
             env._renderer.render()
-            total += time.perf_counter() - start
+            total += _clock() - start
     return total / len(actions)
 
 
@@ -88,7 +96,10 @@ def main(argv=None):
     parser.add_argument("--tasks", nargs="+", default=list(envs.TASKS), choices=list(envs.TASKS))
     parser.add_argument("--repeats", type=int, default=3, help="replays per measurement; the best is kept")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--clock", choices=["wall", "cpu"], default="wall", help="wall clock or process CPU time")
     args = parser.parse_args(argv)
+    global _clock
+    _clock = time.perf_counter if args.clock == "wall" else time.process_time
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})  # one core
 

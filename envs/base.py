@@ -55,8 +55,9 @@ Observation space ``Dict``:
 | key | shape | dtype | meaning |
 |---|---|---|---|
 | ``rgb`` | (S, S, 3) | uint8 | external camera ``ext``, S = ``image_size`` (64) |
-| ``tactile_left``, ``tactile_right`` | (h, w, 3) | uint8 | GelSight-style images (32 x 32) |
-| ``tactile_depth_left``, ``tactile_depth_right`` | (h, w) | float32 | gel indentation, mm; 0 = no contact |
+| ``tactile_left``, ``tactile_right`` | (h, w, 3) | uint8 | GelSight-style images with a 9 x 7 marker grid ((h, w) = ``tactile_shape``, 48 x 36: 18.6 mm along the finger, row 0 at the tip, x 14.3 mm across) |
+| ``tactile_depth_left``, ``tactile_depth_right`` | (h, w) | float32 | gel indentation, mm (elastic-foundation gel, ``envs.tactile``); 0 = no contact |
+| ``tactile_shear_left``, ``tactile_shear_right`` | (h, w, 2) | float32 | in-plane gel displacement since contact began, mm (``envs.shear``): [..., 0] along the columns (pad x), [..., 1] along the rows (towards the palm); 0 without contact |
 | ``proprio`` | (15,) | float32 | see below |
 
 ``proprio``: hand position (3, m, world), hand quaternion (4, w >= 0), gap between the pads
@@ -84,7 +85,8 @@ from gymnasium import spaces
 from envs.config import EnvConfig
 from envs.gel_shading import GelShader
 from envs.rotations import canonical, quat_error, quat_mul, rotvec_to_quat
-from envs.tactile import MAX_SHEAR_MM, GelPadSensor
+from envs.shear import ShearFields
+from envs.tactile import MAX_SHEAR_MM, GelPads, GelPadSensor
 
 ASSETS = Path(__file__).resolve().parent / "assets"
 
@@ -147,9 +149,11 @@ class VisuoTactileEnv(gym.Env):
 
         cfg = self.config
         self._pads = {
-            "left": GelPadSensor(self.model, "pad_left", -1, cfg.tactile_shape),
-            "right": GelPadSensor(self.model, "pad_right", +1, cfg.tactile_shape),
+            side: GelPadSensor(self.model, f"pad_{side}", inward, cfg.tactile_shape, cfg.tactile_ray_pitch_mm)
+            for side, inward in (("left", -1), ("right", +1))
         }
+        self._gel = GelPads(self.model, list(self._pads.values()))
+        self._shear = ShearFields(list(self._pads.values()))
         self._shader = GelShader(cfg.tactile_shape, self._pads["left"].mm_per_pixel, cfg.tactile_noise_std)
         self._renderer = None
         self._camera = self._id(mujoco.mjtObj.mjOBJ_CAMERA, "ext")
@@ -326,6 +330,7 @@ class VisuoTactileEnv(gym.Env):
         mujoco.mj_forward(self.model, self.data)
         for _ in range(self.settle_steps):
             mujoco.mj_step(self.model, self.data)
+        self._capture_touch(reset=True)
         self._divergences = self._divergence_count()
         self._needs_reset = False
         self._sync_geometry()
@@ -339,6 +344,7 @@ class VisuoTactileEnv(gym.Env):
         self._apply_action(action)
         for _ in range(self.n_substeps):
             mujoco.mj_step(self.model, self.data)
+        self._capture_touch()
         unstable = self._divergence_count() > self._divergences or not np.isfinite(self.data.qpos).all()
         if unstable:
             self._needs_reset = True
@@ -403,6 +409,15 @@ class VisuoTactileEnv(gym.Env):
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_collision(self.model, self.data)
 
+    def _capture_touch(self, reset: bool = False) -> None:
+        """The pads' contact forces, measured right after the sub-steps (before ``_sync_geometry``
+        replaces the contact list); at reset also the shear fields' anchors."""
+        if not self.config.tactile:
+            return
+        if reset:
+            self._shear.reset()
+        self._gel.capture(self.model, self.data)
+
     def _divergence_count(self) -> int:
         """How often MuJoCo found NaN, infinite or huge positions, velocities or accelerations (it
         then resets the state by itself, so the count is the only trace)."""
@@ -420,11 +435,13 @@ class VisuoTactileEnv(gym.Env):
             self._renderer.update_scene(self.data, self._camera)
             obs["rgb"] = self._renderer.render()
         if cfg.tactile:
-            for side, pad in self._pads.items():
-                depth = pad.read(self.model, self.data)
-                obs[f"tactile_{side}"] = self._shader.render(depth, self.np_random)
-                obs[f"tactile_depth_{side}"] = depth
-                obs[f"tactile_shear_{side}"] = np.zeros((*cfg.tactile_shape, 2), np.float32)
+            depth = self._gel.read(self.model, self.data)  # (2, h, w): left, right
+            shear = self._shear.update(self.data, depth)
+            images = self._shader.render(depth, self.np_random, shear)
+            for p, side in enumerate(self._pads):
+                obs[f"tactile_{side}"] = images[p]
+                obs[f"tactile_depth_{side}"] = depth[p]
+                obs[f"tactile_shear_{side}"] = shear[p]
         obs["proprio"] = self._proprio()
         return obs
 
@@ -442,12 +459,19 @@ class VisuoTactileEnv(gym.Env):
 
 
 def compose_frame(obs: dict) -> np.ndarray:
-    """Camera image with the left and right tactile images stacked beside it, (S, S + S/2, 3) uint8."""
+    """Camera image with the left and right tactile images stacked beside it, (S, S + S/2, 3) uint8;
+    each tactile image keeps its aspect (GelSight Mini: 18.6 x 14.3 mm), centred in its S/2 square."""
     rgb = obs["rgb"]
     size = rgb.shape[0]
     if "tactile_left" not in obs:
         return rgb
     half = size // 2
-    tiles = [cv2.resize(obs[f"tactile_{s}"], (half, half), interpolation=cv2.INTER_NEAREST) for s in ("left", "right")]
-    column = np.concatenate(tiles + [np.zeros((size - 2 * half, half, 3), np.uint8)], axis=0)
+    column = np.zeros((size, half, 3), np.uint8)
+    for i, side in enumerate(("left", "right")):
+        image = obs[f"tactile_{side}"]
+        h, w = image.shape[:2]
+        th, tw = (half, max(1, round(half * w / h))) if h >= w else (max(1, round(half * h / w)), half)
+        tile = cv2.resize(image, (tw, th), interpolation=cv2.INTER_AREA)
+        r0, c0 = i * half + (half - th) // 2, (half - tw) // 2
+        column[r0 : r0 + th, c0 : c0 + tw] = tile
     return np.concatenate([rgb, column], axis=1)

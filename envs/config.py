@@ -11,8 +11,9 @@ class EnvConfig:
 
     image_size: int = 64
     """Side (px) of the square external camera image ``rgb``; e.g. 64, 128, 224."""
-    tactile_shape: tuple[int, int] = (32, 32)
-    """(rows, cols) of each tactile image and indentation map."""
+    tactile_shape: tuple[int, int] = (48, 36)
+    """(rows, cols) of each tactile image, indentation map and shear field: rows along the finger
+    (18.6 mm, row 0 at the tip), cols across it (14.3 mm), as a GelSight Mini's active area."""
     control_hz: float = 20.0
     """Control steps per simulated second (10-20 Hz)."""
     physics_dt: float = 0.002
@@ -21,8 +22,11 @@ class EnvConfig:
     """End-effector translation (m) per control step at |action| = 1 (0.2 m/s at 20 Hz)."""
     max_rotation: float = 0.1
     """End-effector rotation (rad, axis-angle in the world frame) per control step at |action| = 1."""
-    tactile_noise_std: float = 4.0
+    tactile_noise_std: float = 3.0
     """Pixel noise (0-255 scale) of the tactile RGB images; ManiSkill-ViTac uses about 4. 0 = none."""
+    tactile_ray_pitch_mm: float = 0.8
+    """Spacing (mm) of the tactile rays on the gel, upsampled bilinearly to ``tactile_shape``: the gel
+    cannot follow features much finer than its 4 mm thickness. 0 = one ray per pixel."""
     reward_type: str = "sparse"
     """"sparse": 1 on success, else 0. "dense": the task's documented shaping reward."""
     rgb: bool = True
@@ -49,6 +53,8 @@ class EnvConfig:
             raise ValueError(f"tactile_shape must be (rows, cols), each >= 8, got {self.tactile_shape}")
         if self.reward_type not in ("sparse", "dense"):
             raise ValueError(f"reward_type must be 'sparse' or 'dense', got {self.reward_type!r}")
+        if not self.tactile_ray_pitch_mm >= 0:
+            raise ValueError(f"tactile_ray_pitch_mm must be >= 0 (0 = one ray per pixel), got {self.tactile_ray_pitch_mm}")
         if self.tactile_noise_std < 0:
             raise ValueError(f"tactile_noise_std must be >= 0, got {self.tactile_noise_std}")
         object.__setattr__(self, "tactile_shape", tuple(int(v) for v in self.tactile_shape))

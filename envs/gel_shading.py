@@ -1,22 +1,59 @@
-"""GelSight-style tactile RGB from an indentation map: the Phong model of ManiSkill-ViTac.
+"""GelSight-style tactile RGB from an indentation map and a shear field.
 
-With D the gel surface's depth seen from the sensor camera, in pixels of the map (D = D0 - d for an
-indentation d), the surface normal is ``n = normalise(-dD/dx, -dD/dy, 1) = normalise(dd/dx, dd/dy, 1)``. Three coloured lights shine at a low angle,
-``L = (1, 0, 0.344)`` green, ``(0, -1, 0.344)`` blue, ``(0, 1, 0.344)`` red; each contributes
-``colour * (kd * max(n.L, 0) + ks * max(R.V, 0) ** 5)`` with ``R = 2 (n.L) n - L``, ``V = (0, 0, 1)``,
-``colour = 155``, ``kd = 0.6``, ``ks = 0.1``. The difference from a flat gel's render is blurred by a
-5x5 Gaussian (sigma 2), as the gel's elastomer smooths it, and added to a no-contact background
-image; optional Gaussian pixel noise follows. With no contact the image is the background (plus
-noise).
+Three ways to shade a GelSight image, side by side:
 
-Departure: ManiSkill-ViTac renders 0.06 mm pixels at 240x320; our default maps are 32x32 over a
-22 mm pad (0.69 mm pixels), so slopes per pixel are larger and the same formula shades harder.
+| | TACTO (Wang et al., RA-L 2022) | Taxim (Si & Yuan, RA-L 2022) | ours |
+|---|---|---|---|
+| input | depth map from a pyrender camera in the gel | height map of the pressed gel | Winkler indentation ``d`` (``envs.tactile``) |
+| geometry -> light | depth -> surface normals -> Phong with three coloured point lights | gradients (gx, gy) binned -> per-pixel polynomial look-up table (RGB from gx, gy and the pixel's position), calibrated from presses of a ~4 mm ball on the real sensor | normals from ``d`` -> Phong, three coloured lights at a low angle (ManiSkill-ViTac's constants) |
+| flat regions | background image; a uniform press shows nothing | the table's constant term; also nothing | a depth-dependent tint (below) |
+| blur, noise | difference from the flat render blurred, added to a real background; noise sigma 7 | the look-up is itself smooth; real background | difference blurred by a Gaussian of ``BLUR_MM``; synthetic background; noise sigma ``noise_std`` |
+| markers | none | FEM-superposed marker motion | 9 x 7 dots displaced by the shear field (``envs.shear``; FOTS's model) |
+
+Ours, per pixel. With ``d`` the indentation (mm) and pixel pitches ``(p_r, p_c)`` (mm), the gel
+surface's normal is ``n = normalise(dd/dx, dd/dy, 1)`` (derivatives by central differences, in mm
+per mm). Each light ``L`` in ``(1, 0, 0.344)`` green, ``(0, -1, 0.344)`` blue, ``(0, 1, 0.344)`` red
+(normalised) contributes ``155 * (0.6 max(n.L, 0) + 0.1 max(R.V, 0)^5)`` with ``R = 2 (n.L) n - L`` and
+``V = (0, 0, 1)``. The difference from a flat gel's shading is blurred by a Gaussian of ``BLUR_MM``
+(0.5 mm, the elastomer's smoothing) and added to the background. Then
+
+    I = (background + blurred Phong difference - tint(d)) * (1 - MARKER_ALPHA * markers) + noise,
+    tint(d) = TINT_CONTACT * (1 - exp(-d / TINT_DEPTH_MM)) + TINT_PER_MM * d,
+
+``TINT_CONTACT`` = (22, 27, 32) grey levels (R, G, B) reached within ``TINT_DEPTH_MM`` = 0.25 mm, and
+``TINT_PER_MM`` = (10, 12, 14) per mm beyond: the pressed gel darkens, more in blue. This is a
+legibility term, not a calibrated one: a real gel under a uniform press does change (the coating
+meets the object, the markers spread), and TACTO's and Taxim's flat-region terms do not model it.
+The first term makes any contact visible, the second keeps the depth (the force of a flat press)
+readable. It keeps contacts legible where Phong alone shows nothing: a flat face covering the whole
+pad at uniform depth, or the inside of a large imprint. ``markers`` is
+the marker mask (``GelMarkers``), displaced by the shear field. Without contact and shear the image is
+the background with the markers at rest (plus noise): ``no_contact_image``.
+
+Calibration targets (tests/envs/test_gel.py): a 4 mm-radius sphere pressed 1 mm changes a 32 x 32
+image by >= 20 grey levels on average inside the contact (measured: 28, noise sigma 3; 28 at 48 x
+36); an edge across the pad and a flat face over the whole pad are visible (a box edge: a step of
+about 25 levels within 2 rows; a flat face over the pad at 2, 10, 30 N: 6, 21, 34 levels). Departure from TACTO/Taxim: synthetic background, no calibration against a
+real sensor (the gradients' look-up would need one), a few-pixel-wide gel (48 x 36 by default).
 """
 
 from __future__ import annotations
 
 import cv2
 import numpy as np
+
+#: The GelSight Mini's active area (mm): along the finger (rows) x across (cols).
+PAD_MM = (18.6, 14.3)
+#: Gaussian blur of the shading difference (mm, sigma).
+BLUR_MM = 0.5
+#: Darkening of the pressed gel (grey levels, R, G, B): saturating with the contact, and per mm.
+TINT_CONTACT = np.array([22.0, 27.0, 32.0], np.float32)
+TINT_DEPTH_MM = 0.25
+TINT_PER_MM = np.array([10.0, 12.0, 14.0], np.float32)
+#: Marker grid: rows along the finger x cols across; dot radius (mm); how dark a dot's centre is.
+MARKER_GRID = (9, 7)
+MARKER_RADIUS_MM = 0.45
+MARKER_ALPHA = np.float32(0.7)
 
 # The three lights normalised: red (0, a, c), green (a, 0, c), blue (0, -a, c).
 _A = np.float32(1.0 / np.sqrt(1.0 + 0.344**2))  # float32 scalars keep the arithmetic in float32
@@ -32,7 +69,7 @@ def _shade(nx: np.ndarray, ny: np.ndarray, nz: np.ndarray) -> np.ndarray:
     np.negative(n_dot_l[0], out=n_dot_l[2])
     n_dot_l += _C * nz
     r_dot_v = n_dot_l * (nz + nz) - _C  # R.V with R = 2 (n.L) n - L and V = (0, 0, 1)
-    np.maximum(r_dot_v, 0, out=r_dot_v)
+    np.maximum(r_dot_v, 1e-6, out=r_dot_v)  # (not 0: its 5th power would be subnormal, and slow)
     np.maximum(n_dot_l, 0, out=n_dot_l)
     specular = r_dot_v * r_dot_v
     specular *= specular
@@ -46,7 +83,7 @@ _FLAT = _shade(*(np.full((1, 1), v, np.float32) for v in (0.0, 0.0, 1.0)))[0, 0]
 
 
 def gel_background(shape: tuple[int, int]) -> np.ndarray:
-    """The no-contact image of a gel, (h, w, 3) float32: a lit elastomer with a soft vignette."""
+    """The lit elastomer without contact or markers, (h, w, 3) float32: a soft vignette and tint."""
     h, w = shape
     yy, xx = np.meshgrid(np.linspace(-1, 1, h), np.linspace(-1, 1, w), indexing="ij")
     vignette = 1.0 - 0.12 * (xx**2 + yy**2)
@@ -55,59 +92,196 @@ def gel_background(shape: tuple[int, int]) -> np.ndarray:
     return (base * vignette[..., None] + tint).astype(np.float32)
 
 
-def no_contact_image(shape: tuple[int, int]) -> np.ndarray:
-    """The tactile image a pad of ``shape`` shows without contact and without noise, (h, w, 3) uint8."""
-    return _to_uint8(gel_background(tuple(shape)))
+def tint(depth_mm: np.ndarray) -> np.ndarray:
+    """The darkening (h, w, 3) float32 of the pressed gel, grey levels (see the module docstring)."""
+    d = depth_mm[..., None]
+    return TINT_CONTACT * (1.0 - np.exp(d * np.float32(-1.0 / TINT_DEPTH_MM))) + TINT_PER_MM * d
+
+
+def _pitch(shape: tuple[int, int], mm_per_pixel=None) -> tuple[float, float]:
+    if mm_per_pixel is None:
+        return (PAD_MM[0] / shape[0], PAD_MM[1] / shape[1])
+    p = np.broadcast_to(np.asarray(mm_per_pixel, dtype=np.float64), (2,))
+    return (float(p[0]), float(p[1]))
+
+
+class GelMarkers:
+    """The printed marker grid: ``MARKER_GRID`` dots on a regular grid, drawn as Gaussian dots
+    (sigma = 0.6 x radius) and carried by the shear field: the mask at pixel x is the rest mask at
+    ``x - u(x)`` (backward warping, as the gel's material at x came from x - u).
+
+    Args:
+        shape: (h, w) of the image.
+        mm_per_pixel: (along rows, along cols) pitch, mm.
+    """
+
+    def __init__(self, shape: tuple[int, int], mm_per_pixel):
+        self.shape = tuple(shape)
+        self.mm_per_pixel = _pitch(self.shape, mm_per_pixel)
+        h, w = self.shape
+        nr, nc = MARKER_GRID
+        rows = (np.arange(nr) + 0.5) / nr * h - 0.5  # rest centres, pixels
+        cols = (np.arange(nc) + 0.5) / nc * w - 0.5
+        rr, cc = np.meshgrid(rows, cols, indexing="ij")
+        self.rest = np.stack([rr.ravel(), cc.ravel()], axis=1)  # (M, 2) row, col
+        sigma_mm = 0.6 * MARKER_RADIUS_MM
+        er = (np.arange(h)[None, :] - self.rest[:, :1]) * (self.mm_per_pixel[0] / sigma_mm)  # (M, h)
+        ec = (np.arange(w)[None, :] - self.rest[:, 1:]) * (self.mm_per_pixel[1] / sigma_mm)  # (M, w)
+        # Separable dots summed elementwise (not a BLAS product, whose rounding can depend on alignment).
+        mask = np.minimum((np.exp(-0.5 * er * er)[:, :, None] * np.exp(-0.5 * ec * ec)[:, None, :]).sum(axis=0), 1.0)
+        mask[mask < 1e-12] = 0.0  # no subnormal float32 (they would slow every product 50x)
+        self.rest_mask = mask.astype(np.float32)
+        #: What the markers leave of the light, (h, w): 1 - MARKER_ALPHA * mask.
+        self.rest_factor = (1.0 - MARKER_ALPHA * self.rest_mask).astype(np.float32)
+        gr, gc = np.meshgrid(np.arange(h, dtype=np.float32), np.arange(w, dtype=np.float32), indexing="ij")
+        self._grid = np.stack([gc, gr], axis=-1)  # (h, w, 2): (col, row) of each pixel
+        self._inv_pitch = np.array([1.0 / self.mm_per_pixel[1], 1.0 / self.mm_per_pixel[0]], np.float32)  # (x, z)
+        self._neg_inv_pitch = -self._inv_pitch
+
+    def _warp(self, image: np.ndarray, shear_mm: np.ndarray, border: float) -> np.ndarray:
+        """``image`` (h, w) sampled at ``x - u(x)`` for each of the fields (P, h, w, 2): (P, h, w)."""
+        n, h, w = shear_mm.shape[0], *self.shape
+        maps = shear_mm * self._neg_inv_pitch  # (P, h, w, 2): (col, row) offsets in pixels
+        maps += self._grid  # (h, w, 2): each pixel's own (col, row)
+        out = cv2.remap(image, maps.reshape(n * h, w, 2), None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=border)
+        return out.reshape(n, h, w)
+
+    def mask(self, shear_mm: np.ndarray | None) -> np.ndarray:
+        """(h, w) float32 in [0, 1], 1 at a dot's centre, under the field (h, w, 2) (at rest if None)."""
+        return self.rest_mask if shear_mm is None else self._warp(self.rest_mask, shear_mm[None], 0.0)[0]
+
+    def factor(self, shear_mm: np.ndarray) -> np.ndarray:
+        """(P, h, w) float32: ``1 - MARKER_ALPHA * mask`` under each of the fields (P, h, w, 2)."""
+        return self._warp(self.rest_factor, shear_mm, 1.0)
+
+
+def no_contact_image(shape: tuple[int, int], mm_per_pixel=None) -> np.ndarray:
+    """The tactile image a pad shows without contact and without noise, (h, w, 3) uint8: the
+    background with the markers at rest (GelSight Mini pitch unless ``mm_per_pixel`` is given)."""
+    shape = tuple(shape)
+    markers = GelMarkers(shape, _pitch(shape, mm_per_pixel))
+    return _to_uint8(gel_background(shape) * markers.rest_factor[..., None])
+
+
+#: The look-up tables' ranges: surface slopes (mm/mm) in [-SLOPE_MAX, SLOPE_MAX], depths in [0, 4] mm.
+SLOPE_MAX, SLOPE_BINS = 3.0, 121
+DEPTH_MAX_MM, DEPTH_BINS = 4.0, 401
+
+
+def _phong_table() -> np.ndarray:
+    """(SLOPE_BINS, SLOPE_BINS, 3) float32: the Phong difference from flat, indexed [dy bin, dx bin]."""
+    slopes = np.linspace(-SLOPE_MAX, SLOPE_MAX, SLOPE_BINS, dtype=np.float32)
+    dy, dx = np.meshgrid(slopes, slopes, indexing="ij")
+    nz = 1.0 / np.sqrt(dx * dx + dy * dy + 1.0)
+    return np.ascontiguousarray(_shade(dx * nz, dy * nz, nz) - _FLAT, dtype=np.float32)
+
+
+def _tint_table() -> np.ndarray:
+    """(1, DEPTH_BINS, 3) float32: ``tint(d)`` for d on a regular grid over [0, DEPTH_MAX_MM]."""
+    d = np.linspace(0.0, DEPTH_MAX_MM, DEPTH_BINS, dtype=np.float32)[None, :]
+    return np.ascontiguousarray(tint(d), dtype=np.float32)
+
+
+_PHONG_TABLE = _phong_table()
+_TINT_TABLE = _tint_table()
 
 
 class GelShader:
-    """Renders indentation maps of one size into tactile RGB images.
+    """Renders indentation maps (and shear fields) of one size into tactile RGB images.
+
+    The Phong term and the tint are evaluated through look-up tables (``_PHONG_TABLE`` over the two
+    slopes, 0.05 per bin, slopes beyond +-3 clamped; ``_TINT_TABLE`` over the depth, 0.01 mm per bin),
+    interpolated bilinearly by ``cv2.remap``: the documented formulas, tabulated, as Taxim tabulates its
+    calibrated polynomial (and cheaper than evaluating them per pixel). Several pads render in one
+    pass, stacked along the rows with replicated border rows between them.
 
     Args:
         shape: (h, w) of the maps.
-        mm_per_pixel: pixel pitch of the maps on the gel.
+        mm_per_pixel: pixel pitch on the gel, mm: a number or (along rows, along cols).
         noise_std: standard deviation of the pixel noise (0 = none).
     """
 
-    def __init__(self, shape: tuple[int, int], mm_per_pixel: float, noise_std: float = 0.0):
+    def __init__(self, shape: tuple[int, int], mm_per_pixel, noise_std: float = 0.0):
         self.shape = tuple(shape)
-        self.mm_per_pixel = float(mm_per_pixel)
+        self.mm_per_pixel = _pitch(self.shape, mm_per_pixel)
         self.noise_std = float(noise_std)
-        self.background = gel_background(self.shape)
-        self._background_u8 = _to_uint8(self.background.copy())
-        self._noise = np.empty((*self.shape, 3), np.float32)
+        self.markers = GelMarkers(self.shape, self.mm_per_pixel)
+        self.background = gel_background(self.shape)  # without markers
+        self.rest_image = self.background * self.markers.rest_factor[..., None]  # float32
+        self._rest_u8 = _to_uint8(self.rest_image.copy())
+        self._rest_factor3 = np.repeat(self.markers.rest_factor[..., None], 3, axis=-1)  # (h, w, 3)
+        sr, sc = (BLUR_MM / p for p in self.mm_per_pixel)
+        ksize = (2 * int(np.ceil(2 * sc)) + 1, 2 * int(np.ceil(2 * sr)) + 1)  # (w, h)
+        self._blur = (ksize, sc, sr)
+        self._border = ksize[1] // 2  # replicated rows above and below each pad in the stack
+        b, (h, w) = self._border, self.shape
+        self._padded_background = np.concatenate([self.background[:1]] * b + [self.background] + [self.background[-1:]] * b)
+        # Sobel's [-1, 0, 1] over 2 pixels -> slope per mm -> a bin of the Phong table.
+        per_bin = (SLOPE_BINS - 1) / (2.0 * SLOPE_MAX)
+        self._sobel_scale = (0.5 * per_bin / self.mm_per_pixel[1], 0.5 * per_bin / self.mm_per_pixel[0])  # (x, y)
+        self._sobel_delta = 0.5 * (SLOPE_BINS - 1)
+        self._tint_scale = np.float32((DEPTH_BINS - 1) / DEPTH_MAX_MM)
+        # The padded stack's rows as indices into a pad's rows: b copies of row 0, the rows, b copies
+        # of the last row (one ``np.take`` builds the replicated border rows).
+        self._stack_rows = np.concatenate([np.zeros(b, np.intp), np.arange(h), np.full(b, h - 1, np.intp)])
+        self._zeros = {}  # n -> (n (h + 2b), w) zeros: the tint table's row coordinate
+        self._noise = {}  # n -> (n h, 3 w) float32 buffer for the pixel noise
 
-    def render(self, depth_mm: np.ndarray, rng: np.random.Generator | None = None) -> np.ndarray:
-        """(h, w) float indentation in mm -> (h, w, 3) uint8 tactile image."""
-        if depth_mm.shape != self.shape:
+    def render(self, depth_mm: np.ndarray, rng: np.random.Generator | None = None, shear_mm: np.ndarray | None = None) -> np.ndarray:
+        """Indentation in mm, (h, w) or (P, h, w) for P pads (and optionally the shear fields in mm,
+        (h, w, 2) or (P, h, w, 2)) -> tactile images, (h, w, 3) or (P, h, w, 3) uint8."""
+        single = depth_mm.ndim == 2
+        depth = depth_mm[None] if single else depth_mm
+        if depth.shape[1:] != self.shape:
             raise ValueError(f"indentation map of shape {self.shape} expected, got {depth_mm.shape}")
-        if not depth_mm.any():
+        if shear_mm is not None:
+            shear = shear_mm[None] if single else shear_mm
+            if shear.shape != (*depth.shape, 2):
+                raise ValueError(f"shear field of shape {(*depth.shape, 2)} expected, got {shear_mm.shape}")
+        n, (h, w), b = depth.shape[0], self.shape, self._border
+        pressed = depth.any(axis=(1, 2))
+        if not pressed.any():
+            # No contact, so no shear either (the field is zero without contact).
             if self.noise_std == 0:
-                return self._background_u8.copy()
-            image = self.background
+                return (self._rest_u8 if single else np.broadcast_to(self._rest_u8, (n, h, w, 3))).copy()
+            image = np.broadcast_to(self.rest_image, (n, h, w, 3)).copy()
         else:
-            # Central differences of d in pixels (one-sided halves at the border).
-            scale = 0.5 / self.mm_per_pixel  # half of the [-1, 0, 1] kernel, mm -> pixels
-            dx = cv2.Sobel(depth_mm, cv2.CV_32F, 1, 0, ksize=1, scale=scale, borderType=cv2.BORDER_REPLICATE)
-            dy = cv2.Sobel(depth_mm, cv2.CV_32F, 0, 1, ksize=1, scale=scale, borderType=cv2.BORDER_REPLICATE)
-            nz = dx * dx + dy * dy + 1
-            np.sqrt(nz, out=nz)
-            np.reciprocal(nz, out=nz)  # n = (dx, dy, 1) * nz, unit
-            diff = np.ascontiguousarray(_shade(dx * nz, dy * nz, nz) - _FLAT)  # (h, w, 3)
-            image = self.background + cv2.GaussianBlur(diff, (5, 5), 2.0, borderType=cv2.BORDER_REPLICATE)
+            rows = h + 2 * b
+            flat = np.take(depth, self._stack_rows, axis=1).reshape(n * rows, w)  # (n (h + 2b), w)
+            ksize, sigma_x, sigma_y = self._blur
+            bx = cv2.Sobel(flat, cv2.CV_32F, 1, 0, ksize=1, scale=self._sobel_scale[0], delta=self._sobel_delta, borderType=cv2.BORDER_REPLICATE)
+            by = cv2.Sobel(flat, cv2.CV_32F, 0, 1, ksize=1, scale=self._sobel_scale[1], delta=self._sobel_delta, borderType=cv2.BORDER_REPLICATE)
+            diff = cv2.remap(_PHONG_TABLE, bx, by, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            blurred = cv2.GaussianBlur(diff, ksize, sigma_x, sigmaY=sigma_y, borderType=cv2.BORDER_REPLICATE)
+            zeros = self._zeros.get(n)
+            if zeros is None:
+                zeros = self._zeros[n] = np.zeros((n * rows, w), np.float32)
+            blurred -= cv2.remap(_TINT_TABLE, flat * self._tint_scale, zeros, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            # The pads' rows without the border rows, plus the background: a new contiguous array.
+            image = np.add(blurred.reshape(n, rows, w, 3)[:, b : b + h], self.background)  # (n, h, w, 3)
+            # The markers (factor broadcast over the three channels).
+            if shear_mm is not None and shear.any():
+                image *= self.markers.factor(shear)[..., None]
+            else:
+                image *= self._rest_factor3
         if self.noise_std > 0:
             if rng is None:
                 raise ValueError("noise_std > 0 needs a random generator: pass the env's np_random")
             # OpenCV's generator, seeded from ``rng`` for each image: deterministic given the env's
             # seed, and 2.5x cheaper than NumPy's normal draws at this size.
+            noise = self._noise.get(n)
+            if noise is None:
+                noise = self._noise[n] = np.empty((n * h, w * 3), np.float32)
             cv2.setRNGSeed(int(rng.integers(2**31)))
-            cv2.randn(self._noise.reshape(self.shape[0], -1), 0.0, self.noise_std)
-            image = image + self._noise
-        return _to_uint8(image)
+            cv2.randn(noise, 0.0, self.noise_std)
+            image += noise.reshape(n, h, w, 3)
+        out = _to_uint8(image)
+        return out[0] if single else out
 
 
 def _to_uint8(image: np.ndarray) -> np.ndarray:
     """Round to the nearest integer and saturate to [0, 255] (in place on ``image``)."""
     image += 0.5
-    np.clip(image, 0.0, 255.0, out=image)
+    np.maximum(image, 0.0, out=image)  # np.clip's values, without its Python wrapper (~2 us)
+    np.minimum(image, 255.0, out=image)
     return image.astype(np.uint8)

@@ -1,38 +1,99 @@
-"""Indentation maps of the gel pads, measured by rays cast through each pad.
+"""The gel pads' indentation maps: one material model for every pad, driven by the measured force.
 
-Each pad carries a virtual sensor camera at the back of the gel, inside its finger, as a GelSight
-sensor has. One ray per pixel leaves the camera's centre towards a grid on the gel's contact surface
-(so a pixel always shows the same point of the surface) and finds the nearest surface with ``mujoco.mj_multiRay`` (in C; geoms of the finger's own body, the gel
-included, are ignored). A soft gel contact lets the object sink into the pad, so
+Geometry (GelSight Mini): each pad's active area is 18.6 mm along the finger (image rows, row 0 at
+the fingertip) x 14.3 mm across it (image cols, along the pad's x axis); the gel is ``h`` = 4 mm
+thick (the ``gel`` default class of ``assets/common.xml``; ManiSkill-ViTac's gel is 4 mm too).
 
-    indentation = gel thickness - distance from the back face to the object, along the pad normal,
+Why not MuJoCo's penetration. The pad is a soft MuJoCo contact, which carries the physics (grip,
+friction). Its penetration is not a material law: for the same force it scales with the contact's
+effective mass, so the same press read 14x different pressures per mm across the v0 tasks. The
+sensor therefore takes from MuJoCo only what it measures well, the pad's total normal contact force
+``F`` (the normal rows of the pad contacts' constraint forces, as ``mj_contactForce`` reads them,
+right after the physics sub-steps, where the contact list and the constraint forces belong
+together) and the object's *shape* near the pad (rays), and computes the indentation with one
+elastic law.
 
-clipped to [0, thickness]: 0 where nothing is within the gel, which is what "no contact" means.
-Rays are cast once per control step, never inside the physics sub-steps.
+Material model: a Winkler (elastic-foundation) layer. Local pressure is proportional to local
+indentation, ``p(x) = k d(x)``, with ``k = E / h`` (a thin layer of modulus E and thickness h
+compressed under free lateral expansion):
 
-Only geoms inside the gel's volume can give a non-zero reading, and every such geom intersects the
-pad geom and so is in MuJoCo's contact list. A pad with no contact therefore reads exactly zero
-without casting a ray, and static geoms are only ray-tested when one of them touches the pad.
-This needs the contact list of the current positions (the env runs ``mj_collision`` after the
-sub-steps).
+    E = 0.5 MPa   silicone elastomer; GelSight gels are soft silicones with E of order 0.1-1 MPa;
+                  chosen inside that range so that the tasks' grips (2-20 N, at most 40 N from the
+                  finger servos) indent at most about 1.5 mm (LiftBottle's 33 N grip on its 25 mm
+                  bottle: 1.5 mm);
+    h = 4 mm      the gel's thickness;
+    k = E / h = 0.125 N/mm^3.
+
+With ``g(x)`` the gap between the undeformed gel surface and the object along the pad normal
+(negative where MuJoCo lets the object into the gel), the object is pressed in rigidly by an offset
+``s``: ``d(x) = clip(s - g(x), 0, h)``, and ``s`` solves the force balance
+
+    k * A_px * sum_x d(x) = F          (A_px: the area of one pixel on the gel)
+
+(``d`` is monotone in ``s``: sort the gaps and water-fill). Consequences, the documented depths:
+    sphere of radius R:     F = k V(cap) = pi k delta^2 (R - delta / 3), so for delta << R
+                            delta = sqrt(F / (pi R k));
+    flat face on area A:    uniform depth delta = F / (k A)  (the whole pad: A = 266 mm^2);
+    cylinder, radius R, length L on the pad: delta = (3 F / (4 k L sqrt(2R)))^(2/3).
+E.g. a 4 mm sphere needs 1.44 N for 1 mm; a flat face covering the pad, 20 N -> 0.60 mm; a 10 x 10
+mm face at the servos' 40 N, 3.2 mm (small hard contacts at full force go deeper than 1.5 mm, as
+real gels do). The depth saturates at ``h`` (the gel bottoms out on the rigid finger, which carries
+the rest). Measured (tests/envs/test_gel.py, every task's pad): a 4 mm sphere at 1.44 N -> 1.02 mm,
+at 6 N -> 2.15 mm (documented 1.00 and 2.16).
+
+Rays. A sensor camera sits behind the gel, inside its finger, as in a GelSight. One ray per point of
+a grid on the gel's contact surface (so a point always shows the same spot of the surface) finds the
+nearest surface with ``mujoco.mj_multiRay`` (in C; the finger's own body is ignored). The rays see
+objects from the sensor camera (an object MuJoCo let deeper than the gel is still seen) to at least
+``h`` beyond the gel's surface, so the shape around a contact is known beyond MuJoCo's penetration.
+The camera's perspective is undone (a hit at gap g lies (1 + g / D) times as far from the optical
+axis as its pixel's surface point, D = 15 mm from camera to surface: one fixed-point step). The ray
+grid is coarser than the image (``ray_pitch_mm``, 0.8 mm by default, 23 x 18 rays: the gel's surface
+cannot follow features much finer than its 4 mm thickness) and is bilinearly upsampled to the image
+grid before the force balance, hits and misses interpolated apart (normalised interpolation) so that
+an outline lies halfway between a hit and a miss; ``ray_pitch_mm=0`` casts one ray per pixel. A pad
+with no contact in MuJoCo's list (of the current positions: the env runs ``mj_collision`` after the
+sub-steps) or with no measured force reads exactly zero without a ray. ``GelPads`` reads the two
+pads of a gripper together, one NumPy operation for both.
 
 Image convention (both pads alike): row i runs along the finger from its tip (row 0) towards the
-palm, column j runs along the hand's x axis. Seen from the object, the left image is the mirror of
-the right one, as two facing sensors are.
+palm, column j runs along the pad's x axis. Seen from the object, the left image is the mirror of the
+right one, as two facing sensors are.
 """
 
 from __future__ import annotations
 
+import cv2
 import mujoco
 import numpy as np
 
 #: Geom groups the rays see: 0 (visible collision geoms) and 3 (collision geoms hidden from the
 #: camera); not 1 (the gripper itself, which can never be inside the other pad's gel) nor 2 (visual).
 RAY_GROUPS = np.array([1, 0, 0, 1, 0, 0], dtype=np.uint8)
+#: The gel's Young's modulus (MPa = N/mm^2); see the module docstring.
+GEL_MODULUS_MPA = 0.5
+#: Default spacing (mm) of the ray grid on the gel surface.
+RAY_PITCH_MM = 0.8
+#: Largest in-plane gel displacement (mm) of the shear fields, per component (``envs.shear``).
+MAX_SHEAR_MM = 1.5
+_FAR = 1.0e3  # mm, the gap of a ray that hit nothing
+
+
+def winkler_depth(gap_mm: np.ndarray, force_n: float, stiffness: float, pixel_area: float, thickness: float) -> np.ndarray:
+    """Indentation (mm, same shape as ``gap_mm``) of a Winkler layer pressed by a rigid body.
+
+    ``gap_mm``: the body's gap to the undeformed surface per pixel (mm, negative inside);
+    ``force_n``: total normal force (N); ``stiffness``: k (N/mm^3); ``pixel_area``: mm^2;
+    ``thickness``: the depth at which the gel bottoms out (mm).
+    Solves ``stiffness * pixel_area * sum(clip(s - gap, 0, thickness)) = force_n`` for ``s`` (sort
+    the gaps, water-fill).
+    """
+    volume = np.array([max(force_n, 0.0) / (stiffness * pixel_area)])
+    return winkler_depths(gap_mm.reshape(1, -1).astype(np.float32), volume, thickness).reshape(gap_mm.shape)
 
 
 class GelPadSensor:
-    """Indentation map (mm) of one gel pad geom.
+    """The geometry of one gel pad geom and its rays; ``GelPads`` reads the pads of a gripper.
 
     Args:
         model: the compiled model.
@@ -40,6 +101,7 @@ class GelPadSensor:
         inward: +1 or -1, the sign of the pad frame's y axis that points out of the gel towards
             the other finger (-1 for the left finger, +1 for the right one).
         shape: (rows, cols) of the map.
+        ray_pitch_mm: spacing of the ray grid on the gel (0 = one ray per pixel).
         camera_depth: distance (m) from the sensor camera to the pad's back face.
     """
 
@@ -49,25 +111,38 @@ class GelPadSensor:
         pad_geom: str,
         inward: int,
         shape: tuple[int, int],
+        ray_pitch_mm: float = RAY_PITCH_MM,
         camera_depth: float = 0.011,
     ):
         self.geom_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, pad_geom)
         if self.geom_id < 0:
             raise ValueError(f"no geom named {pad_geom!r} in the model; expected the gel pad of a finger")
+        if inward not in (-1, 1):
+            raise ValueError(f"inward must be +1 or -1 (the pad's facing along its y axis), got {inward}")
         self.body_id = int(model.geom_bodyid[self.geom_id])
+        self.inward = inward
         half = model.geom_size[self.geom_id]  # (3,) half sizes: x across, y thickness, z along
+        self.half_size = np.array(half, dtype=np.float64)
         self.thickness = 2.0 * float(half[1])  # m
         rows, cols = shape
         self.shape = (rows, cols)
-        if inward not in (-1, 1):
-            raise ValueError(f"inward must be +1 or -1 (the pad's facing along its y axis), got {inward}")
+        self.mm_per_pixel = (2000.0 * float(half[2]) / rows, 2000.0 * float(half[0]) / cols)  # (row, col)
+        self.pixel_area = self.mm_per_pixel[0] * self.mm_per_pixel[1]  # mm^2
+        self.stiffness = GEL_MODULUS_MPA / (1000.0 * self.thickness)  # k = E / h, N/mm^3
+        # The ray grid: an integer-free choice of its size; it spans the same area as the image.
+        if ray_pitch_mm < 0:
+            raise ValueError(f"ray_pitch_mm must be >= 0 (0 = one ray per pixel), got {ray_pitch_mm}")
+        if ray_pitch_mm == 0:
+            self.ray_shape = (rows, cols)
+        else:
+            self.ray_shape = tuple(
+                int(min(n, max(2, round(2000.0 * float(h) / ray_pitch_mm)))) for n, h in ((rows, half[2]), (cols, half[0]))
+            )
+        rr, rc = self.ray_shape
         n = np.array([0.0, float(inward), 0.0])  # inward normal in the pad frame
-        # Pixel centres on the gel's contact surface, in the pad frame: x across, z along (tip = -z).
-        # Aiming the rays there maps each pixel to a fixed point of the surface, so an imprint
-        # appears where the object touches, without the sensor camera's perspective shrinking it.
-        xs = (np.arange(cols) + 0.5) / cols * 2.0 * half[0] - half[0]
-        zs = (np.arange(rows) + 0.5) / rows * 2.0 * half[2] - half[2]
-        zz, xx = np.meshgrid(zs, xs, indexing="ij")  # (rows, cols)
+        xs = (np.arange(rc) + 0.5) / rc * 2.0 * half[0] - half[0]
+        zs = (np.arange(rr) + 0.5) / rr * 2.0 * half[2] - half[2]
+        zz, xx = np.meshgrid(zs, xs, indexing="ij")  # (rr, rc)
         surface = np.stack([xx, np.full_like(xx, n[1] * half[1]), zz], axis=-1).reshape(-1, 3)  # (N, 3)
         self._origin_local = -n * (half[1] + camera_depth)  # behind the back face
         rays = surface - self._origin_local  # (N, 3)
@@ -75,28 +150,190 @@ class GelPadSensor:
         self._cos = self._dirs_local @ n  # (N,) cosine between each ray and the normal
         self._t0 = camera_depth / self._cos  # (N,) distance from the camera to the back face
         self._cutoff = float((camera_depth + 2.0 * self.thickness) / self._cos.min())
-        n_rays = rows * cols
-        self._geomid = np.empty(n_rays, dtype=np.int32)
-        self._dist = np.empty(n_rays, dtype=np.float64)
+        self._thickness_mm = 1000.0 * self.thickness
+        self._inv_surface_mm = np.float32(1.0 / (1000.0 * (camera_depth + self.thickness)))
+        # Image pixel centres in ray-grid index units (col, row), relative to the grid's centre.
+        centre = np.array([(rc - 1) / 2.0, (rr - 1) / 2.0], np.float32)
+        ri = (np.arange(rows, dtype=np.float32) + 0.5) * (rr / rows) - 0.5
+        ci = (np.arange(cols, dtype=np.float32) + 0.5) * (rc / cols) - 0.5
+        ri, ci = np.meshgrid(ri, ci, indexing="ij")
+        self._offsets = np.stack([ci, ri], axis=-1) - centre  # (rows, cols, 2)
+        # Pixel centres of the image on the gel surface, pad frame, mm: x across (cols), z along (rows).
+        px = (np.arange(cols) + 0.5) * self.mm_per_pixel[1] - 1000.0 * half[0]
+        pz = (np.arange(rows) + 0.5) * self.mm_per_pixel[0] - 1000.0 * half[2]
+        self.pixel_x, self.pixel_z = np.meshgrid(px.astype(np.float32), pz.astype(np.float32))  # (rows, cols)
+        self.normal_force = 0.0  # N, set by ``GelPads.capture``
+        self.partner_body = -1  # the body carrying most of the pad's normal force
 
-    def read(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
-        """Indentation map in millimetres, (rows, cols) float32, 0 = no contact."""
-        pairs = data.contact.geom[: data.ncon]  # (ncon, 2)
-        touching = pairs[(pairs == self.geom_id).any(axis=1)].ravel()
-        touching = touching[touching != self.geom_id]
-        if touching.size == 0:
-            return np.zeros(self.shape, dtype=np.float32)
-        static = bool((model.body_weldid[model.geom_bodyid[touching]] == 0).any())
+    def cast(self, model: mujoco.MjModel, data: mujoco.MjData, static: bool, geomid: np.ndarray, dist: np.ndarray) -> None:
+        """Cast this pad's rays into ``geomid`` and ``dist`` (each (N,), N = rays)."""
         rot = data.geom_xmat[self.geom_id].reshape(3, 3)  # pad frame -> world
         origin = data.geom_xpos[self.geom_id] + rot @ self._origin_local  # (3,)
         vec = (self._dirs_local @ rot.T).reshape(-1)  # (N*3,) world directions
-        mujoco.mj_multiRay(
-            model, data, origin, vec, RAY_GROUPS, static, self.body_id,
-            self._geomid, self._dist, None, self._dist.size, self._cutoff,
+        mujoco.mj_multiRay(model, data, origin, vec, RAY_GROUPS, static, self.body_id, geomid, dist, None, dist.size, self._cutoff)
+
+
+class GelPads:
+    """The pads of one gripper, read together (one NumPy operation serves all pads; they share
+    their shape and ray grid). Per control step: ``capture`` right after the physics sub-steps,
+    then ``read`` on the state of the current positions (after ``mj_collision``).
+
+    Args:
+        model: the compiled model.
+        pads: the pads' ``GelPadSensor``s (same shape and ray grid).
+    """
+
+    def __init__(self, model: mujoco.MjModel, pads: list[GelPadSensor]):
+        self.pads = list(pads)
+        first = self.pads[0]
+        if any(p.shape != first.shape or p.ray_shape != first.ray_shape for p in self.pads):
+            raise ValueError("all pads of a GelPads must share their shape and ray grid")
+        n_pads, (rr, rc), (rows, cols) = len(self.pads), first.ray_shape, first.shape
+        self.shape = first.shape
+        self._ids = np.array([p.geom_id for p in self.pads])
+        self._elliptic = model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+        self._geom_body = model.geom_bodyid.copy()
+        self._geom_static = model.body_weldid[model.geom_bodyid] == 0  # geoms welded to the world
+        self._force6 = np.zeros(6)
+        self.normal_force = np.zeros(n_pads)
+        self._geomid = np.empty((n_pads, rr * rc), np.int32)
+        self._dist = np.empty((n_pads, rr * rc), np.float64)
+        self._pair = np.empty((n_pads, rr * rc, 2), np.float32)
+        self._gap_a = np.stack([p._cos * 1000.0 for p in self.pads])  # gap (mm) = dist * a - b
+        self._gap_b = np.stack([(p._t0 * p._cos + p.thickness) * 1000.0 for p in self.pads])
+        self._gap_floor = np.float32(-0.5 / first._inv_surface_mm)
+        self._inv_surface_mm = first._inv_surface_mm
+        # Remap coordinates (col x, row y) into the pads' ray grids stacked along the rows, flat
+        # (P rows cols,): offsets from each grid's centre, the centres, each pad's row bounds.
+        pads_index = np.repeat(np.arange(n_pads), rows * cols).astype(np.float32)
+        self._offset_x = np.tile(first._offsets[..., 0].ravel(), n_pads)
+        self._offset_y = np.tile(first._offsets[..., 1].ravel(), n_pads)
+        self._centre_x = np.float32((rc - 1) / 2.0)
+        self._centre_y = (rr - 1) / 2.0 + rr * pads_index
+        self._low_y = rr * pads_index
+        self._high_y = rr * pads_index + (rr - 1.0)
+        self._thickness_mm = first._thickness_mm
+        self._volume_scale = np.array([1.0 / (p.stiffness * p.pixel_area) for p in self.pads])  # mm per N
+        self._counts = np.arange(1, rows * cols + 1, dtype=np.float64)
+
+    def reset(self) -> None:
+        self.normal_force[:] = 0.0
+        for p in self.pads:
+            p.normal_force, p.partner_body = 0.0, -1
+
+    def capture(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        """Record each pad's total normal contact force (N) and its main partner body (the one
+        carrying most of that force). Call right after the physics sub-steps, where
+        ``data.contact`` and ``data.efc_force`` belong to the same state."""
+        n = data.ncon
+        geom = data.contact.geom[:n]
+        address = data.contact.efc_address[:n]
+        if self._elliptic:  # the normal force is the first row of each contact's constraint
+            fn = data.efc_force[address]
+            fn[address < 0] = 0.0
+        else:
+            fn = np.zeros(n)
+            for i in np.flatnonzero(address >= 0).tolist():
+                mujoco.mj_contactForce(model, data, i, self._force6)
+                fn[i] = self._force6[0]
+        first, second = geom[:, 0], geom[:, 1]
+        for p, pad in enumerate(self.pads):
+            on_pad = (first == pad.geom_id) | (second == pad.geom_id)
+            force = fn * on_pad
+            best = int(force.argmax()) if n else 0
+            pad.normal_force = self.normal_force[p] = float(force.sum()) if n else 0.0
+            if n and force[best] > 0.0:
+                g1, g2 = geom[best]
+                pad.partner_body = int(self._geom_body[g2 if g1 == pad.geom_id else g1])
+            else:
+                pad.partner_body = -1
+
+    def _on_pads(self, pairs: np.ndarray) -> np.ndarray:
+        """(ncon,) bool: the contacts that involve one of the pads."""
+        first, second = pairs[:, 0], pairs[:, 1]
+        on = (first == self._ids[0]) | (second == self._ids[0])
+        for geom_id in self._ids[1:].tolist():
+            on |= (first == geom_id) | (second == geom_id)
+        return on
+
+    def gap(self, model: mujoco.MjModel, data: mujoco.MjData, touching: np.ndarray | None = None) -> np.ndarray:
+        """Gap (mm) between each pad's undeformed gel surface and the nearest object, (P, rows,
+        cols) float32: negative inside the gel, ``1000`` where nothing is near (and for the pads
+        that ``touching`` marks False, whose rays are not cast)."""
+        pairs = data.contact.geom[: data.ncon]  # (ncon, 2)
+        static = bool((self._geom_static[pairs].any(axis=1) & self._on_pads(pairs)).any())
+        for p, pad in enumerate(self.pads):
+            if touching is None or touching[p]:
+                pad.cast(model, data, static, self._geomid[p], self._dist[p])
+            else:
+                self._geomid[p] = -1
+        hit = self._geomid >= 0  # (P, N)
+        # Gap from the undeformed surface, mm: (dist - t0) cos - thickness. A hit behind the back
+        # face is an object MuJoCo let deeper than the gel (light bodies, hard grips): kept. Rays
+        # end about a gel thickness outside the surface.
+        # Normalised interpolation: (gap * hit, hit) interpolated together, so that a pixel between
+        # hits and misses takes the hits' gap, and the object's outline lies halfway between them.
+        pair = self._pair
+        np.multiply(self._dist * self._gap_a - self._gap_b, hit, out=pair[..., 0], casting="unsafe")
+        pair[..., 1] = hit
+        # Undo the sensor camera's perspective: a hit at gap g lies laterally at (1 + g / D) times
+        # its pixel's surface point (D: camera to surface), so the value that belongs to a pixel is
+        # the one measured 1 / (1 + g / D) as far out (one fixed-point step; misses: 1). The same
+        # remap upsamples each ray grid to the image grid (the grids stacked along the rows; the
+        # coordinates clamped to each pad's own grid).
+        first = self.pads[0]
+        (rr, rc), (rows, cols), n_pads = first.ray_shape, first.shape, len(self.pads)
+        scale = np.maximum(pair[..., 0], self._gap_floor)
+        scale *= self._inv_surface_mm
+        scale += 1.0
+        np.reciprocal(scale, out=scale)
+        scale = scale.reshape(n_pads * rr, rc)
+        if (rr, rc) != (rows, cols):
+            scale = cv2.resize(scale, (cols, n_pads * rows), interpolation=cv2.INTER_LINEAR)
+        scale = scale.reshape(-1)  # (P rows cols,): flat, so that each operation runs one long loop
+        map_x = self._offset_x * scale
+        map_x += self._centre_x
+        np.clip(map_x, 0.0, rc - 1.0, out=map_x)
+        map_y = self._offset_y * scale
+        map_y += self._centre_y
+        np.clip(map_y, self._low_y, self._high_y, out=map_y)
+        out = cv2.remap(pair.reshape(n_pads * rr, rc, 2), map_x.reshape(n_pads * rows, cols), map_y.reshape(n_pads * rows, cols),
+                        cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        weight = out[..., 1]
+        gap = out[..., 0] / np.maximum(weight, np.float32(0.5))
+        gap[weight < 0.5] = _FAR
+        return gap.reshape(n_pads, rows, cols)
+
+    def read(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+        """Indentation maps in millimetres, (P, rows, cols) float32, 0 = no contact."""
+        n_pads, (rows, cols) = len(self.pads), self.shape
+        pairs = data.contact.geom[: data.ncon]
+        present = np.array([bool((pairs == geom_id).any()) for geom_id in self._ids.tolist()])
+        touching = present & (self.normal_force > 0.0)  # (P,)
+        if not touching.any():
+            return np.zeros((n_pads, rows, cols), np.float32)
+        gap = self.gap(model, data, touching).reshape(n_pads, -1)
+        return winkler_depths(gap, self.normal_force * touching * self._volume_scale, self._thickness_mm, self._counts).reshape(
+            n_pads, rows, cols
         )
-        depth = (self._dist - self._t0) * self._cos  # (N,) normal distance from the back face
-        # No hit (-1), a hit beyond the gel, or one behind the sensor (never a gel contact): 0.
-        depth[(self._geomid < 0) | (depth < 0.0)] = self.thickness
-        indent = np.clip(self.thickness - depth, 0.0, None)
-        indent *= 1000.0
-        return indent.astype(np.float32).reshape(self.shape)
+
+
+def winkler_depths(gap_mm: np.ndarray, volume_mm: np.ndarray, thickness: float, counts: np.ndarray | None = None) -> np.ndarray:
+    """``winkler_depth`` for several pads at once: ``gap_mm`` (P, N), ``volume_mm`` (P,) the sum of
+    the depths each pad must reach (``F / (k A_px)``); returns (P, N) float32."""
+    n_pads, n = gap_mm.shape
+    g = np.sort(gap_mm, axis=1)  # misses (1000 mm) last
+    # Running sums along each row (OpenCV's integral image, 4x faster than np.cumsum here).
+    integral = cv2.integral(np.ascontiguousarray(g, dtype=np.float32), sdepth=cv2.CV_64F)  # (P + 1, N + 1)
+    s_all = integral[1:, 1:] - integral[:-1, 1:]
+    s_all += volume_mm[:, None]
+    s_all /= np.arange(1, n + 1, dtype=np.float64) if counts is None else counts[:n]
+    # The offset if exactly the first m pixels carry load, valid while it stays below the next gap
+    # (monotone in m); capped where the deepest point bottoms out.
+    valid = s_all[:, :-1] <= g[:, 1:]
+    k = np.where(valid.any(axis=1), valid.argmax(axis=1), n - 1)
+    s = np.minimum(s_all[np.arange(n_pads), k], g[:, 0] + thickness)
+    s[volume_mm <= 0.0] = -np.inf  # no force: no indentation
+    out = s[:, None].astype(np.float32) - gap_mm
+    np.clip(out, 0.0, thickness, out=out)
+    return out

@@ -42,21 +42,21 @@
       <geom name="lower_xp" class="fixture" pos="0.035 0 0.050" size="0.010 0.035 0.008"/>
       <geom name="lower_xn" class="fixture" pos="-0.035 0 0.050" size="0.010 0.035 0.008"/>
       <!-- The bore, tilted about y around the entry centre E (this body's origin): 4 walls (inner half
-           width 10.5 mm, 5 mm thick) from 10 mm to 55 mm below E along the axis, a floor, and a
+           width 9 mm: 1 mm of clearance around the 8 mm peg; 5 mm thick) from 10 mm to 55 mm below E along the axis, a floor, and a
            flange around the wall tops. Starting the walls 10 mm below E keeps the mouth's rising edge
            clear of a peg lowered vertically, so that such a peg first meets the top edge of the
-           overhanging wall (for |tilt| above about 13 degrees), which pushes its tip towards the
+           overhanging wall (for |tilt| above about 6 degrees), which pushes its tip towards the
            side the bore leans to. -->
       <body name="bore" pos="0 0 0.062">
-        <geom name="wall_xp" class="fixture" pos="0.013 0 -0.0325" size="0.0025 0.0155 0.0225"/>
-        <geom name="wall_xn" class="fixture" pos="-0.013 0 -0.0325" size="0.0025 0.0155 0.0225"/>
-        <geom name="wall_yp" class="fixture" pos="0 0.013 -0.0325" size="0.0105 0.0025 0.0225"/>
-        <geom name="wall_yn" class="fixture" pos="0 -0.013 -0.0325" size="0.0105 0.0025 0.0225"/>
-        <geom name="bore_floor" class="fixture" pos="0 0 -0.0565" size="0.0155 0.0155 0.0015"/>
-        <geom name="flange_xp" class="fixture" pos="0.02425 0 -0.0115" size="0.00875 0.035 0.0015"/>
-        <geom name="flange_xn" class="fixture" pos="-0.02425 0 -0.0115" size="0.00875 0.035 0.0015"/>
-        <geom name="flange_yp" class="fixture" pos="0 0.02525 -0.0115" size="0.0155 0.00975 0.0015"/>
-        <geom name="flange_yn" class="fixture" pos="0 -0.02525 -0.0115" size="0.0155 0.00975 0.0015"/>
+        <geom name="wall_xp" class="fixture" pos="0.0115 0 -0.0325" size="0.0025 0.014 0.0225"/>
+        <geom name="wall_xn" class="fixture" pos="-0.0115 0 -0.0325" size="0.0025 0.014 0.0225"/>
+        <geom name="wall_yp" class="fixture" pos="0 0.0115 -0.0325" size="0.009 0.0025 0.0225"/>
+        <geom name="wall_yn" class="fixture" pos="0 -0.0115 -0.0325" size="0.009 0.0025 0.0225"/>
+        <geom name="bore_floor" class="fixture" pos="0 0 -0.0565" size="0.014 0.014 0.0015"/>
+        <geom name="flange_xp" class="fixture" pos="0.0235 0 -0.0115" size="0.0095 0.035 0.0015"/>
+        <geom name="flange_xn" class="fixture" pos="-0.0235 0 -0.0115" size="0.0095 0.035 0.0015"/>
+        <geom name="flange_yp" class="fixture" pos="0 0.0245 -0.0115" size="0.014 0.0105 0.0015"/>
+        <geom name="flange_yn" class="fixture" pos="0 -0.0245 -0.0115" size="0.014 0.0105 0.0015"/>
       </body>
     </body>
   </worldbody>

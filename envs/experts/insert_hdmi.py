@@ -1,131 +1,236 @@
-"""InsertHDMI expert: turn the plug upright, touch down at the nominal slot, correct by feel, push in."""
+"""InsertHDMI expert: read the grasp angle from the imprint, stand the plug upright, find the slot by feel, push in."""
 
 from __future__ import annotations
 
-import mujoco
+import cv2
 import numpy as np
 
 from envs.experts.base import ScriptedExpert
-from envs.tasks.insert_hdmi import DEPTH_SUCCESS, SOCKET_NOMINAL, SOCKET_TOP
+from envs.rotations import quat_to_mat, rotvec_to_quat
+from envs.tasks.insert_hdmi import DEPTH_SUCCESS, SOCKET_TOP, TIP_LOCAL
 
-HOVER = 0.008  # m, the tip's height above the top face before the descent
-PRESS = 0.003  # m, how far below the point of contact the feel phase aims (a firm press, about 10 N)
-LIFT = 0.002  # m, the tip's height above the top face while it slides over to the slot
-TOUCH_SPEED = 0.15  # action units (1.5 mm a step) for the last 4 mm above the top face
-FEEL_STEPS = 2  # steps spent pressing at the point of contact before correcting
-ALIGN_TOL = 0.0015  # m, horizontal error of the tip that starts the push
-INSERT_DEPTH = DEPTH_SUCCESS + 0.007  # m below the top face: the push aims a little past success
-STUCK_STEPS = 5  # steps of the push without 0.5 mm of progress that make the expert pull back
-RETRACT_HEIGHT = 0.004  # m, the tip's height above the top face after pulling back
+# --- perception thresholds (named: re-tune when the gel's material model changes) ---------------
+#: Indentation (mm) above which a pixel counts as in contact with the housing.
+CONTACT_MM = 0.02
+#: Fewest contact pixels (of both pads) for the imprint to count as felt; fewer: the prior.
+MIN_BAND_PIXELS = 40
+#: Fewest interior edge points (rows) for an edge of the band to be fitted.
+MIN_EDGE_ROWS = 6
+#: Fewest rows of band for its angle to update the estimate.
+MIN_ANGLE_ROWS = 16
+#: Growth (mm) of the plug's slip into the hand during one probe that means "the tip is stopped".
+STOP_SLIP_MM = 0.9
+#: Growth (mm) of the slip during the push that means the plug is jammed.
+JAM_SLIP_MM = 2.0
+
+# --- motion -------------------------------------------------------------------------------------
+HOVER = 0.003  # m, the tip's height above the top face before each probe's descent
+SLOW_ABOVE = 0.0015  # m: below this height of the tip above the top face the probe descends slowly
+PROBE_SPEED = 0.05  # action units (0.5 mm a step) for the slow part of the descent
+#: A probe decides "in the slot" once the tip (by the estimate) is this far below the top face (m)...
+PROBE_BOTTOM = 0.0012
+#: ...while it aims the tip this far below it (m): a blocked tip makes the plug slide into the hand.
+PROBE_PUSH = 0.002
+#: Most steps of a probe's slow descent before it counts as stopped (a tip caught on the chamfer).
+PROBE_STEPS = 6
+INSERT_DEPTH = DEPTH_SUCCESS + 0.006  # m below the top face: the push aims a little past success
+#: Probe points (m, x, y) relative to the nominal slot axis, in order: the centre, then a ring at
+#: 4.5 mm (the chamfer and the clearance catch a tip within about 2-3 mm of the slot's axis).
+PROBES = np.array(
+    [[0.0, 0.0], [0.0045, 0.0], [-0.0045, 0.0], [0.0, 0.0045], [0.0, -0.0045],
+     [0.0045, 0.0045], [-0.0045, 0.0045], [0.0045, -0.0045], [-0.0045, -0.0045]]
+)
 
 
-def mat_to_quat(mat: np.ndarray) -> np.ndarray:
-    quat = np.empty(4)
-    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(mat).reshape(-1))
-    return quat
+def band_edges(mask: np.ndarray):
+    """Per row of a contact mask (rows, cols): (rows, left edges, right edges) of the rows with
+    contact, edges in column units (pixel centres), NaN where the edge is cut by the pad's border."""
+    rows = np.flatnonzero(mask.any(axis=1))
+    if rows.size == 0:
+        return rows, np.empty(0), np.empty(0)
+    sub = mask[rows]
+    cols = mask.shape[1]
+    left = sub.argmax(axis=1).astype(float)
+    right = (cols - 1 - sub[:, ::-1].argmax(axis=1)).astype(float)
+    left[left <= 0] = np.nan
+    right[right >= cols - 1] = np.nan
+    return rows, left, right
+
+
+def read_band(depth: np.ndarray, pitch: tuple[float, float]):
+    """The housing's imprint on one pad: (angle, end, n_pixels, n_rows), or None when nothing is felt.
+
+    ``angle`` (rad): the band's turn on the pad, the plug's in-hand angle about the pads' normal
+    (positive: the band runs towards higher columns nearer the palm), from straight-line fits of
+    both band edges (rows where an edge meets the pad's border are left out). ``end`` (mm along the
+    rows from the pad's centre, positive towards the palm): where the housing's lower end face
+    crosses the band, the first row with contact, averaged over the middle half of the band.
+    """
+    mask = depth > CONTACT_MM
+    if int(mask.sum()) < MIN_BAND_PIXELS // 2:
+        return None
+    # The housing's imprint is the largest connected patch (anything else: not the band).
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=4)
+    if count > 2:
+        mask = labels == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    n = int(mask.sum())
+    rows, left, right = band_edges(mask)
+    body = rows > rows.min() + 2  # rows clear of the slanted end face
+    slopes, weights = [], []
+    for edge in (left, right):
+        ok = body & np.isfinite(edge)
+        if ok.sum() >= MIN_EDGE_ROWS:
+            slopes.append(np.polyfit(rows[ok], edge[ok], 1)[0])
+            weights.append(ok.sum())
+    if not slopes:
+        return None
+    slope = float(np.average(slopes, weights=weights))  # columns per row
+    angle = float(np.arctan(slope * pitch[1] / pitch[0]))
+    both = np.isfinite(left) & np.isfinite(right)
+    centre = float(np.median(0.5 * (left + right)[both])) if both.any() else mask.shape[1] / 2.0
+    width = float(np.median((right - left)[both])) if both.any() else mask.shape[1] / 2.0
+    cols = np.arange(int(round(centre - width / 4)), int(round(centre + width / 4)) + 1)
+    cols = cols[(cols >= 0) & (cols < mask.shape[1])]
+    firsts = [np.flatnonzero(mask[:, j])[0] for j in cols if mask[:, j].any()]
+    first = float(np.mean(firsts)) if firsts else float(rows.min())
+    end_mm = (first - mask.shape[0] / 2.0) * pitch[0]
+    return angle, end_mm, n, int(rows.size)
 
 
 class InsertHDMIExpert(ScriptedExpert):
     """Phases:
 
-    1. ALIGN: turn the hand so that the plug stands upright (undoing the grasp angle, which a
-       learner reads from the imprint's rotation at step 0) and bring the tip 8 mm above the
-       socket's NOMINAL slot axis (0, 0.02) m, not the true one.
-    2. TOUCH: go straight down (3 mm a step, 1.5 mm in the last 4 mm above the top face) until the
-       plug touches the socket; with the ±5 mm offset the tip lands on the top face or the chamfer
-       (if it slips into the slot without touching, go to 5).
-    3. FEEL: press 3 mm below the point of contact (about 10 N) for 2 steps, so that the
-       demonstration shows the contact imprint (shifted towards the side of the offset) before
-       the correction that depends on it.
-    4. CORRECT: lift the tip to 2 mm above the top face (if it is not already in the slot) and move
-       it over the TRUE slot axis (privileged), within 1.5 mm.
-    5. INSERT: push down towards 22 mm below the top face (4 mm a step at most), keeping the plug
-       upright; after 5 steps without 0.5 mm of progress go to 6.
-    6. RETRACT: pull the tip back to 4 mm above the top face, then go to 4.
+    0. FEEL (step 0): read the grasp angle and where the housing's lower end lies on the pads from
+       the imprint (``read_band``, both pads). Nothing felt (``touch=False``, or blank touch): the
+       prior, 0° and the nominal grasp.
+    1. ALIGN: turn the hand so that the plug, by the estimate, stands upright, and bring the tip
+       3 mm above the probe point. The tip is free here, so the imprint is re-read every step: the
+       plug turns and slides in the grasp on every contact, and the slide since step 0 (the band's
+       lower end moving towards the palm) is the estimate's ``slip``.
+    2. PROBE: descend (0.5 mm a step in the last 1.5 mm above the top face), aiming the tip 2 mm
+       below the top face. If the tip, by the estimate, gets 1.2 mm below it, it is in the slot's
+       mouth: go to 3. If instead the plug slides 0.9 mm into the hand (the imprint's end moves:
+       the tip is held up by the receptacle's face; the arm is not held up, its error limit pushes
+       far harder than the grasp holds), or the slow descent lasts 6 steps (caught on the
+       chamfer), lift and go to 1 with the next probe point: the nominal slot axis (0, 0.02) m
+       first (the panel's cutout, which the camera sees), then a ring of 8 points 4.5 mm around it.
+    3. INSERT: push towards 21 mm below the top face (4 mm a step at most), upright by the
+       estimate; a plug that slides 2 mm into the hand instead (jammed) goes to the next probe.
 
-    Every hand target is computed from the plug's pose in the hand at the current step (it turns
-    and slips a little in the grasp on contact): the hand pose that puts the plug upright, its x
-    along world x, with its tip at the target point. The gripper stays closed throughout.
+    Touch-blind (``touch=False``) it never reads a ``tactile_*`` key: the angle stays 0°, no slide
+    is ever felt, and the first probe at the nominal axis becomes the push. That is the best blind
+    strategy here: a blind search cannot tell a blocked tip from an inserted one (the plug slides
+    in the grasp; the hand is not held up), and each blocked full-depth push slides the plug ~15 mm
+    into the hand, about the housing's grip length.
+
+    Simulator state read: the nominal slot axis and the top face's height (``privileged_state``,
+    what the camera sees), the pads' pixel pitch (sensor geometry), the hand's measured pose and its
+    commanded target. Touch: ``tactile_depth_left`` and ``tactile_depth_right`` of the observation.
     """
 
-    ALIGN, TOUCH, FEEL, CORRECT, INSERT, RETRACT = range(6)
+    FEEL, ALIGN, PROBE, INSERT = range(4)
 
     def _plan(self) -> None:
         state = self.env.privileged_state()
-        self.slot = state["slot_top"].copy()  # true slot axis at the top face (used from CORRECT on)
-        self.nominal = np.array([*SOCKET_NOMINAL, SOCKET_TOP])
-        self.contact_tip = None
-        self.stuck = 0
-        self.best_depth = -np.inf
+        self.nominal = np.asarray(state["slot_nominal"], dtype=float)
+        self.angle = 0.0  # in-hand angle estimate (rad)
+        self.slip = 0.0  # the plug's displacement into the hand along its axis since reset (m)
+        self.end0 = None  # band end at step 0 (mm)
+        self.probe = 0
+        self.probe_slip = 0.0
 
-    def hand_target(self, tip_target: np.ndarray):
-        """Hand position and quaternion that put the plug upright with its tip at ``tip_target``."""
-        state = self.env.privileged_state()
-        rot_hp = state["plug_rot_in_hand"]  # plug frame -> hand frame, now
-        # Upright plug with its x along world x (the slot's long side): plug rotation = identity,
-        # so the hand's rotation is rot_hp^T. This undoes the grasp angle (about the hand's y) and
-        # any turn the plug has taken in the grasp since (about x, rolling on the gel).
-        rot_wh = rot_hp.T
-        pos = tip_target - rot_wh @ state["tip_in_hand"]
-        return pos, mat_to_quat(rot_wh)
+    # ----------------------------------------------------------------- perception
+    def feel(self, obs) -> None:
+        """Update the in-hand angle and slip estimates from the imprint (touch only from ``obs``)."""
+        if not self.touch:
+            return
+        pitch = self.env._pads["left"].mm_per_pixel  # sensor geometry: mm per (row, col)
+        keys = [f"tactile_depth_{side}" for side in ("left", "right")]
+        if not all(k in obs for k in keys):
+            return  # an env without touch (config.tactile=False): nothing felt
+        reads = [read_band(obs[k], pitch) for k in keys]
+        reads = [r for r in reads if r is not None]
+        if sum(r[2] for r in reads) < MIN_BAND_PIXELS:
+            return  # nothing felt: keep the estimate (the prior at first)
+        long_enough = [r[0] for r in reads if r[3] >= MIN_ANGLE_ROWS]
+        if long_enough:  # a band slid far towards the palm is too short for its angle
+            self.angle = float(np.mean(long_enough))
+        # A sideways load on the tip rolls the housing between the pads and lifts it off one pad
+        # near its lower end (and off the other near the palm): the pad nearer the tip that still
+        # touches the end shows where it is.
+        end = float(min(r[1] for r in reads))
+        if self.end0 is None:
+            self.end0 = end
+        # The band's end moves along the pad's rows by the slip's component along the finger.
+        self.slip = (end - self.end0) / 1000.0 / max(np.cos(self.angle), 0.5)
 
+    def tip_in_hand(self) -> np.ndarray:
+        """The tip in the hand frame, by the estimate: turned by the angle, slid by the slip."""
+        rot = _rot_y(self.angle)
+        return rot @ (TIP_LOCAL + [0.0, 0.0, self.slip])
+
+    def tip_estimate(self) -> np.ndarray:
+        """Where the tip is, by the estimate (world)."""
+        return self.env.hand_pos + quat_to_mat(self.env.hand_quat) @ self.tip_in_hand()
+
+    def hand_target(self, tip_target):
+        """Hand position and quaternion that put the plug (by the estimate) upright at ``tip_target``."""
+        rot_wh = _rot_y(-self.angle)
+        pos = np.asarray(tip_target) - rot_wh @ self.tip_in_hand()
+        return pos, rotvec_to_quat(np.array([0.0, -self.angle, 0.0]))
+
+    # ----------------------------------------------------------------- phases
     def goto(self, phase: int) -> None:
         self.phase = phase - 1
         self.next_phase()
-        if phase == self.INSERT:
-            self.stuck, self.best_depth = 0, -np.inf
+
+    def stopped(self) -> bool:
+        """Whether the tip is held up: the plug has slid into the hand during this probe (touch)."""
+        return self.slip - self.probe_slip > STOP_SLIP_MM / 1000.0
 
     def act(self, obs) -> np.ndarray:
-        state = self.env.privileged_state()
-        tip = state["plug_tip"]
-        for _ in range(6):  # a phase either acts or hands over to the next one, this same step
-            action = self.act_phase(state, tip)
-            if action is not None:
-                return action
-        raise RuntimeError("InsertHDMIExpert: phases kept handing over")
-
-    def act_phase(self, state: dict, tip: np.ndarray):
-        if self.phase == self.ALIGN:
-            target = self.nominal + [0.0, 0.0, HOVER]
-            if np.linalg.norm(tip - target) < 0.002 and state["tilt"] < 0.03:
-                return self.goto(self.TOUCH)
-            return self.servo(*self.hand_target(target), 1.0)
-
-        if self.phase == self.TOUCH:
-            if state["socket_contact"]:
-                self.contact_tip = tip.copy()
-                return self.goto(self.FEEL)
-            if tip[2] < SOCKET_TOP - 0.004:  # slipped into the slot without touching
-                return self.goto(self.INSERT)
-            target = np.array([*self.nominal[:2], SOCKET_TOP - 0.01])
-            speed = TOUCH_SPEED if tip[2] < SOCKET_TOP + 0.004 else 0.3
-            return self.servo(*self.hand_target(target), 1.0, max_speed=speed)
-
+        if self.phase in (self.FEEL, self.ALIGN):
+            self.feel(obs)  # the tip is free: the imprint shows the grasp, not a contact load
         if self.phase == self.FEEL:
-            if self.phase_steps >= FEEL_STEPS:
-                return self.goto(self.CORRECT)
-            return self.servo(*self.hand_target(self.contact_tip - [0.0, 0.0, PRESS]), 1.0, max_speed=0.3)
-
-        if self.phase == self.CORRECT:
-            in_slot = tip[2] < SOCKET_TOP - 0.002
-            if np.linalg.norm(tip[:2] - self.slot[:2]) < ALIGN_TOL and (in_slot or tip[2] > SOCKET_TOP):
-                return self.goto(self.INSERT)
-            target = np.array([*self.slot[:2], tip[2] if in_slot else SOCKET_TOP + LIFT])
-            return self.servo(*self.hand_target(target), 1.0, max_speed=0.5)
-
-        if self.phase == self.INSERT:
-            # Push down; with no progress for a while, pull back out and align again.
-            if state["depth"] > self.best_depth + 0.0005:
-                self.best_depth, self.stuck = state["depth"], 0
+            self.goto(self.ALIGN)
+        point = self.nominal[:2] + PROBES[min(self.probe, len(PROBES) - 1)]
+        if self.phase == self.ALIGN:
+            target = np.array([*point, SOCKET_TOP + HOVER])
+            pos, quat = self.hand_target(target)
+            if self.at(pos, quat, tol=0.0015, rot_tol=0.02):
+                self.goto(self.PROBE)
+                self.probe_slip = self.slip
+                self.slow_steps = 0
             else:
-                self.stuck += 1
-            if self.stuck >= STUCK_STEPS:
-                return self.goto(self.RETRACT)
-            target = np.array([*self.slot[:2], SOCKET_TOP - INSERT_DEPTH])
-            return self.servo(*self.hand_target(target), 1.0, max_speed=0.4)
+                return self.servo(pos, quat, 1.0)
+        if self.phase == self.PROBE:
+            self.feel(obs)
+            tip = self.tip_estimate()
+            slow = tip[2] < SOCKET_TOP + SLOW_ABOVE
+            self.slow_steps = self.slow_steps + 1 if slow else 0
+            if tip[2] < SOCKET_TOP - PROBE_BOTTOM:
+                self.goto(self.INSERT)
+                self.probe_slip = self.slip
+            elif self.phase_steps > 0 and (self.stopped() or self.slow_steps > PROBE_STEPS):
+                return self.next_probe(tip)
+            else:
+                speed = PROBE_SPEED if slow else 0.5
+                return self.servo(*self.hand_target([*point, SOCKET_TOP - PROBE_PUSH]), 1.0, max_speed=speed)
+        # INSERT: push down; a plug that slides into the hand instead (jammed on the chamfer or a
+        # wall) goes back to probing.
+        self.feel(obs)
+        if self.slip - self.probe_slip > JAM_SLIP_MM / 1000.0:
+            return self.next_probe(self.tip_estimate())
+        target = np.array([*point, SOCKET_TOP - INSERT_DEPTH])
+        return self.servo(*self.hand_target(target), 1.0, max_speed=0.4)
 
-        # RETRACT
-        if tip[2] > SOCKET_TOP + 0.001:
-            return self.goto(self.CORRECT)
-        target = np.array([*self.slot[:2], SOCKET_TOP + RETRACT_HEIGHT])
-        return self.servo(*self.hand_target(target), 1.0, max_speed=0.5)
+    def next_probe(self, tip) -> np.ndarray:
+        """Lift the tip back to the hover height and go to the next probe point."""
+        self.probe = min(self.probe + 1, len(PROBES) - 1)
+        self.goto(self.ALIGN)
+        return self.servo(*self.hand_target([*tip[:2], SOCKET_TOP + HOVER]), 1.0)
+
+
+def _rot_y(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])

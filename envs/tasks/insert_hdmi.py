@@ -1,4 +1,4 @@
-"""InsertHDMI: align a connector held at an unknown in-hand angle and insert it into a socket (after UniVTAC)."""
+"""InsertHDMI: align a connector held at an unknown in-hand angle and insert it into a hidden slot (after UniVTAC)."""
 
 from __future__ import annotations
 
@@ -16,56 +16,72 @@ SOCKET_NOMINAL = np.array([0.0, 0.02])
 SOCKET_TOP = 0.025
 #: Half sizes of the slot (x, y), m: 1 mm clearance per side around the plug's tip.
 SLOT_HALF = np.array([0.011, 0.005])
+#: The panel cutout's half sizes (x, y), m: larger than the slot's mouth at any offset.
+CUTOUT_HALF = np.array([0.018, 0.012])
 #: The plug's tip (its leading face's centre) in the plug frame, m.
 TIP_LOCAL = np.array([0.0, 0.0, -0.046])
 #: Half thickness of the cable housing between the pads (plug y), m.
-HOUSING_HALF_Y = 0.008
+HOUSING_HALF_Y = 0.010
 #: Insertion depth of the tip below the socket's top face for success, m.
 DEPTH_SUCCESS = 0.015
 #: Largest horizontal distance of the tip from the slot's axis for success, m.
 XY_SUCCESS = 0.005
 #: Largest tilt of the plug's axis from vertical for success, rad.
 TILT_SUCCESS = 15.0 * DEG
+#: Largest |grasp angle| (rad) and |socket offset| per axis (m) of the default ranges.
+GRASP_ANGLE_MAX = 10.0 * DEG
+SOCKET_OFFSET_MAX = 0.005
 
 
 class InsertHDMIEnv(VisuoTactileEnv):
-    """Insert a flat connector, held at an unknown in-hand angle, into a slot placed with a small unknown offset.
+    """Insert a flat connector, held at an unknown in-hand angle, into a slot at an unknown offset.
 
     ## Description
-    A plug (an HDMI-like connector, 12 g) is already held between the gel pads at the start: its
-    cable housing (16 mm wide along the hand's x, 16 mm thick between the pads, 32 mm long) is
-    pinched by the closed gripper, and its flat tip (20 x 8 mm cross-section, 30 mm long) sticks
-    out 35 mm below the pads' lower edge. The plug is turned in the hand about the pads' normal
-    (the hand's y axis) by an unknown grasp angle, so its insertion axis is tilted in the hand's
-    x-z plane. A socket block (25 mm tall, walls 8 mm thick) stands on the table with a vertical
-    22 x 10 mm slot, 25 mm deep (1 mm clearance per side, a 2 mm x 45° chamfer at the mouth; the
-    slot's long side along world x). The plug must be turned upright, brought over the slot and
-    pushed in at least 15 mm. Contacts are MuJoCo's: a tilted or offset plug stops on the socket's
-    top face or chamfer, or jams between the walls.
+    A plug (an HDMI-like connector, 8 g) is already held between the gel pads at the start:
+    its cable housing (8 mm wide along the hand's x, 20 mm thick between the pads, 18 mm long) is
+    pinched by the closed gripper, its lower end 3.3 mm above the pads' lower edge (inside the
+    pads' active area), its upper end beyond it. The flat tip (20 x 8 mm cross-section, 30 mm long) is
+    rigidly part of the plug 10 mm below the housing (the neck between them has no geometry: it
+    would lie in the pads' ray range), its leading face 46 mm below the tool centre point. The plug is turned in the hand about
+    the pads' normal (the hand's y axis) by an unknown grasp angle, so its insertion axis is tilted
+    in the hand's x-z plane. A panel (80 x 56 mm, 25 mm tall) stands on the table with a 36 x 24 mm
+    cutout centred on the nominal slot axis (0, 0.02) m; inside the cutout, behind it, a receptacle
+    with a vertical 22 x 10 mm slot, 25 mm deep (1 mm clearance per side, a 2 mm x 45° chamfer at
+    the mouth; the slot's long side along world x), its top face flush with the panel's, is mounted
+    at an unknown offset (as a board connector behind a panel opening). The plug must be turned
+    upright, brought over the slot and pushed in at least 15 mm. Contacts are MuJoCo's: a tilted or
+    offset tip stops on the receptacle's face or chamfer, or jams between the walls, and the plug
+    then slides into the hand (the grasp holds about 23 N along the plug; the arm pushes harder).
+
+    ## What the camera sees
+    Nothing that depends on a hidden variable (``rgb`` at reset is identical for every value):
+    the panel and the dark floor of its cutout are fixed; the receptacle and the plug's tip are
+    collision geoms of group 3, hidden from the camera (a port in the shadow of its bezel, a tip
+    that a 64 px view at ~6.5 mm a pixel would not resolve anyway: the grasp angle moves it by
+    at most 8 mm, the offset the slot by 5 mm); the housing sits between the fingers, which hide it.
 
     ## Action and observation
     As in ``envs.base`` (7-d delta end-effector action; ``rgb``, tactile images, indentation maps,
-    15-d ``proprio``). Nothing task-specific. The gripper starts closed; opening it drops the plug.
+    shear fields, 15-d ``proprio``). The gripper starts closed; opening it drops the plug.
 
-    ## Starting state (uniform distributions)
-    | variable | range | seen by the camera? | revealed by |
-    |---|---|---|---|
-    | grasp angle: the plug's rotation in the hand about the hand's y axis (the pads' normal), about the tool centre point | ±10° | **hardly**: the fingers hide the housing; only the 35 mm of tip below them tilts, its end moving by at most ±8 mm (about ±1 px at 64 px; ≤ 10 of 4096 pixels change visibly between 0° and ±9°) | touch, from step 0: the housing's imprint is a 16 mm wide band running along each pad (rows), and the band is turned on the pad by exactly the grasp angle: its column centroid moves by tan(angle) pixels per row, the same way on both pads (positive angle: towards higher columns nearer the palm) |
-    | socket offset from the nominal (0, 0.02) m, x and y each | ±5 mm | **hardly**: at 64 px a pixel spans about 6.5 mm on the socket | contact: a tip that lands off the slot stops on the top face or slides down the chamfer (the hand's descent stops); the off-axis load shifts the imprint: an offset along x moves the band along the pads' columns (about 0.5 px for 4 mm, both pads alike), one along y loads one pad more than the other (summed indentation 3-5% apart, row centroids moving in opposite directions) |
-    | hand start, relative to the socket's nominal slot axis | x, y ∈ ±2 cm; the tool centre point 91-106 mm above the top face (so the tip 44-60 mm above it) | yes | proprio |
+    ## Randomisation (``ranges``; uniform, drawn in this order; ``config.extra[name] = (low, high)``)
+    | name | range | unit | seen by the camera? | revealed by |
+    |---|---|---|---|---|
+    | ``grasp_angle`` | ±10° (±0.1745) | rad | **no** (tip hidden) | touch, from step 0: the housing's imprint is a band 8 mm wide along each pad, turned on the pad by the grasp angle (its edges run towards higher columns nearer the palm for a positive angle; both pads alike); the sensor's 0.8 mm ray grid reads it to within about 3° (``read_band``) |
+    | ``socket_dx``, ``socket_dy`` | ±5 mm (±0.005) each | m | **no** (receptacle hidden; the cutout is fixed) | contact: a tip off the slot is held up by the receptacle's face, so the plug slides into the hand and the imprint's lower end moves towards the palm; a tip within the 1 mm clearance plus the 2 mm chamfer of the axis can go in |
+    | ``start_x``, ``start_y`` | ±2 cm each | m | yes | proprio: hand start relative to the nominal slot axis |
+    | ``tip_height`` | 45-60 mm | m | yes | proprio: the tip's height above the top face at the start (tool centre point 91-106 mm above it) |
 
-    The hand starts pointing straight down (identity orientation: fingers closing along world y),
-    the gripper closed on the housing (the servos commanded fully closed, about 8 N per pad); the
-    plug settles in the grasp during ``settle_steps`` = 100 physics steps (0.2 s) before the first
-    observation, and is held firmly with the imprint present at step 0.
-
-    ``config.extra`` keys override the ranges: ``grasp_angle_deg`` (max |grasp angle|, degrees,
-    default 10) and ``socket_offset`` (max |offset| per axis, m, default 0.005).
+    ``hidden_variables = ("grasp_angle", "socket_dx", "socket_dy")``. The hand starts pointing
+    straight down (identity orientation, fingers closing along world y), at a pose that depends
+    only on the visible draws; the gripper closed on the housing (servos commanded fully closed,
+    about 9 N per pad); the plug settles in the grasp during ``settle_steps`` = 100 physics steps
+    (0.2 s) and is held with the imprint present at step 0.
 
     ## Success
-    The plug's tip (the centre of its leading face) is more than 15 mm below the socket's top face,
-    within 5 mm horizontally of the slot's axis, and the plug's axis is within 15° of vertical
-    (a plug inside the slot with 1 mm clearance has less than 3° of play).
+    The plug's tip (the centre of its leading face) is more than 15 mm below the receptacle's top
+    face, within 5 mm horizontally of the slot's axis, and the plug's axis is within 15° of vertical
+    (inside the slot, 1 mm clearance allows a few degrees).
 
     ## Episode end
     ``terminated`` on success; truncated after 120 steps (6 s) by the registered ``TimeLimit``.
@@ -77,11 +93,35 @@ class InsertHDMIEnv(VisuoTactileEnv):
     top face (clipped at 0), ``depth_frac`` the depth below the top face over 15 mm, clipped to
     [0, 1]. A success step gives 1.0.
 
+    ## Expert and blind ceiling (seeds 0-99, noise 0.1; ``/work/notes/insert_hdmi/sweep.py``)
+    Full expert (``envs.experts.insert_hdmi``: the angle from the imprint, the slot found by probing
+    and feeling the plug slide into the hand): 95 %. Touch-blind (upright by the prior 0°, push at
+    the nominal slot axis): 32 %; fed ``blank_touch``, the full expert acts exactly as the blind one
+    (32 %). The blind successes span the whole angle range (the chamfer and walls turn the plug
+    upright in the grasp): what the blind cannot do is find an offset slot, since without touch a
+    blocked tip and an inserted one feel alike (the plug slides, the arm is not held up) and a
+    blocked full-depth push slides the plug about its grip length into the hand.
+
     ## Version history
     v0: initial release.
+    v1: randomisation as data (``ranges``, ``hidden_variables``: grasp angle and socket offset);
+    the receptacle behind a fixed panel cutout and the tip hidden from the camera, so that ``rgb`` at
+    reset does not depend on the hidden variables; housing 8 mm wide (was 16, wider than the
+    14.3 mm GelSight Mini pad) and 20 mm thick, its lower end on the pad, so that the band's edges
+    and end show (slot, chamfer, tolerances and ranges unchanged); the expert feels instead of
+    reading the true slot. Blind ceiling 32 %, full expert 95 % (seeds 0-99).
     """
 
     xml_file = "insert_hdmi.xml"
+    ranges = {
+        "grasp_angle": (-GRASP_ANGLE_MAX, GRASP_ANGLE_MAX),
+        "socket_dx": (-SOCKET_OFFSET_MAX, SOCKET_OFFSET_MAX),
+        "socket_dy": (-SOCKET_OFFSET_MAX, SOCKET_OFFSET_MAX),
+        "start_x": (-0.02, 0.02),
+        "start_y": (-0.02, 0.02),
+        "tip_height": (0.045, 0.06),
+    }
+    hidden_variables = ("grasp_angle", "socket_dx", "socket_dy")
     workspace_low = np.array([-0.15, -0.13, 0.02])
     workspace_high = np.array([0.15, 0.17, 0.25])
     settle_steps = 100
@@ -94,29 +134,20 @@ class InsertHDMIEnv(VisuoTactileEnv):
         self._socket = self._id(mujoco.mjtObj.mjOBJ_BODY, "socket")
         self._socket_geoms = {
             i for i in range(self.model.ngeom)
-            if self.model.geom_bodyid[i] == self._socket and self.model.geom_contype[i]
+            if self.model.body_weldid[self.model.geom_bodyid[i]] == 0 and self.model.geom_contype[i]
+            and i != self._id(mujoco.mjtObj.mjOBJ_GEOM, "table")
         }
         self._plug_geoms = {i for i in range(self.model.ngeom) if self.model.geom_bodyid[i] == self._plug}
-        extra = self.config.extra
-        self._angle_range = float(extra.get("grasp_angle_deg", 10.0)) * DEG
-        self._offset_range = float(extra.get("socket_offset", 0.005))
-        self.grasp_angle = 0.0
-        self.socket_offset = np.zeros(2)
 
     # ----------------------------------------------------------------- hooks
     def _reset_task(self) -> None:
-        rng = self.np_random
-        # Draw every variable in a fixed order, so that overriding one range leaves the others alone.
-        self.grasp_angle = float(rng.uniform(-self._angle_range, self._angle_range))
-        self.socket_offset = rng.uniform(-self._offset_range, self._offset_range, 2)
-        start_xy = rng.uniform(-0.02, 0.02, 2)
-        tip_height = rng.uniform(0.045, 0.06)
-
-        self.model.body_pos[self._socket] = [*(SOCKET_NOMINAL + self.socket_offset), 0.0]
+        s = self.sample
+        self.model.body_pos[self._socket] = [SOCKET_NOMINAL[0] + s["socket_dx"], SOCKET_NOMINAL[1] + s["socket_dy"], 0.0]
         hand_quat = np.array([1.0, 0.0, 0.0, 0.0])
-        in_hand = rotvec_to_quat(np.array([0.0, self.grasp_angle, 0.0]))
-        # The hand's height does not depend on the grasp angle (else proprio would tell it).
-        hand = np.array([*(SOCKET_NOMINAL + start_xy), SOCKET_TOP + tip_height - TIP_LOCAL[2]])
+        in_hand = rotvec_to_quat(np.array([0.0, s["grasp_angle"], 0.0]))
+        # The hand's pose does not depend on the hidden variables (else proprio would tell them).
+        start = SOCKET_NOMINAL + [s["start_x"], s["start_y"]]
+        hand = np.array([*start, SOCKET_TOP + s["tip_height"] - TIP_LOCAL[2]])
         self.set_hand_pose(hand, hand_quat, 2 * HOUSING_HALF_Y - 0.001)
         self.data.ctrl[self._finger_act] = MIN_HALF_GAP  # commanded closed
         q = self._plug_qpos
@@ -154,26 +185,20 @@ class InsertHDMIEnv(VisuoTactileEnv):
         socket = not self.contact_partners(self._plug_geoms).isdisjoint(self._socket_geoms)
         return socket, sum(self.pads_touching(self._plug_geoms))
 
-    def privileged_state(self) -> dict:
+    def true_state(self) -> dict:
+        """The simulator's truth, for tests and diagnostics only (never for an expert): the tip,
+        the slot's axis at the top face, depth, horizontal error and tilt."""
         tip, axis, depth, xy_err, tilt = self._metrics()
-        q = self._plug_qpos
-        hand_rot = quat_to_mat(self.hand_quat)
-        plug_rot = quat_to_mat(self.data.qpos[q + 3 : q + 7])
         touching, n_pads = self._contacts()
+        slot = self.model.body_pos[self._socket]
         return {
-            "plug_pos": self.data.qpos[q : q + 3].copy(),
-            "plug_quat": self.data.qpos[q + 3 : q + 7].copy(),
-            "plug_tip": tip,
-            "plug_axis": axis,
-            # The plug's pose in the hand frame now (it may have turned or slipped since reset).
-            "tip_in_hand": hand_rot.T @ (tip - self.hand_pos),
-            "plug_rot_in_hand": hand_rot.T @ plug_rot,
-            "grasp_angle": float(self.grasp_angle),
-            "socket_offset": self.socket_offset.copy(),
-            "slot_top": np.array([*self.model.body_pos[self._socket][:2], SOCKET_TOP]),
-            "depth": float(depth),
-            "xy_error": xy_err,
-            "tilt": tilt,
-            "socket_contact": bool(touching),
-            "pads_touching": int(n_pads),
+            "plug_tip": tip, "plug_axis": axis, "slot_top": np.array([slot[0], slot[1], SOCKET_TOP]),
+            "depth": float(depth), "xy_error": xy_err, "tilt": tilt,
+            "socket_contact": bool(touching), "pads_touching": int(n_pads),
         }
+
+    def privileged_state(self) -> dict:
+        """What the camera sees, all the expert may read from the simulator: the panel's cutout (at
+        the nominal slot axis) and the top face's height. The receptacle inside the cutout and the
+        plug's tip are hidden from the camera (group 3), and the housing is occluded by the fingers."""
+        return {"slot_nominal": np.array([*SOCKET_NOMINAL, SOCKET_TOP])}

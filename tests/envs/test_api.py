@@ -20,13 +20,25 @@ def sb3_check_env(env):
     check_env(env, warn=False)
 
 
+CHECKER_ALLOWLIST = (
+    r".*A Box observation space (minimum|maximum) value is -?infinity",  # proprio: velocities are unbounded
+    r"Your observation tactile_depth_(left|right) has an unconventional shape",  # (h, w) maps in mm
+    r"It seems that your observation (space )?tactile_shear_(left|right) is an image",  # (h, w, 2) mm fields
+)
+
+
 @pytest.mark.parametrize("checker", [lambda env: gym_check_env(env, skip_render_check=True), sb3_check_env],
                          ids=["gymnasium", "stable-baselines3"])
 @pytest.mark.parametrize("env_id", TASK_IDS)
 def test_check_env(env_id, checker):
+    """The checkers pass with every warning an error, but for advice on the observation's layout that
+    does not apply: unbounded ``proprio``, 2-D indentation maps and float shear fields are meant so
+    (an SB3 user reads them through a custom extractor)."""
     env = gym.make(env_id)
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
+        warnings.simplefilter("error")
+        for allowed in CHECKER_ALLOWLIST:
+            warnings.filterwarnings("ignore", message=allowed)
         checker(env.unwrapped)
     env.close()
 
@@ -37,9 +49,11 @@ def test_spaces_exposure_and_limits(env_id):
     obs, info = env.reset(seed=0)
     assert env.observation_space.contains(obs)
     assert env.action_space == gym.spaces.Box(-1, 1, (7,), np.float32)
-    assert set(obs) == {"rgb", "tactile_left", "tactile_right", "tactile_depth_left", "tactile_depth_right", "proprio"}
-    assert obs["rgb"].shape == (64, 64, 3) and obs["tactile_left"].shape == (32, 32, 3)
-    assert "is_success" in info
+    assert set(obs) == {"rgb", "tactile_left", "tactile_right", "tactile_depth_left", "tactile_depth_right",
+                        "tactile_shear_left", "tactile_shear_right", "proprio"}
+    assert obs["rgb"].shape == (64, 64, 3) and obs["tactile_left"].shape == (48, 36, 3)
+    assert obs["tactile_depth_left"].shape == (48, 36) and obs["tactile_shear_right"].shape == (48, 36, 2)
+    assert "is_success" in info and set(info["hidden"]) == set(env.unwrapped.hidden_space.spaces)
     u = env.unwrapped
     assert u.n_substeps == 25 and u.model.opt.timestep == pytest.approx(0.002)
     assert u.data is not None and u.model is not None

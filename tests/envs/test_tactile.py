@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
+import envs
 from envs.base import ASSETS, VisuoTactileEnv
-from envs.gel_shading import GelShader
+from envs.gel_shading import MARKER_ALPHA, GelShader, no_contact_image, tint
 from envs.rotations import rotvec_to_quat
 
 PROBE_XML = f"""
@@ -62,18 +63,26 @@ def test_no_contact_gives_zero_indentation_and_background_image(tmp_path):
     env = ProbeEnv(tmp_path, (0.003, 0.003, 0.003), (0.0, 0.0, -0.2))  # probe far below the fingers
     obs, _ = env.reset(seed=0)
     obs = hold(env, 1.0)  # fingers fully closed on nothing
+    blank = envs.blank_touch(obs)
     for side in ("left", "right"):
-        assert not obs[f"tactile_depth_{side}"].any()
-        np.testing.assert_array_equal(obs[f"tactile_{side}"], env._shader.render(np.zeros((32, 32), np.float32)))
+        assert obs[f"tactile_depth_{side}"].shape == (48, 36)
+        assert not obs[f"tactile_depth_{side}"].any() and not obs[f"tactile_shear_{side}"].any()
+        np.testing.assert_array_equal(obs[f"tactile_{side}"], blank[f"tactile_{side}"])
+        np.testing.assert_array_equal(obs[f"tactile_{side}"], no_contact_image((48, 36)))
 
 
-def test_harder_grip_indents_deeper(tmp_path):
+def test_harder_grip_indents_deeper_and_balances_the_force(tmp_path):
     env = ProbeEnv(tmp_path, (0.005, 0.015, 0.005), (0.0, 0.0, 0.0))  # a 30 mm wide block between the pads
     env.reset(seed=0)
     depths = []
     for command in (0.5, 0.75, 1.0):  # targets inside the block by 3, 9 and 14 mm
         obs = hold(env, command, steps=15)
         depths.append([obs[f"tactile_depth_{s}"].max() for s in ("left", "right")])
+        for side, pad in env._pads.items():  # the Winkler law: k * sum(d) * pixel area = F
+            d = obs[f"tactile_depth_{side}"]
+            assert pad.stiffness * d.sum() * pad.pixel_area == pytest.approx(pad.normal_force, rel=1e-3)
+            # The block's 10 x 10 mm face presses flat: the depth is uniform, F / (k A).
+            assert d.max() == pytest.approx(pad.normal_force / (pad.stiffness * 100.0), rel=0.1)
     depths = np.array(depths)  # (commands, pads)
     assert (depths[0] > 0.2).all(), depths  # millimetre scale
     assert (np.diff(depths, axis=0) > 0.1).all(), depths
@@ -85,9 +94,9 @@ def test_left_only_contact_shows_only_on_the_left(tmp_path):
     env = ProbeEnv(tmp_path, (0.005, 0.005, 0.005), (0.0, 0.045 - 0.005 + 0.0015, 0.0))
     env.reset(seed=0)
     obs = hold(env, -1.0, steps=5)
-    assert obs["tactile_depth_left"].max() > 0.5
+    assert obs["tactile_depth_left"].max() > 0.1
     assert not obs["tactile_depth_right"].any()
-    assert (obs["tactile_right"] == env._shader.render(np.zeros((32, 32), np.float32))).all()
+    assert (obs["tactile_right"] == no_contact_image((48, 36))).all()
 
 
 @pytest.mark.parametrize("dx, dz", [(0.005, -0.004), (-0.006, 0.005)])
@@ -97,9 +106,9 @@ def test_imprint_sits_where_the_object_touches(tmp_path, dx, dz):
     depth = hold(env, -1.0, steps=5)["tactile_depth_left"]
     rows, cols = np.nonzero(depth)
     w = depth[rows, cols]
-    half = 1000 * env.model.geom_size[env._pads["left"].geom_id][0]  # mm, pad half-width (square pad)
-    expected_col = (1000 * dx + half) / (2 * half) * 32 - 0.5
-    expected_row = (1000 * dz + half) / (2 * half) * 32 - 0.5  # row 0 at the fingertip (-z)
+    half_x, _, half_z = 1000 * env.model.geom_size[env._pads["left"].geom_id]  # mm: 7.15 across, 9.3 along
+    expected_col = (1000 * dx + half_x) / (2 * half_x) * 36 - 0.5
+    expected_row = (1000 * dz + half_z) / (2 * half_z) * 48 - 0.5  # row 0 at the fingertip (-z)
     assert np.average(cols, weights=w) == pytest.approx(expected_col, abs=1.0)
     assert np.average(rows, weights=w) == pytest.approx(expected_row, abs=1.0)
 
@@ -113,7 +122,9 @@ def test_rotated_object_gives_rotated_imprint(tmp_path, angle_deg):
     depth = hold(env, -1.0, steps=5)["tactile_depth_left"]
     rows, cols = np.nonzero(depth)
     w = depth[rows, cols]
-    x, z = cols - np.average(cols, weights=w), rows - np.average(rows, weights=w)
+    pitch_row, pitch_col = env._pads["left"].mm_per_pixel  # non-square pixels: measure in mm
+    x = (cols - np.average(cols, weights=w)) * pitch_col
+    z = (rows - np.average(rows, weights=w)) * pitch_row
     mu20, mu02, mu11 = np.average(x * x, weights=w), np.average(z * z, weights=w), np.average(x * z, weights=w)
     measured = 0.5 * np.arctan2(2 * mu11, mu20 - mu02)  # principal axis in (col, row) = (x, z)
     # Rotating about +y by theta takes the x axis to (cos theta, 0, -sin theta): angle -theta in (x, z).
@@ -123,29 +134,33 @@ def test_rotated_object_gives_rotated_imprint(tmp_path, angle_deg):
 
 
 def test_shader_background_noise_and_shape_checks():
-    shader = GelShader((32, 32), mm_per_pixel=0.69, noise_std=0.0)
-    flat = shader.render(np.zeros((32, 32), np.float32))
-    np.testing.assert_array_equal(flat, np.clip(np.rint(shader.background), 0, 255).astype(np.uint8))
-    bump = np.zeros((32, 32), np.float32)
-    bump[12:20, 12:20] = 1.5
+    shader = GelShader((48, 36), mm_per_pixel=(18.6 / 48, 14.3 / 36), noise_std=0.0)
+    flat = shader.render(np.zeros((48, 36), np.float32))
+    np.testing.assert_array_equal(flat, no_contact_image((48, 36)))
+    np.testing.assert_array_equal(flat, np.clip(np.rint(shader.rest_image), 0, 255).astype(np.uint8))
+    assert (flat.astype(int) < np.rint(shader.background) - 40).any()  # the markers are drawn, dark
+    bump = np.zeros((48, 36), np.float32)
+    bump[20:28, 14:22] = 1.5
     img = shader.render(bump)
     assert np.abs(img.astype(int) - flat).max() > 20  # an imprint is visible
-    assert (img[:4, :4] == flat[:4, :4]).all()  # and only near the contact
-    noisy = GelShader((32, 32), 0.69, noise_std=4.0)
+    assert (img[:6, :6] == flat[:6, :6]).all()  # and only near the contact
+    noisy = GelShader((48, 36), (18.6 / 48, 14.3 / 36), noise_std=3.0)
     a = noisy.render(bump, np.random.default_rng(0))
     b = noisy.render(bump, np.random.default_rng(0))
     np.testing.assert_array_equal(a, b)
-    assert 2.0 < np.std(a.astype(float) - img) < 6.0
+    assert 2.0 < np.std(a.astype(float) - img) < 4.0
     with pytest.raises(ValueError, match="shape"):
         shader.render(np.zeros((16, 16), np.float32))
+    with pytest.raises(ValueError, match="shear field"):
+        shader.render(bump, None, np.zeros((48, 36), np.float32))
     with pytest.raises(ValueError, match="random generator"):
         noisy.render(bump)
 
 
-def test_shading_follows_the_phong_model():
+def test_shading_follows_the_documented_model():
     """One pixel of a linear slope, computed by hand from the documented formula."""
     shader = GelShader((9, 9), mm_per_pixel=1.0, noise_std=0.0)
-    ramp = np.tile(np.arange(9, dtype=np.float32) * 0.1, (9, 1))  # d grows along x by 0.1 px per px
+    ramp = np.tile(np.arange(9, dtype=np.float32) * 0.1, (9, 1))  # d grows along x by 0.1 mm per mm
     # height = -d, so dh/dx = -0.1 and n = normalise(0.1, 0, 1).
     n = np.array([0.1, 0.0, 1.0]) / np.linalg.norm([0.1, 0.0, 1.0])
     lights = np.array([[0.0, 1.0, 0.344], [1.0, 0.0, 0.344], [0.0, -1.0, 0.344]])
@@ -156,6 +171,10 @@ def test_shading_follows_the_phong_model():
         r_v = 2 * ndl * normal[2] - lights[:, 2]
         return 155 * (0.6 * np.maximum(ndl, 0) + 0.1 * np.maximum(r_v, 0) ** 5)
 
-    expected = shader.background[4, 4] + phong(n) - phong(np.array([0.0, 0.0, 1.0]))
+    darkening = 22.0 * (1 - np.exp(-0.4 / 0.25)), 27.0 * (1 - np.exp(-0.4 / 0.25)), 32.0 * (1 - np.exp(-0.4 / 0.25))
+    darkening = np.array(darkening) + 0.4 * np.array([10.0, 12.0, 14.0])
+    np.testing.assert_allclose(tint(np.full((1, 1), 0.4, np.float32))[0, 0], darkening, rtol=1e-5)
+    marker = 1.0 - float(MARKER_ALPHA) * shader.markers.rest_mask[4, 4]
+    expected = (shader.background[4, 4] + phong(n) - phong(np.array([0.0, 0.0, 1.0])) - darkening) * marker
     # Interior of a constant slope: blurring a constant difference changes nothing.
     np.testing.assert_allclose(shader.render(ramp)[4, 4], np.clip(np.rint(expected), 0, 255), atol=1)

@@ -1,0 +1,199 @@
+"""In-plane gel displacement (shear) of a pad: where the gel's surface points have moved since contact.
+
+Anchor: FOTS's marker-motion model (Zhao et al., RA-L 2024): markers inside the contact follow the
+object's in-plane motion relative to the gel (translation ``Delta s`` and twist ``Delta theta``, each
+clipped to a maximum), and markers outside it move by an amount that decays with their distance from
+the contact. FOTS decays ``exp(-lambda ||M - G||^2)`` around the object's origin G and calibrates
+lambda per sensor; its dilation term (markers pushed outwards by a normal press) is left out here,
+so that a pure normal press reads zero shear.
+
+Ours, per pad and per control step:
+
+* **Onset.** When the pad starts to carry a normal force, the pose of its main partner body (the one
+  carrying most of the pad's normal force, ``GelPadSensor.partner_body``) in the pad frame is stored:
+  rotation ``R0``, position ``c0``.
+* **Inside the contact** (pixels with indentation > 0) the gel sticks to the object. The material
+  point of the object that is now under pixel ``p`` (a point of the gel surface, pad frame) was at
+  ``p0 = c0 + R0 R^T (p - c)`` at onset (``R``, ``c``: the body's pose now). The gel there has moved
+  by ``u(p) = p - p0``, projected on the pad plane: translation and in-plane rotation (torque) of the
+  object relative to the pad, and the in-plane part of a tilt. A motion along the pad normal (a press)
+  gives ``u = 0``.
+* **Outside the contact** ``u`` (the same rigid motion, extrapolated) decays as
+  ``exp(-dist / lambda)``, ``dist`` the distance (mm) to the nearest contact pixel,
+  ``lambda = DECAY_MM`` = 2 mm (about half the gel's thickness, the depth over which a surface
+  traction spreads in an elastic layer); tabulated at 1/16 pixel, so that the field is bit-for-bit
+  the same for the same seed.
+* **Stick limit and slip.** The gel holds at most ``STICK_MM`` = 1.5 mm of displacement inside the
+  contact. Beyond it the contact slips: the anchor is moved towards the current pose until the
+  largest displacement inside the contact is back at the limit (so a steady slide shows markers
+  held at the limit, as a slipping GelSight does).
+* **Release.** When the pad carries no normal force, or its main partner changes, the field is
+  zero and the next contact anchors afresh.
+
+Output: (rows, cols, 2) float32 mm; ``[..., 0]`` along the image columns (pad x), ``[..., 1]`` along
+the rows (towards the palm, pad z). Both pads use their own frames, so a slide of the object towards
+the palm reads ``[..., 1] > 0`` on both.
+
+How to read it (relative pad-object motion before the camera sees the object move). The field is
+the object's motion *relative to the pad* since contact began, so it moves as soon as MuJoCo's
+soft contact lets the object creep or slip in the grasp (sub-millimetre, well before the object's
+motion is visible at 64 px), and it saturates at ``STICK_MM`` when the object slips:
+  - a key that resists a pull stays while the pads move on with the hand (up, away from the tip):
+    the key moves towards the fingertips in the pad frame, ``[..., 1] < 0`` on both pads;
+  - an object pushed into the hand (a peg meeting a wall or the bottom of a hole, a key pushed
+    down) moves towards the palm: ``[..., 1] > 0`` on both pads;
+  - a held weight creeps towards the fingertips under gravity: ``[..., 1]`` slowly negative
+    (InsertHole's peg: about -0.015 mm per step);
+  - a torque about the pad normal (an off-centre centre of mass, a key turned against its stop)
+    turns the object in the grasp: the field rotates about the contact, ``u = theta (z, -x)`` with
+    (x, z) from the centre of rotation, so ``[..., 0]`` has opposite signs at the two ends of the
+    contact along the rows and ``[..., 1]`` at the two ends along the columns. The two pads' frames
+    share their axes, so a twist about the closing axis shows as the same field in both images
+    (seen from the object, one image is the mirror of the other).
+  Useful features: the mean of ``[..., 1]`` over the contact (pull / push along the finger), the mean
+  of ``[..., 0]`` (sideways), and the curl (rotation) ``mean(z u_x - x u_z) / mean(x^2 + z^2)``.
+"""
+
+from __future__ import annotations
+
+import cv2
+import mujoco
+import numpy as np
+
+from envs.tactile import MAX_SHEAR_MM, GelPadSensor
+
+#: Decay length (mm) of the displacement outside the contact.
+DECAY_MM = 2.0
+#: Largest displacement (mm) inside the contact before the contact slips.
+STICK_MM = MAX_SHEAR_MM
+_STEPS = 16  # table bins per pixel of distance
+
+
+class ShearFields:
+    """The shear fields of a gripper's pads (see the module docstring), computed together.
+
+    Args:
+        pads: the pads' ``GelPadSensor``s (geometry and the partner body each measured).
+    """
+
+    def __init__(self, pads: list[GelPadSensor]):
+        self.pads = list(pads)
+        rows, cols = self.pads[0].shape
+        self.shape = (rows, cols)
+        self._surface_y = [1000.0 * p.inward * p.half_size[1] for p in self.pads]  # mm, gel surface, pad frame
+        first = self.pads[0]
+        # Pixel positions on the gel surface, mm, pad frame, (1, N) each; the same for all pads.
+        self._x = first.pixel_x.reshape(1, -1).copy()
+        self._z = first.pixel_z.reshape(1, -1).copy()
+        pitch = 0.5 * (first.mm_per_pixel[0] + first.mm_per_pixel[1])  # mm per pixel
+        # exp(-dist / DECAY_MM) at the lower edges of 1/16-pixel bins (1 inside the contact), out
+        # to 12 decay lengths.
+        bins = np.arange(int(12 * DECAY_MM / pitch * _STEPS) + 1) / _STEPS
+        self._weights = np.exp(-bins * pitch / DECAY_MM).astype(np.float32)
+        self._coeffs = np.zeros((3, 2 * len(self.pads)), np.float32)
+        self._dist = np.zeros((len(self.pads), rows, cols), np.float32)  # distance transforms, px
+        self.reset()
+
+    def reset(self) -> None:
+        n = len(self.pads)
+        self._body = [-1] * n
+        self._r0 = [np.eye(3) for _ in range(n)]
+        self._c0 = [np.zeros(3) for _ in range(n)]
+
+    def _pose(self, data: mujoco.MjData, p: int, body: int) -> tuple[np.ndarray, np.ndarray]:
+        """The body's rotation and position (mm) in pad ``p``'s frame."""
+        # MuJoCo's plain C products (a BLAS product's rounding can depend on memory alignment, and
+        # the observation must be the same for the same seed).
+        g = self.pads[p].geom_id
+        rot_pad = data.geom_xmat[g].reshape(3, 3)
+        rot, pos = np.empty((3, 3)), np.empty(3)
+        mujoco.mju_mulMatTMat(rot, rot_pad, data.xmat[body].reshape(3, 3))
+        mujoco.mju_mulMatTVec(pos, rot_pad, (data.xpos[body] - data.geom_xpos[g]) * 1000.0)
+        return rot, pos
+
+    def _set_coeffs(self, p: int, rot: np.ndarray, pos: np.ndarray) -> None:
+        """Pad ``p``'s displacement ``u = p - p0`` (x and z), ``p0 = m p + t``, ``m = R0 R^T``,
+        ``t = c0 - m c``, as an affine map of the pixel's (x, z, 1): columns 2p, 2p + 1."""
+        m, mc = np.empty((3, 3)), np.empty(3)
+        mujoco.mju_mulMatMatT(m, self._r0[p], rot)
+        mujoco.mju_mulMatVec(mc, m, pos)
+        (m0, m1, m2), t = m.tolist(), (self._c0[p] - mc).tolist()  # Python floats: the same doubles, cheaper
+        y = self._surface_y[p]
+        self._coeffs[:, 2 * p : 2 * p + 2] = (
+            (1.0 - m0[0], -m2[0]),
+            (-m0[2], 1.0 - m2[2]),
+            (-m0[1] * y - t[0], -m2[1] * y - t[2]),
+        )
+
+    def _affine(self, coeffs: np.ndarray) -> np.ndarray:
+        """``x c[0] + z c[1] + c[2]`` per pixel, (k, N) planes, elementwise (a BLAS product's
+        rounding can depend on memory alignment; the observation must not)."""
+        u = coeffs[0][:, None] * self._x
+        u += coeffs[1][:, None] * self._z
+        u += coeffs[2][:, None]
+        return u
+
+    def update(self, data: mujoco.MjData, depth: np.ndarray) -> np.ndarray:
+        """The fields (P, rows, cols, 2) float32 mm for the current state and indentation maps
+        (P, rows, cols)."""
+        n_pads, (rows, cols) = len(self.pads), self.shape
+        contact = depth > 0.0  # (P, rows, cols)
+        active = contact.any(axis=(1, 2)).tolist()
+        self._coeffs[:] = 0.0
+        live = []
+        for p, pad in enumerate(self.pads):
+            body = pad.partner_body
+            if body < 0 or not active[p]:
+                self._body[p] = -1
+                continue
+            rot, pos = self._pose(data, p, body)
+            if body != self._body[p]:  # onset (or a new partner): anchor here, zero displacement
+                self._body[p], self._r0[p], self._c0[p] = body, rot, pos
+                continue
+            self._set_coeffs(p, rot, pos)
+            live.append((p, rot, pos))
+        if not live:
+            return np.zeros((n_pads, rows, cols, 2), np.float32)
+        planes = self._affine(self._coeffs).reshape(n_pads, 2, -1)  # (P, 2 = x, z, N)
+        square = planes * planes
+        norm2 = np.add(square[:, 0], square[:, 1], out=square[:, 0])  # (P, N)
+        norm2 *= contact.reshape(n_pads, -1)
+        peaks = np.sqrt(norm2.max(axis=1)).tolist()
+        # exp(-dist / DECAY_MM) outside the contact, for all pads at once: the distance (px) to the
+        # nearest contact pixel, 0 inside the contact and on the pads without a live field (whose
+        # weight, the table's first entry, is exactly 1).
+        dist = self._dist
+        decay = False
+        for p, rot, pos in live:
+            if peaks[p] > STICK_MM:  # slip: move the anchor towards the pose now
+                keep = STICK_MM / peaks[p]  # the fraction of the relative motion that stays
+                rel = np.empty((3, 3))
+                mujoco.mju_mulMatMatT(rel, rot, self._r0[p])
+                rel, _ = cv2.Rodrigues(rel)  # rotation vector from the anchor to now
+                step, _ = cv2.Rodrigues(rel * (1.0 - keep))
+                anchor = np.empty((3, 3))
+                mujoco.mju_mulMatMat(anchor, np.ascontiguousarray(step), self._r0[p])
+                self._r0[p] = anchor
+                self._c0[p] = self._c0[p] + (1.0 - keep) * (pos - self._c0[p])
+                self._set_coeffs(p, rot, pos)
+                field = self._affine(self._coeffs[:, 2 * p : 2 * p + 2])  # (2, N)
+                norm = float(np.sqrt(((field * field).sum(axis=0) * contact[p].ravel()).max()))
+                if norm > STICK_MM:  # the rotation's lever arm made the step approximate: scale exactly
+                    field *= STICK_MM / norm
+                planes[p] = field
+            if not contact[p].all():
+                if not decay:
+                    dist[:] = 0.0
+                    decay = True
+                # 5x5 mask: within 2 % of the Euclidean distance.
+                cv2.distanceTransform((~contact[p]).view(np.uint8), cv2.DIST_L2, 5, dst=dist[p])
+        if decay:
+            # From a table at 1/16 pixel (SIMD exp loops round some elements differently from call
+            # to call; the observation must not change).
+            index = (dist.reshape(n_pads, 1, -1) * np.float32(_STEPS)).astype(np.intp)
+            np.minimum(index, self._weights.size - 1, out=index)
+            planes *= self._weights[index]  # (P, 2, N) x (P, 1, N)
+        u = planes.transpose(0, 2, 1).reshape(n_pads, rows, cols, 2)  # a copy: (P, rows, cols, 2)
+        np.maximum(u, -MAX_SHEAR_MM, out=u)  # np.clip's values, without its Python wrapper
+        np.minimum(u, MAX_SHEAR_MM, out=u)
+        return u
