@@ -9,6 +9,11 @@ contact (tactile; 23 x 18 rays at the default 0.8 mm pitch), plus ``update_scene
 (RGB). Everything else in a step (action handling, force capture, the material model, shear,
 shading, markers, observation assembly) is our overhead, so ``ratio = step time / floor``.
 
+The env and its floor replay in lockstep (one env step, then the same step of the floor, on two
+copies of the env), and each cell sums, over the steps, each step's best time over ``--repeats``
+replays: on a machine shared with other jobs both sides see the same load, and a step that was
+slowed down in one replay counts with its time of another.
+
 ``--clock cpu`` times with the process's CPU time instead of the wall clock: on a machine shared
 with other jobs, preemption then does not count (cache contention still does).
 
@@ -45,56 +50,64 @@ def record_actions(env_id: str, seed: int) -> list[np.ndarray]:
             return actions
 
 
-def time_env(env_id: str, mode: dict, actions, seed: int) -> float:
-    env = gym.make(env_id, **mode).unwrapped
-    env.reset(seed=seed)
-    start = _clock()
-    for a in actions:
-        env.step(a)
-    return (_clock() - start) / len(actions)
-
-
-def time_floor(env_id: str, mode: dict, actions, seed: int) -> float:
-    env = gym.make(env_id, **mode).unwrapped
-    env.reset(seed=seed)
+def floor_step(env, a) -> float:
+    """One control step of ``env`` with only the MuJoCo calls of its mode (the floor), timed."""
     m, d = env.model, env.data
-    total = 0.0
-    for a in actions:
-        env._apply_action(env._check_action(a))  # our code: not part of the floor
-        start = _clock()
-        for _ in range(env.n_substeps):
-            mujoco.mj_step(m, d)
-        mujoco.mj_kinematics(m, d)
-        mujoco.mj_collision(m, d)
-        total += _clock() - start
-        if env.config.tactile:
-            gel = env._gel
-            for p, pad in enumerate(gel.pads):
-                pairs = d.contact.geom[: d.ncon]
-                if not (pairs == pad.geom_id).any():
-                    continue
-                rot = d.geom_xmat[pad.geom_id].reshape(3, 3)
-                origin = d.geom_xpos[pad.geom_id] + rot @ pad._origin_local
-                vec = (pad._dirs_local @ rot.T).reshape(-1)
-                geomid, dist = gel._geomid[p], gel._dist[p]
-                start = _clock()
-                mujoco.mj_multiRay(m, d, origin, vec, envs.tactile.RAY_GROUPS, True, pad.body_id,
-                                   geomid, dist, None, dist.size, pad._cutoff)
-                total += _clock() - start
-        if env.config.rgb:
-            if env._renderer is None:
-                env._get_obs()  # creates the renderer (untimed, once)
+    env._apply_action(env._check_action(a))  # our code: not part of the floor
+    start = _clock()
+    for _ in range(env.n_substeps):
+        mujoco.mj_step(m, d)
+    mujoco.mj_kinematics(m, d)
+    mujoco.mj_collision(m, d)
+    total = _clock() - start
+    if env.config.tactile:
+        gel = env._gel
+        for p, pad in enumerate(gel.pads):
+            pairs = d.contact.geom[: d.ncon]
+            if not (pairs == pad.geom_id).any():
+                continue
+            rot = d.geom_xmat[pad.geom_id].reshape(3, 3)
+            origin = d.geom_xpos[pad.geom_id] + rot @ pad._origin_local
+            vec = (pad._dirs_local @ rot.T).reshape(-1)
+            geomid, dist = gel._geomid[p], gel._dist[p]
             start = _clock()
-            env._renderer.update_scene(d, env._camera)
-            env._renderer.render()
+            mujoco.mj_multiRay(m, d, origin, vec, envs.tactile.RAY_GROUPS, True, pad.body_id,
+                               geomid, dist, None, dist.size, pad._cutoff)
             total += _clock() - start
-    return total / len(actions)
+    if env.config.rgb:
+        if env._renderer is None:
+            env._get_obs()  # creates the renderer (untimed, once)
+        start = _clock()
+        env._renderer.update_scene(d, env._camera)
+        env._renderer.render()
+        total += _clock() - start
+    return total
+
+
+def time_mode(env_id: str, mode: dict, actions, seed: int, repeats: int) -> tuple[float, float]:
+    """(env, floor) seconds per step: the env and its floor replayed in lockstep, each step's best
+    time over ``repeats`` replays, averaged over the steps."""
+    env = gym.make(env_id, **mode).unwrapped
+    floor = gym.make(env_id, **mode).unwrapped
+    best = np.full((2, len(actions)), np.inf)
+    for _ in range(repeats):
+        env.reset(seed=seed)
+        floor.reset(seed=seed)
+        for i, a in enumerate(actions):
+            start = _clock()
+            env.step(a)
+            t_env = _clock() - start
+            best[:, i] = np.minimum(best[:, i], (t_env, floor_step(floor, a)))
+    env.close()
+    floor.close()
+    t_env, t_floor = best.mean(axis=1)
+    return float(t_env), float(t_floor)
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--tasks", nargs="+", default=list(envs.TASKS), choices=list(envs.TASKS))
-    parser.add_argument("--repeats", type=int, default=3, help="replays per measurement; the best is kept")
+    parser.add_argument("--repeats", type=int, default=3, help="replays per measurement; each step's best is kept")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--clock", choices=["wall", "cpu"], default="wall", help="wall clock or process CPU time")
     args = parser.parse_args(argv)
@@ -109,12 +122,7 @@ def main(argv=None):
         env_id = envs.TASKS[task][0]
         actions = record_actions(env_id, args.seed)
         for name, mode in MODES.items():
-            # Interleave env and floor replays so that both see the same machine load.
-            env_t, floor_t = [], []
-            for _ in range(args.repeats):
-                env_t.append(time_env(env_id, mode, actions, args.seed))
-                floor_t.append(time_floor(env_id, mode, actions, args.seed))
-            e, f = min(env_t), min(floor_t)
+            e, f = time_mode(env_id, mode, actions, args.seed, args.repeats)
             print(f"| {task} | {name} | {1 / f:,.0f} | {1 / e:,.0f} | {e / f:.2f}x |", flush=True)
 
 

@@ -74,6 +74,7 @@ If MuJoCo reports a divergence (NaN, infinite or huge positions, velocities or a
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import cv2
@@ -98,6 +99,7 @@ MAX_TRACKING_ROTATION = 0.05
 MIN_HALF_GAP = 0.0005  # m, each finger's closest approach to the centre line
 PROPRIO_DIM = 15
 _DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC)
+_DIVERGENCE_INDEX = np.array([int(w) for w in _DIVERGENCE_WARNINGS])
 
 
 class VisuoTactileEnv(gym.Env):
@@ -146,6 +148,7 @@ class VisuoTactileEnv(gym.Env):
         self.sample: dict[str, float] = {}
         self._target_pos = np.zeros(3)
         self._target_quat = np.array([1.0, 0.0, 0.0, 0.0])
+        self._proprio_buffer = np.zeros(PROPRIO_DIM)
 
         cfg = self.config
         self._pads = {
@@ -379,25 +382,26 @@ class VisuoTactileEnv(gym.Env):
             )
         if not np.isfinite(a).all():
             raise ValueError(f"action must be finite; got {a.tolist()} (NaN or infinity): the step was not taken")
-        return np.clip(a, -1.0, 1.0)
+        return np.minimum(np.maximum(a, -1.0), 1.0)  # np.clip's values, without its Python wrapper
 
     def _apply_action(self, a: np.ndarray) -> None:
         cfg = self.config
         hand_pos, hand_quat = self.hand_pos, self.hand_quat
         # Anti-windup first: the target is kept within the controller's error limit of the measured
         # pose (a blocked hand's target does not run away); then the commanded increment.
+        # (Norms as math.sqrt(x . x): what np.linalg.norm computes for a vector, without its overhead.)
         error = self._target_pos - hand_pos
-        norm = np.linalg.norm(error)
+        norm = math.sqrt(error.dot(error))
         if norm > MAX_TRACKING_ERROR:
             self._target_pos = hand_pos + error * (MAX_TRACKING_ERROR / norm)
         rot_error = quat_error(self._target_quat, hand_quat)  # (3,) rotation vector
-        angle = np.linalg.norm(rot_error)
+        angle = math.sqrt(rot_error.dot(rot_error))
         if angle > MAX_TRACKING_ROTATION:
             self._target_quat = quat_mul(rotvec_to_quat(rot_error * (MAX_TRACKING_ROTATION / angle)), hand_quat)
         target = self._target_pos + a[:3] * cfg.max_translation
-        self._target_pos = np.clip(target, self.workspace_low, self.workspace_high)
+        self._target_pos = np.minimum(np.maximum(target, self.workspace_low), self.workspace_high)
         quat = quat_mul(rotvec_to_quat(a[3:6] * cfg.max_rotation), self._target_quat)
-        self._target_quat = canonical(quat / np.linalg.norm(quat))
+        self._target_quat = canonical(quat / math.sqrt(quat.dot(quat)))
         self.data.mocap_pos[self._mocap] = self._target_pos
         self.data.mocap_quat[self._mocap] = self._target_quat
         half = MIN_HALF_GAP + (MAX_GAP / 2.0 - MIN_HALF_GAP) * (1.0 - a[6]) / 2.0
@@ -421,8 +425,7 @@ class VisuoTactileEnv(gym.Env):
     def _divergence_count(self) -> int:
         """How often MuJoCo found NaN, infinite or huge positions, velocities or accelerations (it
         then resets the state by itself, so the count is the only trace)."""
-        w = self.data.warning
-        return sum(int(w[k].number) for k in _DIVERGENCE_WARNINGS)
+        return int(self.data.warning.number[_DIVERGENCE_INDEX].sum())
 
     def _get_obs(self) -> dict:
         cfg = self.config
@@ -447,15 +450,14 @@ class VisuoTactileEnv(gym.Env):
 
     def _proprio(self) -> np.ndarray:
         q, v = self._hand_qpos, self._hand_qvel
-        return np.concatenate(
-            [
-                self.data.qpos[q : q + 3],
-                canonical(self.data.qpos[q + 3 : q + 7]),
-                [self.data.qpos[self._finger_qpos].sum()],
-                self.data.qvel[v : v + 6],
-                [self.data.qvel[self._finger_qvel].sum()],
-            ]
-        ).astype(np.float32)
+        qpos, qvel, out = self.data.qpos, self.data.qvel, self._proprio_buffer  # out: (15,) float64
+        out[0:7] = qpos[q : q + 7]
+        if out[3] < 0:  # canonical(): w >= 0
+            np.negative(out[3:7], out=out[3:7])
+        out[7] = qpos[self._finger_qpos].sum()
+        out[8:14] = qvel[v : v + 6]
+        out[14] = qvel[self._finger_qvel].sum()
+        return out.astype(np.float32)
 
 
 def compose_frame(obs: dict) -> np.ndarray:

@@ -224,7 +224,7 @@ class GelShader:
         # The padded stack's rows as indices into a pad's rows: b copies of row 0, the rows, b copies
         # of the last row (one ``np.take`` builds the replicated border rows).
         self._stack_rows = np.concatenate([np.zeros(b, np.intp), np.arange(h), np.full(b, h - 1, np.intp)])
-        self._zeros = {}  # n -> (n (h + 2b), w) zeros: the tint table's row coordinate
+        self._work = {}  # n -> _Work buffers for n pads
         self._noise = {}  # n -> (n h, 3 w) float32 buffer for the pixel noise
 
     def render(self, depth_mm: np.ndarray, rng: np.random.Generator | None = None, shear_mm: np.ndarray | None = None) -> np.ndarray:
@@ -247,16 +247,19 @@ class GelShader:
             image = np.broadcast_to(self.rest_image, (n, h, w, 3)).copy()
         else:
             rows = h + 2 * b
-            flat = np.take(depth, self._stack_rows, axis=1).reshape(n * rows, w)  # (n (h + 2b), w)
+            work = self._work.get(n)
+            if work is None:
+                work = self._work[n] = _Work(n * rows, w)
+            # (Every intermediate goes into the same preallocated buffers at every step: no
+            # allocation per step; the values are those of freshly allocated outputs.)
+            flat = np.take(depth, self._stack_rows, axis=1, out=work.flat.reshape(n, rows, w)).reshape(n * rows, w)
             ksize, sigma_x, sigma_y = self._blur
-            bx = cv2.Sobel(flat, cv2.CV_32F, 1, 0, ksize=1, scale=self._sobel_scale[0], delta=self._sobel_delta, borderType=cv2.BORDER_REPLICATE)
-            by = cv2.Sobel(flat, cv2.CV_32F, 0, 1, ksize=1, scale=self._sobel_scale[1], delta=self._sobel_delta, borderType=cv2.BORDER_REPLICATE)
-            diff = cv2.remap(_PHONG_TABLE, bx, by, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-            blurred = cv2.GaussianBlur(diff, ksize, sigma_x, sigmaY=sigma_y, borderType=cv2.BORDER_REPLICATE)
-            zeros = self._zeros.get(n)
-            if zeros is None:
-                zeros = self._zeros[n] = np.zeros((n * rows, w), np.float32)
-            blurred -= cv2.remap(_TINT_TABLE, flat * self._tint_scale, zeros, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            bx = cv2.Sobel(flat, cv2.CV_32F, 1, 0, dst=work.bx, ksize=1, scale=self._sobel_scale[0], delta=self._sobel_delta, borderType=cv2.BORDER_REPLICATE)
+            by = cv2.Sobel(flat, cv2.CV_32F, 0, 1, dst=work.by, ksize=1, scale=self._sobel_scale[1], delta=self._sobel_delta, borderType=cv2.BORDER_REPLICATE)
+            diff = cv2.remap(_PHONG_TABLE, bx, by, cv2.INTER_LINEAR, dst=work.diff, borderMode=cv2.BORDER_REPLICATE)
+            blurred = cv2.GaussianBlur(diff, ksize, sigma_x, dst=work.blurred, sigmaY=sigma_y, borderType=cv2.BORDER_REPLICATE)
+            index = np.multiply(flat, self._tint_scale, out=work.bx)  # (bx is no longer needed)
+            blurred -= cv2.remap(_TINT_TABLE, index, work.zeros, cv2.INTER_LINEAR, dst=work.diff, borderMode=cv2.BORDER_REPLICATE)
             # The pads' rows without the border rows, plus the background: a new contiguous array.
             image = np.add(blurred.reshape(n, rows, w, 3)[:, b : b + h], self.background)  # (n, h, w, 3)
             # The markers (factor broadcast over the three channels).
@@ -277,6 +280,18 @@ class GelShader:
             image += noise.reshape(n, h, w, 3)
         out = _to_uint8(image)
         return out[0] if single else out
+
+
+class _Work:
+    """``GelShader.render``'s intermediate buffers for a stack of ``rows`` x ``w`` pixels."""
+
+    def __init__(self, rows: int, w: int):
+        self.flat = np.empty((rows, w), np.float32)  # the depths with border rows
+        self.bx = np.empty((rows, w), np.float32)  # Phong table coordinates, then the tint's
+        self.by = np.empty((rows, w), np.float32)
+        self.zeros = np.zeros((rows, w), np.float32)  # the tint table's row coordinate
+        self.diff = np.empty((rows, w, 3), np.float32)  # Phong difference, then the tint
+        self.blurred = np.empty((rows, w, 3), np.float32)
 
 
 def _to_uint8(image: np.ndarray) -> np.ndarray:

@@ -193,7 +193,7 @@ class ShearFields:
             index = (dist.reshape(n_pads, 1, -1) * np.float32(_STEPS)).astype(np.intp)
             np.minimum(index, self._weights.size - 1, out=index)
             planes *= self._weights[index]  # (P, 2, N) x (P, 1, N)
-        u = planes.transpose(0, 2, 1).reshape(n_pads, rows, cols, 2)  # a copy: (P, rows, cols, 2)
+        u = np.ascontiguousarray(planes.transpose(0, 2, 1)).reshape(n_pads, rows, cols, 2)  # (P, rows, cols, 2)
         np.maximum(u, -MAX_SHEAR_MM, out=u)  # np.clip's values, without its Python wrapper
         np.minimum(u, MAX_SHEAR_MM, out=u)
         return u

@@ -191,6 +191,7 @@ class GelPads:
         n_pads, (rr, rc), (rows, cols) = len(self.pads), first.ray_shape, first.shape
         self.shape = first.shape
         self._ids = np.array([p.geom_id for p in self.pads])
+        self._ids_column = self._ids[:, None]  # (P, 1)
         self._elliptic = model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
         self._geom_body = model.geom_bodyid.copy()
         self._geom_static = model.body_weldid[model.geom_bodyid] == 0  # geoms welded to the world
@@ -212,6 +213,12 @@ class GelPads:
         self._centre_y = (rr - 1) / 2.0 + rr * pads_index
         self._low_y = rr * pads_index
         self._high_y = rr * pads_index + (rr - 1.0)
+        # The same, stacked (2 = x, y, P rows cols) float32, so that both coordinates take one operation.
+        m = n_pads * rows * cols
+        self._offsets_xy = np.stack([self._offset_x, self._offset_y])
+        self._centres_xy = np.stack([np.full(m, self._centre_x, np.float32), self._centre_y])
+        self._low_xy = np.stack([np.zeros(m, np.float32), self._low_y])
+        self._high_xy = np.stack([np.full(m, rc - 1.0, np.float32), self._high_y])
         self._thickness_mm = first._thickness_mm
         self._volume_scale = np.array([1.0 / (p.stiffness * p.pixel_area) for p in self.pads])  # mm per N
         self._counts = np.arange(1, rows * cols + 1, dtype=np.float64)
@@ -226,8 +233,12 @@ class GelPads:
         carrying most of that force). Call right after the physics sub-steps, where
         ``data.contact`` and ``data.efc_force`` belong to the same state."""
         n = data.ncon
-        geom = data.contact.geom[:n]
-        address = data.contact.efc_address[:n]
+        if n == 0:
+            self.reset()
+            return
+        contact = data.contact
+        geom = contact.geom[:n]  # (n, 2)
+        address = contact.efc_address[:n]
         if self._elliptic:  # the normal force is the first row of each contact's constraint
             fn = data.efc_force[address]
             fn[address < 0] = 0.0
@@ -236,14 +247,17 @@ class GelPads:
             for i in np.flatnonzero(address >= 0).tolist():
                 mujoco.mj_contactForce(model, data, i, self._force6)
                 fn[i] = self._force6[0]
-        first, second = geom[:, 0], geom[:, 1]
+        # All pads at once, (P, n): each pad's row holds the forces of its contacts, 0 elsewhere (a
+        # row's sum is the same pairwise sum as the 1-D sum of that row).
+        ids = self._ids_column  # (P, 1)
+        force = (geom[:, 0] == ids) | (geom[:, 1] == ids)
+        force = force * fn
+        totals = force.sum(axis=1).tolist()
+        best = force.argmax(axis=1).tolist()
         for p, pad in enumerate(self.pads):
-            on_pad = (first == pad.geom_id) | (second == pad.geom_id)
-            force = fn * on_pad
-            best = int(force.argmax()) if n else 0
-            pad.normal_force = self.normal_force[p] = float(force.sum()) if n else 0.0
-            if n and force[best] > 0.0:
-                g1, g2 = geom[best]
+            pad.normal_force = self.normal_force[p] = totals[p]
+            if force[p, best[p]] > 0.0:
+                g1, g2 = geom[best[p]].tolist()
                 pad.partner_body = int(self._geom_body[g2 if g1 == pad.geom_id else g1])
             else:
                 pad.partner_body = -1
@@ -262,6 +276,10 @@ class GelPads:
         that ``touching`` marks False, whose rays are not cast)."""
         pairs = data.contact.geom[: data.ncon]  # (ncon, 2)
         static = bool((self._geom_static[pairs].any(axis=1) & self._on_pads(pairs)).any())
+        return self._gap(model, data, touching, static)
+
+    def _gap(self, model: mujoco.MjModel, data: mujoco.MjData, touching: np.ndarray | None, static: bool) -> np.ndarray:
+        """``gap``, given whether a static geom touches a pad (``static``: then the rays test them)."""
         for p, pad in enumerate(self.pads):
             if touching is None or touching[p]:
                 pad.cast(model, data, static, self._geomid[p], self._dist[p])
@@ -291,13 +309,11 @@ class GelPads:
         if (rr, rc) != (rows, cols):
             scale = cv2.resize(scale, (cols, n_pads * rows), interpolation=cv2.INTER_LINEAR)
         scale = scale.reshape(-1)  # (P rows cols,): flat, so that each operation runs one long loop
-        map_x = self._offset_x * scale
-        map_x += self._centre_x
-        np.clip(map_x, 0.0, rc - 1.0, out=map_x)
-        map_y = self._offset_y * scale
-        map_y += self._centre_y
-        np.clip(map_y, self._low_y, self._high_y, out=map_y)
-        out = cv2.remap(pair.reshape(n_pads * rr, rc, 2), map_x.reshape(n_pads * rows, cols), map_y.reshape(n_pads * rows, cols),
+        maps = self._offsets_xy * scale  # (2 = x, y, P rows cols): both coordinates in one pass
+        maps += self._centres_xy
+        np.maximum(maps, self._low_xy, out=maps)  # np.clip's values, without its Python wrapper
+        np.minimum(maps, self._high_xy, out=maps)
+        out = cv2.remap(pair.reshape(n_pads * rr, rc, 2), maps[0].reshape(n_pads * rows, cols), maps[1].reshape(n_pads * rows, cols),
                         cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         weight = out[..., 1]
         gap = out[..., 0] / np.maximum(weight, np.float32(0.5))
@@ -307,12 +323,13 @@ class GelPads:
     def read(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
         """Indentation maps in millimetres, (P, rows, cols) float32, 0 = no contact."""
         n_pads, (rows, cols) = len(self.pads), self.shape
-        pairs = data.contact.geom[: data.ncon]
-        present = np.array([bool((pairs == geom_id).any()) for geom_id in self._ids.tolist()])
-        touching = present & (self.normal_force > 0.0)  # (P,)
+        pairs = data.contact.geom[: data.ncon]  # (ncon, 2)
+        on_pad = (pairs[:, 0] == self._ids_column) | (pairs[:, 1] == self._ids_column)  # (P, ncon)
+        touching = on_pad.any(axis=1) & (self.normal_force > 0.0)  # (P,)
         if not touching.any():
             return np.zeros((n_pads, rows, cols), np.float32)
-        gap = self.gap(model, data, touching).reshape(n_pads, -1)
+        static = bool((self._geom_static[pairs].any(axis=1) & on_pad.any(axis=0)).any())
+        gap = self._gap(model, data, touching, static).reshape(n_pads, -1)
         return winkler_depths(gap, self.normal_force * touching * self._volume_scale, self._thickness_mm, self._counts).reshape(
             n_pads, rows, cols
         )
@@ -335,5 +352,6 @@ def winkler_depths(gap_mm: np.ndarray, volume_mm: np.ndarray, thickness: float, 
     s = np.minimum(s_all[np.arange(n_pads), k], g[:, 0] + thickness)
     s[volume_mm <= 0.0] = -np.inf  # no force: no indentation
     out = s[:, None].astype(np.float32) - gap_mm
-    np.clip(out, 0.0, thickness, out=out)
+    np.maximum(out, 0.0, out=out)  # np.clip's values, without its Python wrapper
+    np.minimum(out, thickness, out=out)
     return out
