@@ -39,13 +39,13 @@ def main(argv=None):
     args = parser.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
-    stats = {k: {"mean": torch.zeros(d), "std": torch.ones(d)} for k, d in (("proprio", 15), ("action", 7))}
     print(f"ACT CPU quick preset, batch {args.batch_size}, torch threads {torch.get_num_threads()}\n")
     print("| variant | parameters | BC training | predict_chunk (1 obs) | select_action, mean over a chunk |")
     print("|---|---|---|---|---|")
     for variant in VARIANTS:
         cfg = ACTConfig.from_toml(preset_path("act_cpu_quick"), variant=variant)
         torch.manual_seed(0)
+        stats = {k: {"mean": torch.zeros(shape[0]), "std": torch.ones(shape[0])} for k, shape in cfg.normalized_keys.items()}
         policy = ACTPolicy(cfg, stats).train()
         opt = policy.make_optimizer()
         batch = batch_for(cfg, args.batch_size)

@@ -50,8 +50,8 @@ def checkpoints(root: Path, task: str) -> tuple[str, str]:
     torch.manual_seed(0)
     encoder = save_checkpoint(root / "encoder", Stage2Model(cfg), cfg, 2, extra={"tasks": list(envs.TASKS)})
     act = ACTConfig.from_toml(preset_path("act_cpu_quick"), variant="act-vt-muse")
-    stats = {"proprio": {"mean": torch.zeros(act.proprio_dim), "std": torch.ones(act.proprio_dim)},
-             "action": {"mean": torch.zeros(act.action_dim), "std": 0.3 * torch.ones(act.action_dim)}}
+    stats = {k: {"mean": torch.zeros(shape[0]), "std": torch.ones(shape[0])} for k, shape in act.normalized_keys.items()}
+    stats["action"]["std"] = 0.3 * torch.ones(act.action_dim)
     policy = ACTPolicy(act, stats).eval()
     run = {"task": task, "policy": "act-vt-muse", "encoder": str(encoder), "env": ENV}
     bc = save_training_state(root / "bc", policy, policy.make_optimizer(), run, {"step": 0})

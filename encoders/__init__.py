@@ -25,12 +25,12 @@ from encoders.encoder import VTMuseEncoder
 from encoders.metrics import mse, psnr, ssim
 from encoders.optimizer_state import load_optimizer_state, save_optimizer_state
 from encoders.stage1 import Stage1Model, random_patch_masks, stage1_loss
-from encoders.stage2 import Stage2Model, stage2_loss
+from encoders.stage2 import Stage2Model, latent_diagnostics, prior_fit_loss, stage2_loss
 
 __all__ = [
     "Checkpoint", "Stage1Model", "Stage2Model", "VTMuseConfig", "VTMuseEncoder", "build_stage1",
-    "check_same_config", "load_config", "load_encoder", "load_model", "load_optimizer", "load_state", "mse",
-    "load_optimizer_state", "psnr", "random_patch_masks", "read_checkpoint", "save_checkpoint",
+    "check_same_config", "latent_diagnostics", "load_config", "load_encoder", "load_model", "load_optimizer", "load_state", "mse",
+    "load_optimizer_state", "prior_fit_loss", "psnr", "random_patch_masks", "read_checkpoint", "save_checkpoint",
     "save_optimizer_state", "ssim", "stage1_loss",
     "stage2_from_stage1", "stage2_loss",
 ]

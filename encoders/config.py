@@ -29,7 +29,7 @@ class VTMuseConfig:
     # --- inputs -------------------------------------------------------------------------------------
     image_size: int = 64
     """Side (px) of the square ``rgb`` frames; the visual ViT's input and the RGB decoder's output."""
-    tactile_size: tuple[int, int] = (32, 32)
+    tactile_size: tuple[int, int] = (48, 36)
     """(rows, cols) of each tactile image and depth map; the depth decoder's output size."""
     tactile_image_size: int = 32
     """Side (px) of the tactile ViT's input: left and right images side by side, (rows, 2 cols), resized to it."""
@@ -123,8 +123,8 @@ class VTMuseConfig:
                     f"{name}={side} must be a multiple of patch_size={self.patch_size}; change one of them"
                 )
         for name, side in (("image_size", self.image_size), ("tactile_size", self.tactile_size)):
-            if any(v % 8 for v in (side if isinstance(side, tuple) else (side,))):
-                raise ValueError(f"{name}={side} must be a multiple of 8 (the decoders upsample 3 times by 2)")
+            if any(v < 8 for v in (side if isinstance(side, tuple) else (side,))):
+                raise ValueError(f"{name}={side} must be at least 8 px (the decoders upsample 3 times by 2)")
         if self.vit_dim % self.vit_heads:
             raise ValueError(f"vit_dim={self.vit_dim} must be divisible by vit_heads={self.vit_heads}")
         if self.token_dim % self.num_heads:

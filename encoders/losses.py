@@ -56,7 +56,12 @@ def mask_consistency_loss(s1: torch.Tensor, s2: torch.Tensor) -> torch.Tensor:
     return 1 - F.cosine_similarity(s1, s2, dim=-1).mean()
 
 
+def gaussian_kl_per_dim(mu_q: torch.Tensor, logvar_q: torch.Tensor, mu_p: torch.Tensor,
+                        logvar_p: torch.Tensor) -> torch.Tensor:
+    """KL(N(mu_q, sigma_q^2) || N(mu_p, sigma_p^2)) of each latent dimension (diagonal Gaussians): (B, Z) x 4 -> (B, Z)."""
+    return 0.5 * (logvar_p - logvar_q + (logvar_q.exp() + (mu_q - mu_p) ** 2) / logvar_p.exp() - 1)  # (B, Z)
+
+
 def gaussian_kl(mu_q: torch.Tensor, logvar_q: torch.Tensor, mu_p: torch.Tensor, logvar_p: torch.Tensor) -> torch.Tensor:
     """KL(N(mu_q, sigma_q^2) || N(mu_p, sigma_p^2)), summed over the latent dimensions: (B, Z) x 4 -> (B,)."""
-    kl = 0.5 * (logvar_p - logvar_q + (logvar_q.exp() + (mu_q - mu_p) ** 2) / logvar_p.exp() - 1)  # (B, Z)
-    return kl.sum(dim=-1)
+    return gaussian_kl_per_dim(mu_q, logvar_q, mu_p, logvar_p).sum(dim=-1)

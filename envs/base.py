@@ -151,13 +151,15 @@ class VisuoTactileEnv(gym.Env):
         self._proprio_buffer = np.zeros(PROPRIO_DIM)
 
         cfg = self.config
-        self._pads = {
+        #: The two gel pads' sensors (``envs.tactile.GelPadSensor``), for their geometry: ``geom_id``,
+        #: ``thickness`` (m), ``mm_per_pixel`` ((row, col) pitch of the maps), ``normal_force`` (N).
+        self.pads = {
             side: GelPadSensor(self.model, f"pad_{side}", inward, cfg.tactile_shape, cfg.tactile_ray_pitch_mm)
             for side, inward in (("left", -1), ("right", +1))
         }
-        self._gel = GelPads(self.model, list(self._pads.values()))
-        self._shear = ShearFields(list(self._pads.values()))
-        self._shader = GelShader(cfg.tactile_shape, self._pads["left"].mm_per_pixel, cfg.tactile_noise_std)
+        self._gel = GelPads(self.model, list(self.pads.values()))
+        self._shear = ShearFields(list(self.pads.values()))
+        self._shader = GelShader(cfg.tactile_shape, self.pads["left"].mm_per_pixel, cfg.tactile_noise_std)
         self._renderer = None
         self._camera = self._id(mujoco.mjtObj.mjOBJ_CAMERA, "ext")
         self.observation_space = self._make_observation_space()
@@ -240,7 +242,7 @@ class VisuoTactileEnv(gym.Env):
     def _make_observation_space(self) -> spaces.Dict:
         cfg = self.config
         h, w = cfg.tactile_shape
-        thickness_mm = 1000.0 * self._pads["left"].thickness
+        thickness_mm = 1000.0 * self.pads["left"].thickness
         keys = {}
         if cfg.rgb:
             keys["rgb"] = spaces.Box(0, 255, (cfg.image_size, cfg.image_size, 3), np.uint8)
@@ -307,7 +309,7 @@ class VisuoTactileEnv(gym.Env):
     def pads_touching(self, geoms) -> tuple[bool, bool]:
         """Whether the left and the right gel pad touch any geom id in ``geoms`` (a set)."""
         partners = self.contact_partners(geoms)
-        return self._pads["left"].geom_id in partners, self._pads["right"].geom_id in partners
+        return self.pads["left"].geom_id in partners, self.pads["right"].geom_id in partners
 
     # ----------------------------------------------------------------- hooks
     def _reset_task(self) -> None:
@@ -441,7 +443,7 @@ class VisuoTactileEnv(gym.Env):
             depth = self._gel.read(self.model, self.data)  # (2, h, w): left, right
             shear = self._shear.update(self.data, depth)
             images = self._shader.render(depth, self.np_random, shear)
-            for p, side in enumerate(self._pads):
+            for p, side in enumerate(self.pads):
                 obs[f"tactile_{side}"] = images[p]
                 obs[f"tactile_depth_{side}"] = depth[p]
                 obs[f"tactile_shear_{side}"] = shear[p]

@@ -5,7 +5,8 @@
         --encoder runs/enc2/checkpoint --out runs/bc_vtmuse
 
 Trains on the task's ``bc`` split (the first ``bc_per_task`` successful episodes, 50 by default).
-Action and proprioception statistics of that split are stored with the policy. ``act-vt-muse`` reads
+The statistics of that split (per dimension for proprio, actions and the VT-MUSE feature, per channel
+for the images) are stored with the policy, which standardises every input with them. ``act-vt-muse`` reads
 the frozen encoder's feature of the window ending at each sample, computed once before training.
 Writes ``<out>/checkpoint/`` (the policy; the same command resumes from it after a kill, losing at
 most ``ckpt_every`` steps) and ``<out>/logs/``.
@@ -75,7 +76,6 @@ def main(argv=None):
     rows = ds.rows(args.task, "bc")
     if rows.numel() == 0:
         raise SystemExit(f"{args.data} has no behaviour-cloning episodes of {args.task}")
-    stats = normalization_stats(ds, rows)
     features = None
     if cfg.uses_vt_memory:
         encoder = load_encoder(args.encoder)
@@ -85,6 +85,7 @@ def main(argv=None):
         features = vt_features(ds, rows, encoder, encoder_task_id(args.encoder, args.task))  # (N_bc, D)
         position = torch.full((len(ds),), -1, dtype=torch.int64)
         position[rows] = torch.arange(len(rows))
+    stats = normalization_stats(ds, rows, tuple(cfg.normalized_keys), vt_feature=features)
     loader = ChunkLoader(ds, rows, cfg.chunk_size, train.batch_size, seed=args.seed,
                          keys=tuple(k for k in cfg.observation_keys if k != "vt_feature"))
     run = {"task": args.task, "policy": args.policy, "data": str(Path(args.data).resolve()),

@@ -8,7 +8,12 @@ Writes ``<out>/checkpoint/`` (config.json + model.safetensors + optimiser state;
 the dataset's task list, which ``task_id`` indexes; the same command resumes from it after a kill,
 losing at most ``ckpt_every`` steps), ``<out>/logs/`` (CSV metrics),
 and for Stage II ``<out>/diagnostics.json`` (PSNR/SSIM/MSE of the masked frames and MSE of the depth
-changes on held-out windows, z = mu_p) and ``<out>/latents_pca.png``.
+changes on held-out windows, z = mu_p, and the collapse diagnostics below) and ``<out>/latents_pca.png``.
+
+Stage II also watches for a collapsed latent (``encoders.latent_diagnostics``): every ``log_every`` steps,
+on one fixed held-out batch, the per-dimension std of mu_p (and its ratio to mean |mu_p|), the KL per
+dimension and the active units (Burda et al.) go to the log (``heldout/*``) and the progress bar;
+the final summary gives them over all ``eval_batches`` held-out batches.
 """
 
 from __future__ import annotations
@@ -23,8 +28,8 @@ import torch
 from tqdm import tqdm
 
 from encoders import (
-    build_stage1, load_config, load_encoder, load_model, load_optimizer, read_checkpoint, save_checkpoint,
-    VTMuseConfig, stage1_loss, stage2_from_stage1, stage2_loss,
+    build_stage1, latent_diagnostics, load_config, load_encoder, load_model, load_optimizer, prior_fit_loss,
+    read_checkpoint, save_checkpoint, VTMuseConfig, stage1_loss, stage2_from_stage1, stage2_loss,
 )
 from vtrl.data import WindowLoader, open_dataset
 from vtrl.diagnostics import latent_projection, reconstruction_metrics
@@ -42,6 +47,10 @@ ABLATIONS = {
     "no-depth-prediction": {"depth_prediction": False},
     "stage1-only": {"stage1_only": True},
 }
+
+
+#: The collapse diagnostics (``encoders.latent_diagnostics``) logged as scalars.
+LATENT_SCALARS = ("mu_p_std", "mu_p_std_ratio", "mu_q_std", "kl_per_dim", "active_units", "active_units_prior")
 
 
 @dataclass
@@ -66,6 +75,11 @@ class PretrainConfig:
     log_every: int = 10
     eval_batches: int = 4
     """Held-out window batches for the diagnostics."""
+    prior_fit_fraction: float = 0.25
+    """Stage II only: the last this share of the steps trains only the conditional prior, on the KL term
+    (``encoders.prior_fit_loss``); the others train every Stage II part on L_Stage2. Departure (the paper
+    trains all jointly; see prior_fit_loss for the measurement): jointly trained, the prior lagged the
+    posterior and deployed a near-constant mu_p. 0 trains jointly throughout."""
 
 
 def main(argv=None):
@@ -92,6 +106,9 @@ def main(argv=None):
     train = load_preset(PretrainConfig, args.preset, steps=args.steps, batch_size=args.batch_size, lr=args.lr,
                         ckpt_every=args.ckpt_every, encoder=args.encoder_config)
     torch.set_num_threads(args.threads or max(1, (torch.get_num_threads()) // world.size))
+    if not 0.0 <= train.prior_fit_fraction < 1.0:
+        raise SystemExit(f"prior_fit_fraction must be in [0, 1), found {train.prior_fit_fraction}: it is the share "
+                         "of the Stage II steps that fit only the prior after the joint ones")
     out = Path(args.out)
     ckpt_dir = out / "checkpoint"
     if args.stage == 2 and args.init is None and not ckpt_dir.exists():
@@ -156,6 +173,19 @@ def main(argv=None):
             save_checkpoint(ckpt_dir, model, cfg, args.stage, optimizer,
                             extra={"step": step, "tasks": ds.tasks, **states})
 
+    # Stage II collapse diagnostics: held-out windows (the pretraining ones if the dataset holds none).
+    held = ds.rows(split="heldout")
+    diag_split = "heldout" if held.numel() else "pretrain"
+    diag_rows = held if held.numel() else rows
+
+    def diagnostic_batches(n: int) -> list:
+        eval_loader = WindowLoader(ds, diag_rows, cfg.window_length, cfg.stride, train.batch_size, seed=12345)
+        return [next(eval_loader).to(world.device) for _ in range(n)]
+
+    watch = diagnostic_batches(1) if args.stage == 2 and world.is_main else None  # fixed, read every log step
+    prior_fit_start = train.steps - round(train.prior_fit_fraction * train.steps) if args.stage == 2 else train.steps
+    prior_params = list(model.encoder.prior.parameters()) if args.stage == 2 else []
+
     bar = tqdm(range(start, train.steps), initial=start, total=train.steps, disable=not world.is_main, desc=f"stage {args.stage}")
     wait_time = compute_time = 0.0
     for step in bar:
@@ -164,9 +194,19 @@ def main(argv=None):
         t1 = time.perf_counter()
         for group in optimizer.param_groups:
             group["lr"] = train.lr * warmup_cosine(step, train.steps, train.warmup_steps)
-        loss, logs = loss_fn(net, batch, generator=masks_gen, **loss_kwargs)
+        fit_prior = step >= prior_fit_start
+        if fit_prior and step == prior_fit_start and world.is_main:
+            bar.write(f"stage 2: steps {prior_fit_start + 1}-{train.steps} fit only the conditional prior (prior_fit_fraction)")
+        if fit_prior:  # the unwrapped model: DDP would wait for gradients of the frozen parts
+            loss, logs = prior_fit_loss(model, batch)
+        else:
+            loss, logs = loss_fn(net, batch, generator=masks_gen, **loss_kwargs)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
+        if fit_prior and world.size > 1:
+            for p in prior_params:  # what DDP does for the joint steps: the mean over ranks
+                torch.distributed.all_reduce(p.grad)
+                p.grad /= world.size
         grad_norm = torch.nn.utils.clip_grad_norm_(params, train.grad_clip)
         optimizer.step()
         wait_time, compute_time = wait_time + t1 - t0, compute_time + time.perf_counter() - t1
@@ -177,7 +217,14 @@ def main(argv=None):
             logger.log_scalar("train/lr", optimizer.param_groups[0]["lr"], step=step + 1)
             logger.log_scalar("perf/data_wait_fraction", wait_time / (wait_time + compute_time), step=step + 1)
             logger.log_scalar("perf/windows_per_second", train.log_every * derived["windows_per_step"] / (wait_time + compute_time), step=step + 1)
-            bar.set_postfix(loss=f"{logs['loss']:.3f}")
+            postfix = {"loss": f"{logs['loss']:.3f}"}
+            if watch is not None:
+                latent = latent_diagnostics(model, watch)
+                for key in LATENT_SCALARS:
+                    logger.log_scalar(f"{diag_split}/{key}", latent[key], step=step + 1)
+                postfix.update(kl=f"{logs['kl']:.1f}", mu_p_std=f"{latent['mu_p_std_ratio']:.3f}|mu_p|",
+                               kl_dim=f"{latent['kl_per_dim']:.3f}", au=latent["active_units"])
+            bar.set_postfix(postfix)
             wait_time = compute_time = 0.0
         if (step + 1) % train.ckpt_every == 0 or step + 1 == train.steps:
             checkpoint(step + 1)
@@ -186,21 +233,26 @@ def main(argv=None):
 
     # ---------------------------------------------------------------- diagnostics
     if world.is_main and args.stage == 2:
-        held = ds.rows(split="heldout")
         report = {"split": "heldout", "windows": 0}
+        batches = diagnostic_batches(train.eval_batches)
         if held.numel():
-            eval_loader = WindowLoader(ds, held, cfg.window_length, cfg.stride, train.batch_size, seed=12345)
-            batches = [next(eval_loader).to(world.device) for _ in range(train.eval_batches)]
             report.update(reconstruction_metrics(model, batches), windows=train.eval_batches * train.batch_size)
             encoder = load_encoder(ckpt_dir)
             with torch.no_grad():
                 feats = torch.cat([encoder.encode(b) for b in batches])
             latent_projection(feats, torch.cat([b["task_id"] for b in batches]), ds.tasks, out / "latents_pca.png")
+        report["latent"] = {"split": diag_split, **latent_diagnostics(model, batches)}
         (out / "diagnostics.json").write_text(json.dumps(report, indent=1))
         for key, value in report.items():
             if isinstance(value, float):
                 logger.log_scalar(f"eval/{key}", value, step=train.steps)
-        print(f"diagnostics: {report}")
+        for key in LATENT_SCALARS:
+            logger.log_scalar(f"eval/{key}", report["latent"][key], step=train.steps)
+        summary = {k: v for k, v in report.items() if k != "latent"}
+        print(f"diagnostics: {summary}")
+        print("latent ({split} windows): ".format(**report["latent"])
+              + ", ".join(f"{k} {report['latent'][k]:.4g}" for k in LATENT_SCALARS)
+              + f" of {cfg.latent_dim} dimensions")
     if world.is_main:
         print(f"checkpoint: {ckpt_dir}")
     close_world(world)

@@ -22,16 +22,41 @@ from encoders.folders import replace_folder
 from vtrl.data.dataset import Dataset
 from vtrl.data.samplers import WindowSampler
 from vtrl.policies import ACTPolicy
+from vtrl.policies.act_policy import IMAGE_KEYS
 
 RUN_FILE, TRAINER_FILE = "run.json", "trainer.json"
 
 
-def normalization_stats(ds: Dataset, rows: torch.Tensor) -> dict[str, dict[str, torch.Tensor]]:
-    """Mean and standard deviation of ``proprio`` and ``action`` over the given rows."""
+@torch.no_grad()
+def normalization_stats(ds: Dataset, rows: torch.Tensor, keys: tuple[str, ...],
+                        vt_feature: torch.Tensor | None = None) -> dict[str, dict[str, torch.Tensor]]:
+    """Mean and standard deviation over the given rows of each key a policy standardises (LeRobot's
+    convention): per dimension for ``proprio``, ``action`` and ``vt_feature`` (``vt_feature``: the
+    precomputed features of those rows, (len(rows), Z), see :func:`vt_features`), per channel for the
+    images (uint8 HWC, in the [0, 1] units the policy feeds its network), each (3,).
+    ``keys``: ``ACTConfig.normalized_keys``."""
     stats = {}
-    for key in ("proprio", "action"):
-        values = torch.as_tensor(ds.td[key][rows]).double()  # (N, d)
-        stats[key] = {"mean": values.mean(0).float(), "std": values.std(0, unbiased=False).float()}
+    for key in keys:
+        if key == "vt_feature":
+            if vt_feature is None or len(vt_feature) != len(rows):
+                raise ValueError(f"vt_feature statistics need the features of the {len(rows)} rows; found "
+                                 f"{None if vt_feature is None else tuple(vt_feature.shape)}: pass vt_features(...)")
+            values = vt_feature.double()  # (N, Z)
+            mean, var = values.mean(0), values.var(0, unbiased=False)
+        elif key in IMAGE_KEYS:
+            total = torch.zeros(3, dtype=torch.float64)
+            squares = torch.zeros(3, dtype=torch.float64)
+            for chunk in rows.split(256):  # chunked: a split's frames as float64 would not fit in memory
+                pixels = torch.as_tensor(ds.td[key][chunk]).reshape(-1, 3).double() / 255.0  # (n * H * W, 3)
+                total += pixels.sum(0)
+                squares += pixels.pow(2).sum(0)
+            count = len(rows) * ds.td[key][0].numel() // 3
+            mean = total / count
+            var = (squares / count - mean.pow(2)).clamp_min(0.0)
+        else:
+            values = torch.as_tensor(ds.td[key][rows]).double()  # (N, d)
+            mean, var = values.mean(0), values.var(0, unbiased=False)
+        stats[key] = {"mean": mean.float(), "std": var.sqrt().float()}
     return stats
 
 

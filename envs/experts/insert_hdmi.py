@@ -144,7 +144,7 @@ class InsertHDMIExpert(ScriptedExpert):
         """Update the in-hand angle and slip estimates from the imprint (touch only from ``obs``)."""
         if not self.touch:
             return
-        pitch = self.env._pads["left"].mm_per_pixel  # sensor geometry: mm per (row, col)
+        pitch = self.env.pads["left"].mm_per_pixel  # sensor geometry: mm per (row, col)
         keys = [f"tactile_depth_{side}" for side in ("left", "right")]
         if not all(k in obs for k in keys):
             return  # an env without touch (config.tactile=False): nothing felt

@@ -132,7 +132,7 @@ class InsertHoleExpert(ScriptedExpert):
         poses, slips = [], []
         for side in ("left", "right"):
             depth = obs[f"tactile_depth_{side}"]
-            poses.append(band_pose(depth, self.env._pads[side].mm_per_pixel))
+            poses.append(band_pose(depth, self.env.pads[side].mm_per_pixel))
             shear = obs.get(f"tactile_shear_{side}")
             if shear is not None and (depth > BAND_DEPTH_MM).any():
                 # [..., 1] is along the image rows, towards the palm: a peg sliding towards its

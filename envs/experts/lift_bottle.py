@@ -114,7 +114,7 @@ class LiftBottleExpert(ScriptedExpert):
         self._hung = None  # largest (rotation, slide) in the grasp while setting down
         self._set_down_at = self.grasp
         self.target_at_release = self.grasp
-        pad = self.env.model.geom_size[self.env._pads["left"].geom_id]
+        pad = self.env.model.geom_size[self.env.pads["left"].geom_id]
         self.pad_mm = (2000.0 * float(pad[0]), 2000.0 * float(pad[2]))  # (across = cols, along = rows)
 
     @property

@@ -70,11 +70,11 @@ def test_a_sphere_pressed_with_a_known_force_gives_the_documented_depth(task, fo
     env, obs = press(task, force)
     expected = sphere_depth(force, 4.0)  # 1.0 mm at 1.44 N, 2.0 mm at 6 N
     depth = obs["tactile_depth_left"]
-    assert env._pads["left"].normal_force == pytest.approx(force, rel=0.03)  # the measured force
+    assert env.pads["left"].normal_force == pytest.approx(force, rel=0.03)  # the measured force
     assert depth.max() == pytest.approx(expected, rel=0.08), (task, force, depth.max(), expected)
     assert not obs["tactile_depth_right"].any()
     # The imprint's area is the cap's: pi a^2 with a^2 = 2 R delta - delta^2.
-    area = (depth > 0).sum() * np.prod(env._pads["left"].mm_per_pixel)
+    area = (depth > 0).sum() * np.prod(env.pads["left"].mm_per_pixel)
     assert area == pytest.approx(np.pi * (8.0 * expected - expected**2), rel=0.2)
 
 

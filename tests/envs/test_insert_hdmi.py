@@ -105,7 +105,7 @@ def test_plug_held_with_imprint_at_step_zero(env):
 
 
 def test_imprint_shows_grasp_angle_and_housing_end(env):
-    pitch = env._pads["left"].mm_per_pixel
+    pitch = env.pads["left"].mm_per_pixel
     for seed in range(10):
         obs, info = env.reset(seed=seed)
         for side in ("left", "right"):
@@ -120,7 +120,7 @@ def test_blocked_tip_slides_into_the_hand_and_the_imprint_shows_it():
     e = InsertHDMIEnv(tactile_noise_std=0.0, extra={"grasp_angle": (0.0, 0.0), "socket_dx": (0.005, 0.005),
                                                     "socket_dy": (0.0, 0.0)})
     obs, _ = e.reset(seed=1)
-    pitch = e._pads["left"].mm_per_pixel
+    pitch = e.pads["left"].mm_per_pixel
     end0 = read_band(obs["tactile_depth_left"], pitch)[1]
     start = plug_in_hand(e)[2]
     # Over the receptacle's face beside the slot (the tip's near end 2 mm beyond the slot's wall).

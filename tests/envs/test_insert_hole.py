@@ -115,7 +115,7 @@ def test_band_pose_reads_the_peg_turn_in_the_grasp():
         e._sync_geometry()
         obs = e._get_obs()
         for side in ("left", "right"):
-            angle, _ = band_pose(obs[f"tactile_depth_{side}"], e._pads[side].mm_per_pixel)
+            angle, _ = band_pose(obs[f"tactile_depth_{side}"], e.pads[side].mm_per_pixel)
             assert angle == pytest.approx(deg * DEG, abs=0.3 * DEG), (deg, side)
     e.close()
 

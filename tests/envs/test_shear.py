@@ -53,7 +53,7 @@ class ProbeEnv(VisuoTactileEnv):
 
     def relative(self):
         """The probe's position relative to the left pad (m, pad frame = world here)."""
-        return self.data.mocap_pos[1] - self.data.geom_xpos[self._pads["left"].geom_id]
+        return self.data.mocap_pos[1] - self.data.geom_xpos[self.pads["left"].geom_id]
 
     def _is_success(self):
         return False
@@ -103,7 +103,7 @@ def test_a_tangential_slide_moves_the_markers_in_the_contact_by_the_slide(tmp_pa
     # The drawn markers inside the contact moved by the slide: the centroid of each dot's mask.
     markers = env._shader.markers
     mask = markers.mask(shear)
-    pitch = env._pads["left"].mm_per_pixel  # (rows, cols) mm per pixel
+    pitch = env.pads["left"].mm_per_pixel  # (rows, cols) mm per pixel
     shift_px = np.array([moved[2] / pitch[0], moved[0] / pitch[1]])  # (rows, cols)
     rr, cc = np.mgrid[0:48, 0:36]
     measured = []
@@ -148,7 +148,7 @@ def test_a_twist_about_the_pad_normal_rotates_the_field(tmp_path):
     angle = np.radians(8.0)
     obs = env.move(rotvec=(0.0, angle, 0.0), steps=4)  # about +y, the left pad's outward normal
     depth, shear = obs["tactile_depth_left"], obs["tactile_shear_left"]
-    pad = env._pads["left"]
+    pad = env.pads["left"]
     inside = depth > 0
     assert inside.sum() > 200  # the 8 x 8 mm face
     x, z = pad.pixel_x[inside], pad.pixel_z[inside]  # mm from the pad centre (the twist's axis)

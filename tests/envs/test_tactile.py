@@ -78,7 +78,7 @@ def test_harder_grip_indents_deeper_and_balances_the_force(tmp_path):
     for command in (0.5, 0.75, 1.0):  # targets inside the block by 3, 9 and 14 mm
         obs = hold(env, command, steps=15)
         depths.append([obs[f"tactile_depth_{s}"].max() for s in ("left", "right")])
-        for side, pad in env._pads.items():  # the Winkler law: k * sum(d) * pixel area = F
+        for side, pad in env.pads.items():  # the Winkler law: k * sum(d) * pixel area = F
             d = obs[f"tactile_depth_{side}"]
             assert pad.stiffness * d.sum() * pad.pixel_area == pytest.approx(pad.normal_force, rel=1e-3)
             # The block's 10 x 10 mm face presses flat: the depth is uniform, F / (k A).
@@ -106,7 +106,7 @@ def test_imprint_sits_where_the_object_touches(tmp_path, dx, dz):
     depth = hold(env, -1.0, steps=5)["tactile_depth_left"]
     rows, cols = np.nonzero(depth)
     w = depth[rows, cols]
-    half_x, _, half_z = 1000 * env.model.geom_size[env._pads["left"].geom_id]  # mm: 7.15 across, 9.3 along
+    half_x, _, half_z = 1000 * env.model.geom_size[env.pads["left"].geom_id]  # mm: 7.15 across, 9.3 along
     expected_col = (1000 * dx + half_x) / (2 * half_x) * 36 - 0.5
     expected_row = (1000 * dz + half_z) / (2 * half_z) * 48 - 0.5  # row 0 at the fingertip (-z)
     assert np.average(cols, weights=w) == pytest.approx(expected_col, abs=1.0)
@@ -122,7 +122,7 @@ def test_rotated_object_gives_rotated_imprint(tmp_path, angle_deg):
     depth = hold(env, -1.0, steps=5)["tactile_depth_left"]
     rows, cols = np.nonzero(depth)
     w = depth[rows, cols]
-    pitch_row, pitch_col = env._pads["left"].mm_per_pixel  # non-square pixels: measure in mm
+    pitch_row, pitch_col = env.pads["left"].mm_per_pixel  # non-square pixels: measure in mm
     x = (cols - np.average(cols, weights=w)) * pitch_col
     z = (rows - np.average(rows, weights=w)) * pitch_row
     mu20, mu02, mu11 = np.average(x * x, weights=w), np.average(z * z, weights=w), np.average(x * z, weights=w)

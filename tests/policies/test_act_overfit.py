@@ -3,7 +3,7 @@
 import pytest
 import torch
 
-from tests.policies.tiny_act import tiny_policy, training_batch
+from tests.policies.tiny_act import dataset_stats, tiny_policy, training_batch
 
 
 def _overfit(variant: str, steps: int) -> tuple[list[float], list[float], float]:
@@ -11,12 +11,10 @@ def _overfit(variant: str, steps: int) -> tuple[list[float], list[float], float]
     policy = tiny_policy(variant, dropout=0.0)
     batch = training_batch(policy.config, batch=2, n_pad=1, seed=3)
     actions, proprio = batch["action"][:, :-1].reshape(-1, 7), batch["proprio"]
-    policy.set_normalization(  # statistics of the "dataset", as behaviour cloning computes them
-        {
-            "proprio": {"mean": proprio.mean(0), "std": proprio.std(0)},
-            "action": {"mean": actions.mean(0), "std": actions.std(0)},
-        }
-    )
+    stats = dataset_stats(policy.config)  # images and vt_feature: any fixed statistics
+    stats["proprio"] = {"mean": proprio.mean(0), "std": proprio.std(0)}  # those of the "dataset", as BC computes them
+    stats["action"] = {"mean": actions.mean(0), "std": actions.std(0)}
+    policy.set_normalization(stats)
     optimizer = torch.optim.AdamW(policy.parameters(), lr=1e-3, weight_decay=1e-4)
     losses, l1 = [], []
     for _ in range(steps):

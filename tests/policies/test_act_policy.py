@@ -5,8 +5,8 @@ import math
 import pytest
 import torch
 
-from tests.policies.tiny_act import CHUNK, observations, tiny_config, tiny_policy, training_batch
-from vtrl.policies import ACTPolicy
+from tests.policies.tiny_act import CHUNK, dataset_stats, observations, tiny_config, tiny_policy, training_batch
+from vtrl.policies import VARIANTS, ACTPolicy
 from vtrl.policies.temporal_ensembler import TemporalEnsembler
 
 
@@ -132,16 +132,51 @@ def test_missing_stats_raise():
 
 def test_stats_are_buffers_and_std_is_bounded():
     policy = tiny_policy()
-    policy.set_normalization(
-        {"proprio": {"mean": [0.0] * 15, "std": [0.0] * 15}, "action": {"mean": [0.5] * 7, "std": [2.0] * 7}}
-    )
+    stats = dataset_stats(policy.config)
+    stats["proprio"] = {"mean": [0.0] * 15, "std": [0.0] * 15}
+    stats["action"] = {"mean": [0.5] * 7, "std": [2.0] * 7}
+    policy.set_normalization(stats)
     state = policy.state_dict()
     assert torch.equal(state["proprio_normalizer.std"], torch.full((15,), 1e-3))
     assert torch.equal(state["action_normalizer.mean"], torch.full((7,), 0.5))
-    with pytest.raises(ValueError, match=r"\(7,\)"):
-        policy.set_normalization(
-            {"proprio": {"mean": [0.0] * 15, "std": [1.0] * 15}, "action": {"mean": [0.0] * 6, "std": [1.0] * 6}}
-        )
+    with pytest.raises(ValueError, match=r"7 entries"):
+        policy.set_normalization({**stats, "action": {"mean": [0.0] * 6, "std": [1.0] * 6}})
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_every_input_is_standardised(variant):
+    """Each key the policy reads (and the action) has statistics, and the network sees (x - mean) / std."""
+    policy = tiny_policy(variant).eval()
+    expected = {"act-vision": ["rgb", "proprio", "action"],
+                "act-visuotactile": ["rgb", "tactile_left", "tactile_right", "proprio", "action"],
+                "act-vt-muse": ["rgb", "tactile_left", "tactile_right", "proprio", "vt_feature", "action"]}[variant]
+    assert list(policy.normalized_keys) == expected
+    obs = observations(policy.config, 3)
+    inputs, _ = policy._inputs(obs)
+    for key in policy.config.observation_keys:
+        raw = obs[key].permute(0, 3, 1, 2).float() / 255.0 if obs[key].dtype == torch.uint8 else obs[key]
+        n = policy.normalizer(key)
+        torch.testing.assert_close(inputs[key], (raw - n.mean) / n.std)
+        assert not torch.equal(inputs[key], raw)  # the statistics are not the identity
+    with pytest.raises(KeyError, match="vt_feature" if variant == "act-vt-muse" else "rgb"):
+        policy.set_normalization({k: v for k, v in dataset_stats(policy.config).items()
+                                  if k != ("vt_feature" if variant == "act-vt-muse" else "rgb")})
+
+
+def test_vt_feature_statistics_reach_the_memory():
+    """A near-constant vt_feature (a fixed pattern plus a 0.5 % signal) reaches the memory adapter as a
+    unit-scale signal once standardised with its own statistics: the adapter's input differs between
+    samples by O(1), not by the pattern's 0.5 %."""
+    policy = tiny_policy("act-vt-muse").eval()
+    g = torch.Generator().manual_seed(0)
+    pattern = torch.randn(policy.config.vt_feature_dim, generator=g)  # (Z,)
+    features = pattern + 0.005 * torch.randn(64, policy.config.vt_feature_dim, generator=g)  # (N, Z)
+    stats = dataset_stats(policy.config)
+    stats["vt_feature"] = {"mean": features.mean(0), "std": features.std(0)}
+    policy.set_normalization(stats)
+    obs = dict(observations(policy.config, 64), vt_feature=features)
+    seen = policy._inputs(obs)[0]["vt_feature"]  # (N, Z)
+    assert seen.std(0).mean() > 0.9 and seen.mean(0).abs().max() < 1e-4
 
 
 def test_actions_are_unnormalised():

@@ -28,17 +28,16 @@ def tiny_config(variant: str = "act-vt-muse", **overrides) -> ACTConfig:
 
 
 def dataset_stats(config: ACTConfig) -> dict:
+    """Random statistics for every key the policy standardises (``config.normalized_keys``)."""
     generator = torch.Generator().manual_seed(123)
-    return {
-        "proprio": {
-            "mean": torch.randn(config.proprio_dim, generator=generator),
-            "std": torch.rand(config.proprio_dim, generator=generator) + 0.5,
-        },
-        "action": {
-            "mean": 0.1 * torch.randn(config.action_dim, generator=generator),
-            "std": torch.rand(config.action_dim, generator=generator) + 0.2,
-        },
-    }
+    stats = {}
+    for key, shape in config.normalized_keys.items():
+        n = shape[0]
+        scale = {"proprio": 1.0, "action": 0.1, "vt_feature": 1.0}.get(key, 0.2)  # images: [0, 1] units
+        low = {"proprio": 0.5, "action": 0.2, "vt_feature": 0.5}.get(key, 0.1)
+        stats[key] = {"mean": scale * torch.randn(n, generator=generator) + (0.5 if shape == (3, 1, 1) else 0.0),
+                      "std": torch.rand(n, generator=generator) * (0.3 if shape == (3, 1, 1) else 1.0) + low}
+    return stats
 
 
 def tiny_policy(variant: str = "act-vt-muse", seed: int = 0, **overrides) -> ACTPolicy:

@@ -8,11 +8,14 @@ from pathlib import Path
 
 import pytest
 import torch
+from safetensors import safe_open
+from safetensors.torch import load_file, save_file
 
-from encoders import Stage2Model, VTMuseConfig, save_checkpoint
-from vtrl.bc import normalization_stats, read_run
+from encoders import Stage2Model, VTMuseConfig, load_encoder, save_checkpoint
+from vtrl.bc import normalization_stats, read_run, vt_features
 from vtrl.data import build_dataset, open_dataset, write_episode
 from vtrl.policies import ACTPolicy
+from vtrl.transforms import encoder_task_id
 
 from ..data.conftest import make_steps
 
@@ -73,11 +76,45 @@ def test_every_variant_trains_and_stores_its_statistics(setup, tmp_path, variant
     policy = ACTPolicy.from_pretrained(tmp_path / "checkpoint")
     assert policy.config.variant == variant and policy.config.chunk_size == 4
     ds = open_dataset(data)
-    stats = normalization_stats(ds, ds.rows("InsertHole", "bc"))
-    torch.testing.assert_close(policy.action_normalizer.mean, stats["action"]["mean"])
+    rows = ds.rows("InsertHole", "bc")
+    task_id = encoder_task_id(str(encoder), "InsertHole")
+    features = vt_features(ds, rows, load_encoder(encoder), task_id) if variant == "act-vt-muse" else None
+    stats = normalization_stats(ds, rows, tuple(policy.normalized_keys), vt_feature=features)
+    assert set(stats) == set(policy.config.observation_keys) | {"action"}  # every input is standardised
+    for key, values in stats.items():
+        torch.testing.assert_close(policy.normalizer(key).mean.flatten(), values["mean"])
+        torch.testing.assert_close(policy.normalizer(key).std.flatten(), values["std"].clamp_min(1e-3))
     run = read_run(tmp_path / "checkpoint")
     assert run["task"] == "InsertHole" and run["bc_episodes"] == 2 and (run["encoder"] is not None) == (variant == "act-vt-muse")
     assert list((tmp_path / "logs").rglob("l1_loss.csv"))
+
+
+def test_image_statistics_are_per_channel_in_unit_range(setup):
+    """Per-channel image statistics equal those of the frames in [0, 1], computed at once."""
+    _, data, _ = setup
+    ds = open_dataset(data)
+    rows = ds.rows("LiftBottle", "bc")
+    stats = normalization_stats(ds, rows, ("rgb", "proprio"))
+    pixels = torch.as_tensor(ds.td["rgb"][rows]).reshape(-1, 3).double() / 255  # (N * H * W, 3)
+    torch.testing.assert_close(stats["rgb"]["mean"], pixels.mean(0).float())
+    torch.testing.assert_close(stats["rgb"]["std"], pixels.std(0, unbiased=False).float())
+    with pytest.raises(ValueError, match="vt_features"):
+        normalization_stats(ds, rows, ("vt_feature",))
+
+
+def test_a_checkpoint_without_statistics_is_refused_clearly(setup, tmp_path):
+    """A policy saved before vt_feature and the images were standardised names what is missing and the fix."""
+    root, data, encoder = setup
+    bc("--policy", "act-vt-muse", "--task", "InsertHole", "--data", str(data), "--out", str(tmp_path),
+       "--preset", str(bc_preset(root, 2)), "--encoder", str(encoder))
+    weights = tmp_path / "checkpoint" / "model.safetensors"
+    with safe_open(weights, "pt") as f:
+        header = f.metadata()  # the config travels in the header
+    tensors = {k: v for k, v in load_file(weights).items() if not k.startswith(("vt_feature_", "rgb_", "tactile_"))}
+    save_file(tensors, weights, metadata=header)
+    with pytest.raises(ValueError, match=r"no normalisation statistics for \['rgb', 'tactile_left', 'tactile_right', "
+                                         r"'vt_feature'\].*retrain the policy with recipes/bc.py"):
+        ACTPolicy.from_pretrained(tmp_path / "checkpoint")
 
 
 def test_a_rerun_resumes_from_the_checkpoint(setup, tmp_path):

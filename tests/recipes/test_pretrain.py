@@ -75,13 +75,24 @@ def test_both_stages_and_diagnostics(setup):
     root, data = setup
     s1, s2 = root / "s1", root / "s2"
     pretrain("--stage", "1", "--data", str(data), "--out", str(s1), "--preset", str(preset(root, 6, 3)))
-    pretrain("--stage", "2", "--data", str(data), "--out", str(s2), "--init", str(s1 / "checkpoint"),
-             "--preset", str(preset(root, 6, 3)))
+    run = pretrain("--stage", "2", "--data", str(data), "--out", str(s2), "--init", str(s1 / "checkpoint"),
+                   "--preset", str(preset(root, 6, 3)))
     assert json.loads((s1 / "checkpoint" / "config.json").read_text())["extra"]["step"] == 6
     diagnostics = json.loads((s2 / "diagnostics.json").read_text())
     assert diagnostics["split"] == "heldout" and {"rgb_psnr", "rgb_ssim", "rgb_mse", "depth_change_mse"} <= set(diagnostics)
     assert (s2 / "latents_pca.png").stat().st_size > 0
     assert list((s1 / "logs").rglob("loss.csv")) and list((s2 / "logs").rglob("rgb_psnr.csv"))
+    # collapse diagnostics: in the summary, the CSV log (every log step, held-out batch) and the progress bar
+    latent = diagnostics["latent"]
+    assert latent["split"] == "heldout" and len(latent["kl_per_dim_values"]) == 16
+    assert 0 <= latent["active_units"] <= 16 and latent["mu_p_std"] > 0 and latent["kl_per_dim"] >= 0
+    for key in ("mu_p_std", "mu_p_std_ratio", "kl_per_dim", "active_units", "active_units_prior"):
+        rows = (next((s2 / "logs").rglob(f"heldout/{key}.csv"))).read_text().split()
+        assert [int(r.split(",")[0]) for r in rows] == [2, 4, 6], key
+        assert next((s2 / "logs").rglob(f"eval/{key}.csv")).read_text().strip()
+    assert "latent (heldout windows): mu_p_std " in run.stdout and "active_units" in run.stdout
+    assert "mu_p_std=" in run.stderr and "au=" in run.stderr  # the progress bar's postfix
+    assert "steps 5-6 fit only the conditional prior" in run.stdout  # prior_fit_fraction 0.25 of 6 steps
     encoder = load_encoder(s2 / "checkpoint")
     batch = {"rgb": torch.zeros(2, 5, 16, 16, 3, dtype=torch.uint8), "tactile_left": torch.zeros(2, 5, 8, 8, 3, dtype=torch.uint8),
              "tactile_right": torch.zeros(2, 5, 8, 8, 3, dtype=torch.uint8), "task_id": torch.tensor([0, 1])}

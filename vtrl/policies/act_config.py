@@ -106,7 +106,7 @@ class ACTConfig:
 
     # --- Normalisation ----------------------------------------------------------------------------
     norm_std_min: float = 1e-3
-    """Lower bound applied to the dataset standard deviations of ``proprio`` and ``action`` (a constant
+    """Lower bound applied to the dataset standard deviations of every standardised key (a constant
     dimension, e.g. a gripper that never opens, would otherwise divide by zero)."""
 
     # --- Training ---------------------------------------------------------------------------------
@@ -178,6 +178,13 @@ class ACTConfig:
         tactile = ("tactile_left", "tactile_right") if self.uses_tactile else ()
         memory = ("vt_feature",) if self.uses_vt_memory else ()
         return ("rgb", *tactile, "proprio", *memory)
+
+    @property
+    def normalized_keys(self) -> dict[str, tuple[int, ...]]:
+        """Every key the policy standardises with dataset statistics -> the statistics' shape: the
+        observation keys (images per channel, (3, 1, 1) against (B, 3, H, W)), then ``action``."""
+        shapes = {"proprio": (self.proprio_dim,), "vt_feature": (self.vt_feature_dim,), "action": (self.action_dim,)}
+        return {key: shapes.get(key, (3, 1, 1)) for key in (*self.observation_keys, "action")}
 
     # --- Serialisation ----------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:

@@ -52,7 +52,7 @@ def sinusoidal_positions_2d(height: int, width: int, d: int) -> Tensor:
 
 
 class ConvBackbone(nn.Module):
-    """Small CNN (B, 3, H, W) in [0, 1] -> feature map (B, C, H / 2^n, W / 2^n); each stage is a
+    """Small CNN (B, 3, H, W), standardised images -> feature map (B, C, H / 2^n, W / 2^n); each stage is a
     stride-2 3x3 convolution and a 3x3 convolution, each followed by GroupNorm and ReLU."""
 
     def __init__(self, channels: tuple[int, ...], groups: int):

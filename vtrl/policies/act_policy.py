@@ -3,7 +3,7 @@
 The network (``act_network.ACTNetwork``) only sees normalised tensors; this module turns raw
 observations (uint8 images, float proprio) into them and normalised action chunks back into actions.
 
-    policy = ACTPolicy(config, stats={"proprio": {"mean": m, "std": s}, "action": {"mean": m, "std": s}})
+    policy = ACTPolicy(config, stats=vtrl.bc.normalization_stats(...))   # {key: {"mean", "std"}}, every input + action
     loss, logs = policy(batch)                  # training: L1 (padding masked) + kl_weight * KL
     policy.eval(); policy.reset()               # at every episode start
     action = policy.select_action(obs)          # (7,) or (B, 7)
@@ -34,17 +34,21 @@ IMAGE_KEYS = ("rgb", "tactile_left", "tactile_right")
 class ACTPolicy(nn.Module):
     """ACT with a CVAE, and (variant ``act-vt-muse``) gated cross-attention to the VT-MUSE memory.
 
-    ``stats``: dataset statistics ``{"proprio": {"mean", "std"}, "action": {"mean", "std"}}`` (array-likes);
-    they are stored as buffers and saved with the checkpoint. Without them (``None``) the policy runs
-    only after ``set_normalization`` or when built by ``from_pretrained``.
+    Every input the policy reads and the action are standardised with dataset statistics (LeRobot's
+    convention: mean / std per dimension for ``proprio``, ``vt_feature`` and ``action``, per channel
+    for the images, in the [0, 1] units the network sees). ``stats``: ``{key: {"mean", "std"}}``
+    (array-likes) for every key of ``normalized_keys``; they are stored as buffers and saved with the
+    checkpoint. Without them (``None``) the policy runs only after ``set_normalization`` or when built
+    by ``from_pretrained``.
     """
 
     def __init__(self, config: ACTConfig, stats: Mapping[str, Mapping[str, Any]] | None = None):
         super().__init__()
         self.config = config
         self.network = ACTNetwork(config)
-        self.proprio_normalizer = Normalizer("proprio", config.proprio_dim, config.norm_std_min)
-        self.action_normalizer = Normalizer("action", config.action_dim, config.norm_std_min)
+        # One buffer pair per standardised key, as attributes <key>_normalizer (their state-dict names).
+        for key, shape in self.normalized_keys.items():
+            setattr(self, f"{key}_normalizer", Normalizer(key, shape, config.norm_std_min))
         if stats is not None:
             self.set_normalization(stats)
         self._action_queue: deque[Tensor] = deque()
@@ -54,12 +58,24 @@ class ACTPolicy(nn.Module):
         )
 
     # --- Normalisation ----------------------------------------------------------------------------
+    @property
+    def normalized_keys(self) -> dict[str, tuple[int, ...]]:
+        """``config.normalized_keys``: each standardised key -> its statistics' shape."""
+        return self.config.normalized_keys
+
+    def normalizer(self, key: str) -> Normalizer:
+        return getattr(self, f"{key}_normalizer")
+
     def set_normalization(self, stats: Mapping[str, Mapping[str, Any]]) -> None:
         """Copy dataset statistics in (see the class docstring for the layout)."""
-        for name, normalizer in (("proprio", self.proprio_normalizer), ("action", self.action_normalizer)):
-            if name not in stats or not {"mean", "std"} <= set(stats[name]):
-                raise KeyError(f"stats must hold {name!r} with 'mean' and 'std'; got keys {sorted(stats)}")
-            normalizer.set(stats[name]["mean"], stats[name]["std"])
+        wanted = list(self.normalized_keys)
+        bad = [k for k in wanted if k not in stats or not {"mean", "std"} <= set(stats[k])]
+        if bad:
+            raise KeyError(f"stats must hold 'mean' and 'std' for each of {wanted} (variant {self.config.variant!r}); "
+                           f"{bad} are missing or incomplete in the keys given, {sorted(stats)}. Compute them with "
+                           "vtrl.bc.normalization_stats")
+        for key in wanted:
+            self.normalizer(key).set(stats[key]["mean"], stats[key]["std"])
 
     def _device(self) -> torch.device:
         return self.network.action_out.weight.device
@@ -94,7 +110,8 @@ class ACTPolicy(nn.Module):
         for key, value in inputs.items():
             if value.shape[0] != batch:
                 raise ValueError(f"{key} has batch size {value.shape[0]}, proprio has {batch}")
-        inputs["proprio"] = self.proprio_normalizer.normalize(inputs["proprio"])  # (B, P)
+        # (B, P), (B, Z), (B, 3, H, W): every input standardised with its dataset statistics
+        inputs = {key: self.normalizer(key).normalize(value) for key, value in inputs.items()}
         return inputs, unbatched
 
     # --- Training ---------------------------------------------------------------------------------
@@ -231,6 +248,13 @@ class ACTPolicy(nn.Module):
                 "Load it without expected_config, or pass the config it was trained with"
             )
         policy = cls(config)
+        absent = [k for k in policy.normalized_keys if f"{k}_normalizer.mean" not in tensors]
+        if absent:
+            raise ValueError(
+                f"{folder} has no normalisation statistics for {absent}: it was saved before every policy input "
+                "was standardised (vtrl issue 11). The statistics cannot be recovered from the weights: retrain the "
+                "policy with recipes/bc.py"
+            )
         check_weights_fit(policy.state_dict(), tensors, str(folder), "the model its config.json describes")
         policy.load_state_dict(tensors, strict=True)
         return policy.eval()

@@ -10,14 +10,20 @@ from torch import Tensor, nn
 
 class Normalizer(nn.Module):
     """x -> (x - mean) / std and back. The buffers start as NaN so that a policy that was never given
-    statistics fails loudly instead of silently training on raw values."""
+    statistics fails loudly instead of silently training on raw values.
 
-    def __init__(self, name: str, dim: int, std_min: float):
+    ``shape``: the buffers' shape, broadcast against the trailing axes of x: ``(d,)`` for a vector
+    input, ``(3, 1, 1)`` for per-channel statistics of (B, 3, H, W) images. ``set`` takes the
+    statistics flat (``shape``'s element count) or in ``shape``.
+    """
+
+    def __init__(self, name: str, shape: int | tuple[int, ...], std_min: float):
         super().__init__()
         self.name = name
         self.std_min = std_min
-        self.register_buffer("mean", torch.full((dim,), float("nan")))
-        self.register_buffer("std", torch.full((dim,), float("nan")))
+        shape = (shape,) if isinstance(shape, int) else tuple(shape)
+        self.register_buffer("mean", torch.full(shape, float("nan")))
+        self.register_buffer("std", torch.full(shape, float("nan")))
 
     @property
     def is_set(self) -> bool:
@@ -29,14 +35,15 @@ class Normalizer(nn.Module):
         mean = torch.as_tensor(mean, dtype=torch.float32).reshape(-1)
         std = torch.as_tensor(std, dtype=torch.float32).reshape(-1)
         for label, value in (("mean", mean), ("std", std)):
-            if value.shape != self.mean.shape:
+            if value.numel() != self.mean.numel():
                 raise ValueError(
-                    f"{self.name} {label} must have shape {tuple(self.mean.shape)}, got {tuple(value.shape)}"
+                    f"{self.name} {label} must have {self.mean.numel()} entries (shape {tuple(self.mean.shape)}), "
+                    f"got shape {tuple(value.shape)}"
                 )
             if not torch.isfinite(value).all():
                 raise ValueError(f"{self.name} {label} has non-finite entries: {value.tolist()}")
-        self.mean.copy_(mean)
-        self.std.copy_(std.clamp_min(self.std_min))
+        self.mean.copy_(mean.view_as(self.mean))
+        self.std.copy_(std.view_as(self.std).clamp_min(self.std_min))
 
     def _check(self) -> None:
         if not self.is_set:

@@ -1,0 +1,30 @@
+"""The closed-form ridge probe of vtrl.diagnostics."""
+
+import pytest
+import torch
+
+from vtrl.diagnostics import ridge_r2
+
+
+def _data(n, seed):
+    g = torch.Generator().manual_seed(seed)
+    x = torch.randn(n, 6, generator=g) * torch.tensor([1.0, 10.0, 0.01, 1.0, 1.0, 1.0])  # (n, 6) mixed scales
+    return x, g
+
+
+def test_a_linear_target_is_recovered_and_noise_is_not():
+    x, g = _data(400, 0)
+    xt, _ = _data(200, 1)
+    w = torch.tensor([0.5, 0.0, 30.0, -1.0, 0.0, 0.2])  # the 0.01-scale feature matters most
+    assert ridge_r2(x, x @ w + 3.0, xt, xt @ w + 3.0, alpha=1e-3) > 0.999
+    noise, noise_test = torch.randn(400, generator=g), torch.randn(200, generator=g)
+    assert ridge_r2(x, noise, xt, noise_test, alpha=1.0) < 0.05
+
+
+def test_constant_features_are_ignored_and_shapes_checked():
+    x, _ = _data(100, 0)
+    x = torch.cat([x, torch.full((100, 1), 7.0)], dim=1)  # (n, 7): one constant column
+    y = x[:, 0] * 2
+    assert ridge_r2(x[:60], y[:60], x[60:], y[60:], alpha=1e-3) == pytest.approx(1.0, abs=1e-4)
+    with pytest.raises(ValueError, match=r"expected x \(N, D\) and y \(N,\)"):
+        ridge_r2(x, y[:5], x, y)
