@@ -13,15 +13,6 @@ from ..policies.tiny_act import tiny_policy
 TASK = "LiftBottle"
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    """Tiny networks gain nothing from intra-op threads; on a shared 2-core machine they slow every op."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
-
 @pytest.fixture(scope="session")
 def tiny_encoder(tmp_path_factory) -> str:
     """A Stage II checkpoint: 16 px camera, 8x8 tactile, 16-d features, every task in its list."""
