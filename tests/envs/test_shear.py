@@ -3,9 +3,11 @@
 import numpy as np
 import pytest
 
-from envs.base import ASSETS, VisuoTactileEnv
+from envs.base import ASSETS
 from envs.rotations import rotvec_to_quat
 from envs.shear import STICK_MM
+
+from tests.envs.scene_env import SceneEnv
 
 PROBE_XML = f"""
 <mujoco model="shear_probe">
@@ -25,7 +27,7 @@ FLAT = 'type="box" size="0.005 0.005 0.005"'  # a 10 x 10 mm face
 BOX = 'type="box" size="0.004 0.005 0.004"'
 
 
-class ProbeEnv(VisuoTactileEnv):
+class ProbeEnv(SceneEnv):
     """The open gripper and a kinematic (mocap) probe pressed into the left pad."""
 
     settle_steps = 0
@@ -54,15 +56,6 @@ class ProbeEnv(VisuoTactileEnv):
     def relative(self):
         """The probe's position relative to the left pad (m, pad frame = world here)."""
         return self.data.mocap_pos[1] - self.data.geom_xpos[self.pads["left"].geom_id]
-
-    def _is_success(self):
-        return False
-
-    def _dense_reward(self):
-        return 0.0
-
-    def privileged_state(self):
-        return {}
 
 
 def pressed(tmp_path, geom=SPHERE, depth=0.0015, **cfg):

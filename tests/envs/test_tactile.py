@@ -4,9 +4,11 @@ import numpy as np
 import pytest
 
 import envs
-from envs.base import ASSETS, VisuoTactileEnv
+from envs.base import ASSETS
 from envs.gel_shading import MARKER_ALPHA, GelShader, no_contact_image, tint
 from envs.rotations import rotvec_to_quat
+
+from tests.envs.scene_env import SceneEnv
 
 PROBE_XML = f"""
 <mujoco model="tactile_probe">
@@ -23,7 +25,7 @@ PROBE_XML = f"""
 HAND = np.array([0.0, 0.0, 0.15])
 
 
-class ProbeEnv(VisuoTactileEnv):
+class ProbeEnv(SceneEnv):
     """The gripper with a rigid, immovable (mocap) box of chosen size and pose in the hand frame."""
 
     settle_steps = 0
@@ -41,15 +43,6 @@ class ProbeEnv(VisuoTactileEnv):
         self.set_hand_pose(HAND, [1, 0, 0, 0], self.start_gap)
         self.data.mocap_pos[1] = self.probe_pos
         self.data.mocap_quat[1] = self.probe_quat
-
-    def _is_success(self):
-        return False
-
-    def _dense_reward(self):
-        return 0.0
-
-    def privileged_state(self):
-        return {}
 
 
 def hold(env, gripper, steps=12):
