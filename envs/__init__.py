@@ -21,7 +21,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import gymnasium as gym  # noqa: E402
 
-from envs.base import VisuoTactileEnv, compose_frame  # noqa: E402
+from envs.base import PROPRIO_DIM, VisuoTactileEnv, compose_frame  # noqa: E402
 from envs.config import EnvConfig  # noqa: E402
 from envs.experts import ScriptedExpert, make_expert  # noqa: E402
 from envs.touch import blank_touch  # noqa: E402
@@ -44,4 +44,4 @@ def register_envs() -> None:
 
 register_envs()
 
-__all__ = ["TASKS", "EnvConfig", "blank_touch", "ScriptedExpert", "VisuoTactileEnv", "compose_frame", "make_expert", "register_envs"]
+__all__ = ["PROPRIO_DIM", "TASKS", "EnvConfig", "blank_touch", "ScriptedExpert", "VisuoTactileEnv", "compose_frame", "make_expert", "register_envs"]

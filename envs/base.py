@@ -46,8 +46,9 @@ for one step when driven into an obstacle at full speed). At full speed (1 cm an
 the hand lags its target by about 3.3 mm and 0.9°, within the limit. A static load does not ratchet
 the target down: under the heaviest load of any task the hand stays within 2 mm and 1° of its target
 (``tests/envs/test_controller.py``). ``target_pos`` and ``target_quat`` expose the
-commanded pose (what an agent can integrate from its own actions); ``proprio`` reports the measured
-one, as a real arm's encoders do. Each finger is a position servo (1500 N/m, at most 40 N) on its
+commanded pose (what the actions integrate); ``proprio`` reports both the measured pose, as a real
+arm's encoders do, and the commanded one, as a real controller's command interface does (without the
+command, the expert's delta actions are not a function of the observation: the hand lags it). Each finger is a position servo (1500 N/m, at most 40 N) on its
 half of the gap, so closing on an object squeezes it with a force that grows with the command.
 
 Observation space ``Dict``:
@@ -58,11 +59,12 @@ Observation space ``Dict``:
 | ``tactile_left``, ``tactile_right`` | (h, w, 3) | uint8 | GelSight-style images with a 9 x 7 marker grid ((h, w) = ``tactile_shape``, 48 x 36: 18.6 mm along the finger, row 0 at the tip, x 14.3 mm across) |
 | ``tactile_depth_left``, ``tactile_depth_right`` | (h, w) | float32 | gel indentation, mm (elastic-foundation gel, ``envs.tactile``); 0 = no contact |
 | ``tactile_shear_left``, ``tactile_shear_right`` | (h, w, 2) | float32 | in-plane gel displacement since contact began, mm (``envs.shear``): [..., 0] along the columns (pad x), [..., 1] along the rows (towards the palm); 0 without contact |
-| ``proprio`` | (15,) | float32 | see below |
+| ``proprio`` | (22,) | float32 | see below |
 
 ``proprio``: hand position (3, m, world), hand quaternion (4, w >= 0), gap between the pads
 (1, m), hand linear velocity (3, m/s, world), hand angular velocity (3, rad/s, hand frame),
-gap velocity (1, m/s).
+gap velocity (1, m/s), commanded position (3, m, world: ``target_pos``), commanded quaternion (4,
+w >= 0: ``target_quat``).
 
 Time: ``physics_dt`` = 2 ms, ``control_hz`` = 20, so ``n_substeps`` = 25 physics steps per action.
 
@@ -97,7 +99,7 @@ MAX_GAP = 0.09  # m, fully open
 MAX_TRACKING_ERROR = 0.004
 MAX_TRACKING_ROTATION = 0.05
 MIN_HALF_GAP = 0.0005  # m, each finger's closest approach to the centre line
-PROPRIO_DIM = 15
+PROPRIO_DIM = 22
 _DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC)
 _DIVERGENCE_INDEX = np.array([int(w) for w in _DIVERGENCE_WARNINGS])
 
@@ -265,7 +267,7 @@ class VisuoTactileEnv(gym.Env):
         self.data.mocap_pos[self._mocap] = pos
         self.data.mocap_quat[self._mocap] = quat
         self._target_pos = np.array(pos, dtype=np.float64)
-        self._target_quat = np.array(quat, dtype=np.float64)
+        self._target_quat = canonical(np.array(quat, dtype=np.float64))
         self.data.qpos[self._finger_qpos] = half
         self.data.ctrl[self._finger_act] = half
 
@@ -295,6 +297,11 @@ class VisuoTactileEnv(gym.Env):
     @property
     def gap(self) -> float:
         return float(self.data.qpos[self._finger_qpos].sum())
+
+    @property
+    def gap_velocity(self) -> float:
+        """Rate of change of the gap (m/s; ``proprio[14]``)."""
+        return float(self.data.qvel[self._finger_qvel].sum())
 
     def contact_partners(self, geoms) -> set[int]:
         """Ids of the geoms in contact with any geom id in ``geoms`` (a set), in the current state."""
@@ -452,13 +459,15 @@ class VisuoTactileEnv(gym.Env):
 
     def _proprio(self) -> np.ndarray:
         q, v = self._hand_qpos, self._hand_qvel
-        qpos, qvel, out = self.data.qpos, self.data.qvel, self._proprio_buffer  # out: (15,) float64
+        qpos, qvel, out = self.data.qpos, self.data.qvel, self._proprio_buffer  # out: (22,) float64
         out[0:7] = qpos[q : q + 7]
         if out[3] < 0:  # canonical(): w >= 0
             np.negative(out[3:7], out=out[3:7])
         out[7] = qpos[self._finger_qpos].sum()
         out[8:14] = qvel[v : v + 6]
         out[14] = qvel[self._finger_qvel].sum()
+        out[15:18] = self._target_pos
+        out[18:22] = self._target_quat  # kept canonical (w >= 0)
         return out.astype(np.float32)
 
 

@@ -22,6 +22,9 @@ import numpy as np
 from envs.base import VisuoTactileEnv
 from envs.rotations import quat_error
 
+#: m/s: below this gap velocity the fingers count as stopped (closing, they stop within 3 steps).
+FINGERS_SETTLED = 0.005
+
 
 class ScriptedExpert:
     """Base of the task experts. Subclasses implement ``_plan()`` (called on reset) and ``act()``."""
@@ -86,6 +89,12 @@ class ScriptedExpert:
                 action[part] *= max_speed / norm
         action[6] = gripper
         return action
+
+    def fingers_settled(self) -> bool:
+        """Whether the fingers have stopped (``|gap velocity|`` < ``FINGERS_SETTLED``): a closing grasp
+        holds, an opening one is open. Waits end on this observed event rather than on a step count,
+        so that what the expert does next is a function of what a policy sees."""
+        return abs(self.env.gap_velocity) < FINGERS_SETTLED
 
     def at(self, pos, quat=None, tol: float = 0.004, rot_tol: float = 0.04) -> bool:
         """Whether the hand is within ``tol`` m (and ``rot_tol`` rad) of a pose."""

@@ -12,7 +12,7 @@ APPROACH_HEIGHT = 0.07  # m above the grasp point
 SHIFT_HEIGHT = 0.01  # m above the grasp point while moving to a new grasp (the open fingers straddle the bottle)
 PROBE_LIFT = 0.02  # m, the probe's lift above the grasp point (the bottle clear of the table)
 FINAL_LIFT = 0.08  # m, the lift's target above the grasp point
-CLOSE_STEPS = 5  # steps of closing before the lift (the last one gives the reference imprint)
+MAX_GRIP_STEPS = 8  # longest wait for the fingers to stop when closing or opening (they stop within 3)
 PROBE_FROM = 3  # first step of the probe whose imprint enters the lever-arm fit
 PROBE_STEPS = 9  # step of the probe at which the lever arm is decided
 EARLY_STEPS = 6  # ... or already at this step if the lever arm felt is clearly too long
@@ -21,7 +21,6 @@ SET_DOWN_MAX_STEPS = 12
 SET_DOWN_SPEED = 0.3  # of the step limit: a tilted bottle's low end meets the table gently
 TOUCHDOWN_DEG = 0.5  # in-hand rotation turned back (deg) that means the bottle met the table
 TOUCHDOWN_MM = 0.1  # slide turned back (mm) that means the same
-RELEASE_STEPS = 4
 # Perception. Re-tune when the sensor's material model changes.
 CONTACT_MM = 0.05  # indentation (mm) that counts as contact in a pixel
 MIN_BAND_COLUMNS = 4  # columns with contact needed to fit the band's orientation
@@ -202,7 +201,8 @@ class LiftBottleExpert(ScriptedExpert):
                 self.next_phase()
             return self.servo(grasp, self.quat, -1.0)
         if self.phase == self.CLOSE:
-            if self.phase_steps >= CLOSE_STEPS:
+            # Lift once the fingers have stopped on the bottle (that step gives the reference imprint).
+            if self.phase_steps >= 2 and (self.fingers_settled() or self.phase_steps >= MAX_GRIP_STEPS):
                 self.reference = self._feel(obs) if self.touch else None
                 self.samples = []
                 self.shear_samples = []
@@ -210,6 +210,7 @@ class LiftBottleExpert(ScriptedExpert):
                 # on the prior, as the touch-blind expert does.
                 self.phase = self.PROBE if self.reference is not None else self.LIFT
                 self._phase_start = self.t
+                return self.act(obs)
             return self.servo(grasp, self.quat, 1.0)
         if self.phase == self.PROBE:
             if self.phase_steps >= PROBE_FROM:
@@ -248,8 +249,9 @@ class LiftBottleExpert(ScriptedExpert):
                 return self.act(obs)
             return self.servo(self._set_down_at, self.quat, 1.0, max_speed=SET_DOWN_SPEED)
         if self.phase == self.RELEASE:
-            if self.phase_steps >= RELEASE_STEPS:
+            if self.phase_steps >= 2 and (self.fingers_settled() or self.phase_steps >= MAX_GRIP_STEPS):
                 self.next_phase()
+                return self.act(obs)
             return self.servo(self.target_at_release, self.quat, -1.0)
         # SHIFT: up and over the new grasp, then descend again.
         over = grasp + [0.0, 0.0, SHIFT_HEIGHT]

@@ -172,11 +172,12 @@ class PullOutKeyExpert(ScriptedExpert):
                 if self.at(grasp, grip_quat, tol=0.003, rot_tol=0.04) or self.phase_steps >= 25:
                     self.next_phase()
                 return self.servo(grasp, grip_quat, -1.0, max_speed=0.7)
-            # close on the head until the measured gap says the pads hold it
-            if self.phase_steps >= 4 and self.env.gap < CLOSED_GAP:
+            # close on the head until the fingers stop with a gap that says the pads hold it
+            if self.phase_steps >= 2 and self.fingers_settled() and self.env.gap < CLOSED_GAP:
                 self._yaw_target = hand_yaw(self.env.target_quat)
                 self._grip_offset = wrap(hand_yaw(self.env.hand_quat) - float(s["key_yaw"][0]))
                 self.next_phase()
+                return self.act(obs)
             return self.servo(grasp, grip_quat, 1.0)
 
         angle = self._key_angle(slot_yaw)

@@ -62,7 +62,7 @@ class InsertHDMIEnv(VisuoTactileEnv):
 
     ## Action and observation
     As in ``envs.base`` (7-d delta end-effector action; ``rgb``, tactile images, indentation maps,
-    shear fields, 15-d ``proprio``). The gripper starts closed; opening it drops the plug.
+    shear fields, 22-d ``proprio``). The gripper starts closed; opening it drops the plug.
 
     ## Randomisation (``ranges``; uniform, drawn in this order; ``config.extra[name] = (low, high)``)
     | name | range | unit | seen by the camera? | revealed by |

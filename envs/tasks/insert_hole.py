@@ -47,7 +47,7 @@ class InsertHoleEnv(VisuoTactileEnv):
 
     ## Action and observation
     As in ``envs.base`` (7-d action moving the commanded pose; ``rgb``, tactile images,
-    indentation maps and shear fields, 15-d ``proprio``); nothing task-specific. The gripper
+    indentation maps and shear fields, 22-d ``proprio``); nothing task-specific. The gripper
     command should stay closed (+1): a lower command loosens the grip, and below about +0.66 the
     gap servo's target is wider than the peg's 16 mm diameter and the peg drops.
 

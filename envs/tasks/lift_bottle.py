@@ -36,7 +36,7 @@ class LiftBottleEnv(VisuoTactileEnv):
 
     ## Action and observation
     As in ``envs.base`` (7-d delta end-effector action; ``rgb``, tactile images, indentation maps,
-    shear fields, 15-d ``proprio``).
+    shear fields, 22-d ``proprio``).
 
     ## Starting state (uniform distributions; ``ranges`` key in brackets)
     | variable | range | units | seen by the camera? | revealed by |

@@ -75,7 +75,7 @@ class PullOutKeyEnv(VisuoTactileEnv):
 
     ## Action and observation
     As in ``envs.base`` (7-d delta end-effector action; ``rgb``, tactile images, indentation maps,
-    shear fields, 15-d ``proprio``); nothing task-specific.
+    shear fields, 22-d ``proprio``); nothing task-specific.
 
     ## Starting state (uniform distributions, drawn in this order)
     | variable (``ranges`` key) | range | units | seen by the camera? | revealed by |

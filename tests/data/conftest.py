@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from vtrl.data import write_episode
+from envs import PROPRIO_DIM
 
 
 def make_steps(length: int, seed: int, image: int = 8, tactile: int = 4) -> dict:
@@ -16,7 +17,7 @@ def make_steps(length: int, seed: int, image: int = 8, tactile: int = 4) -> dict
         "tactile_depth_right": rng.random((length, tactile, tactile), dtype=np.float32),
         "tactile_shear_left": rng.standard_normal((length, tactile, tactile, 2)).astype(np.float32),
         "tactile_shear_right": rng.standard_normal((length, tactile, tactile, 2)).astype(np.float32),
-        "proprio": rng.standard_normal((length, 15)).astype(np.float32),
+        "proprio": rng.standard_normal((length, PROPRIO_DIM)).astype(np.float32),
         "action": rng.uniform(-1, 1, (length, 7)).astype(np.float32),
         "success": np.arange(length) == length - 1,
     }

@@ -5,6 +5,8 @@ import numpy as np
 import pytest
 
 import envs
+from envs.experts.base import FINGERS_SETTLED
+from envs.recording import record_expert_episode
 from vtrl.rollout import run_expert
 
 TASK_IDS = [spec[0] for spec in envs.TASKS.values()]
@@ -48,3 +50,24 @@ def test_make_expert_names_the_known_tasks():
 
     with pytest.raises(ValueError, match="LiftBottleEnv"):
         envs.make_expert(Other())
+
+
+
+@pytest.mark.parametrize("env_id", TASK_IDS)
+def test_expert_moves_on_when_the_fingers_stop_not_after_a_step_count(env_id):
+    """A wait that runs out a step count while nothing the policy sees moves (the fingers have
+    closed on the object, or opened) acts on a hidden counter, which behaviour cloning cannot learn:
+    a chunking policy fed the wait's static observation averages the offsets of what follows away
+    and never moves on. So after each switch of the gripper command, the expert changes its action
+    at the first observation in which the fingers have stopped (``proprio[14]``, the gap velocity)."""
+    steps, _ = record_expert_episode(env_id, 0, {}, 0.0)
+    action, gap_velocity = steps["action"], steps["proprio"][:, 14]
+    switches = np.flatnonzero(np.diff(np.sign(action[:, 6])) != 0) + 1  # first steps of a new grip command
+    late = []
+    for start in switches:
+        stopped = [t for t in range(start + 2, len(action)) if abs(gap_velocity[t]) < FINGERS_SETTLED]
+        if stopped and np.allclose(action[stopped[0]], action[start], atol=0.05):
+            late.append((int(start), stopped[0]))
+    assert not late, f"{env_id}: (grip switch, fingers stopped) at {late}: the expert still waits once the fingers stopped"
+    if env_id in ("vtrl/LiftBottle-v1", "vtrl/PullOutKey-v1"):
+        assert len(switches) > 0, "the demonstration never switches the grip: the test checks nothing"

@@ -8,6 +8,7 @@ import torch
 from tests.policies.tiny_act import CHUNK, dataset_stats, observations, tiny_config, tiny_policy, training_batch
 from vtrl.policies import VARIANTS, ACTPolicy
 from vtrl.policies.temporal_ensembler import TemporalEnsembler
+from envs import PROPRIO_DIM
 
 
 # --- Shapes ---------------------------------------------------------------------------------------
@@ -133,11 +134,11 @@ def test_missing_stats_raise():
 def test_stats_are_buffers_and_std_is_bounded():
     policy = tiny_policy()
     stats = dataset_stats(policy.config)
-    stats["proprio"] = {"mean": [0.0] * 15, "std": [0.0] * 15}
+    stats["proprio"] = {"mean": [0.0] * PROPRIO_DIM, "std": [0.0] * PROPRIO_DIM}
     stats["action"] = {"mean": [0.5] * 7, "std": [2.0] * 7}
     policy.set_normalization(stats)
     state = policy.state_dict()
-    assert torch.equal(state["proprio_normalizer.std"], torch.full((15,), 1e-3))
+    assert torch.equal(state["proprio_normalizer.std"], torch.full((PROPRIO_DIM,), 1e-3))
     assert torch.equal(state["action_normalizer.mean"], torch.full((7,), 0.5))
     with pytest.raises(ValueError, match=r"7 entries"):
         policy.set_normalization({**stats, "action": {"mean": [0.0] * 6, "std": [1.0] * 6}})

@@ -37,11 +37,11 @@ log_every = 50
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason=(
     "suite v1 regression, measured 2026-12-15: on every v1 demonstration tried (LiftBottle seeds 0 and 24, "
-    "PullOutKey seed 0; act-vision and act-visuotactile) the L1 loss plateaus at 0.03-0.08 after 1,500 (and "
-    "3,000) steps and the replay fails; on v0 it passed. Suspected cause: v1's arm integrates the actions "
-    "into a commanded target that the observation does not contain (proprio is the measured pose, which lags "
-    "it by up to 3.3 mm), so the expert's delta actions are not a function of what the policy sees. "
-    "strict: this test fails as soon as the replay works again, so that the marker is removed."))
+    "PullOutKey seed 0; act-vision and act-visuotactile) the L1 loss plateaus at 0.07-0.12 (1,500 and 4,000 "
+    "steps) and the replay fails (LiftBottle seed 0: the descent ends one step late, the hand 1 cm low). "
+    "Ruled out: the commanded target is now in proprio, and the experts' grip waits end on an observed "
+    "event (the fingers stop), not a step count. strict: this test fails as soon as the replay works again, "
+    "so that the marker is removed."))
 def test_bc_replays_its_demonstration(tmp_path):
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
 

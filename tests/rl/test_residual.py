@@ -14,6 +14,7 @@ from vtrl.rl.residual import BASE_FOLDER
 from vtrl.transforms import BaseActionTransform
 
 from .conftest import TASK
+from envs import PROPRIO_DIM
 
 
 def _env(bc_dir, tiny_encoder, env_kwargs, num_envs=2):
@@ -94,14 +95,14 @@ def test_residual_policy_round_trip_is_exact(bc_dir, tmp_path):
     with torch.no_grad():
         for p in agent.parameters():
             p.add_(torch.randn_like(p) * 0.1)
-    agent.actor_net.inputs.update(torch.randn(10, 16), torch.randn(10, 15))
+    agent.actor_net.inputs.update(torch.randn(10, 16), torch.randn(10, PROPRIO_DIM))
     folder = ResidualPolicy(base, agent).save_pretrained(tmp_path / "policy")
     assert sorted(p.name for p in folder.iterdir()) == [BASE_FOLDER, "config.json", "model.safetensors"]
     loaded = load_policy(folder)
     assert isinstance(loaded, ResidualPolicy)
     for name, tensor in agent.tensors().items():
         assert torch.equal(loaded.agent.tensors()[name], tensor), name
-    obs = {"vt_feature": torch.randn(16), "proprio": torch.randn(15), "base_action": torch.rand(7) * 2 - 1}
+    obs = {"vt_feature": torch.randn(16), "proprio": torch.randn(PROPRIO_DIM), "base_action": torch.rand(7) * 2 - 1}
     assert torch.equal(loaded.select_action(obs), ResidualPolicy(base, agent).select_action(obs))
     assert not torch.equal(loaded.select_action(obs), obs["base_action"])
 
@@ -121,7 +122,7 @@ def test_missing_observations_are_named(bc_dir):
     base = ACTPolicy.from_pretrained(bc_dir)
     policy = ResidualPolicy(base, ResidualAgent.for_base(base, vt_feature_dim=16))
     with pytest.raises(KeyError, match="base_action"):
-        policy.select_action({"vt_feature": torch.zeros(16), "proprio": torch.zeros(15)})
+        policy.select_action({"vt_feature": torch.zeros(16), "proprio": torch.zeros(PROPRIO_DIM)})
 
 
 def test_untrained_residual_evaluates_exactly_as_its_bc_policy(bc_dir, tmp_path):

@@ -32,6 +32,7 @@ from vtrl.rl.sb3_baseline import (
 from vtrl.transforms import VTMuseTransform
 
 from ..encoders.conftest import tiny_config
+from envs import PROPRIO_DIM
 
 TASK = "LiftBottle"
 HORIZON = envs.TASKS[TASK][2]  # 120 steps, then truncation
@@ -69,13 +70,13 @@ def _split(obs: np.ndarray, feature_dim: int) -> dict[str, torch.Tensor]:
 
 def test_spaces_and_seeded_reset_match_the_evaluation_env(vec_env, encoder, env_kwargs):
     z = tiny_config().latent_dim
-    assert vec_env.num_envs == 2 and vec_env.observation_dims == (z, 15)
-    assert vec_env.observation_space.shape == (z + 15,) and vec_env.observation_space.dtype == np.float32
+    assert vec_env.num_envs == 2 and vec_env.observation_dims == (z, PROPRIO_DIM)
+    assert vec_env.observation_space.shape == (z + PROPRIO_DIM,) and vec_env.observation_space.dtype == np.float32
     assert vec_env.action_space.shape == (7,) and vec_env.action_space.dtype == np.float32
     assert (vec_env.action_space.low == -1).all() and (vec_env.action_space.high == 1).all()
     assert vec_env.seed(7) == [7, 8]
     obs = vec_env.reset()
-    assert obs.shape == (2, z + 15) and obs.dtype == np.float32
+    assert obs.shape == (2, z + PROPRIO_DIM) and obs.dtype == np.float32
     single = make_env(TASK, encoder, env_kwargs)  # what evaluation runs: env i got reset(seed=7 + i)
     for i, seed in enumerate((7, 8)):
         td = single.reset(seed=seed)
@@ -104,7 +105,7 @@ def test_step_truncates_at_the_horizon_and_resets_with_terminal_observation(vec_
     for i, info in enumerate(infos):
         assert info["TimeLimit.truncated"] is True and info["is_success"] is False
         assert info["episode"] == {"r": 0.0, "l": HORIZON}
-        assert info["terminal_observation"].shape == (z + 15,)
+        assert info["terminal_observation"].shape == (z + PROPRIO_DIM,)
         assert not np.array_equal(info["terminal_observation"], obs[i])  # obs[i] is the next episode's first
     np.testing.assert_array_equal(infos[0]["terminal_observation"][z:], td["proprio"].numpy())
     np.testing.assert_array_equal(obs[0, z:], single.reset()["proprio"].numpy())  # the generator's next state
@@ -169,7 +170,7 @@ def test_trained_policy_round_trips_to_the_same_deterministic_actions(encoder, e
     for _ in range(3):
         observations.append(vec.step(np.random.default_rng(0).uniform(-1, 1, (2, 7)).astype(np.float32))[0])
     vec.close()
-    observations.append(np.random.default_rng(1).normal(0.0, 3.0, (16, z + 15)).astype(np.float32))
+    observations.append(np.random.default_rng(1).normal(0.0, 3.0, (16, z + PROPRIO_DIM)).astype(np.float32))
     obs = np.concatenate(observations)  # (24, D)
 
     folder = SB3Policy.from_model(model).save_pretrained(tmp_path / "policy")
@@ -226,7 +227,7 @@ def test_train_writes_a_pickle_free_policy_folder_that_evaluation_can_run(traine
     action = policy.select_action({k: td[k] for k in policy.observation_keys})
     assert action.shape == (7,) and action.dtype == torch.float32 and action.abs().max() <= 1
     assert torch.equal(policy.select_action({k: td[k] for k in policy.observation_keys}), action)
-    assert env.step(td.set("action", action))["next", "proprio"].shape == (15,)
+    assert env.step(td.set("action", action))["next", "proprio"].shape == (PROPRIO_DIM,)
 
 
 def test_evaluation_runs_the_policy_folder_deterministically(trained):
@@ -257,9 +258,9 @@ def test_weights_that_do_not_fit_the_config_are_named(trained, tmp_path):
 def test_select_action_rejects_observations_of_another_encoder(trained):
     policy = SB3Policy.from_pretrained(trained)
     with pytest.raises(ValueError, match=r"vt_feature: expected shape \(\.\.\., 16\).*found \(8,\)"):
-        policy.select_action({"vt_feature": torch.zeros(8), "proprio": torch.zeros(15)})
+        policy.select_action({"vt_feature": torch.zeros(8), "proprio": torch.zeros(PROPRIO_DIM)})
     with pytest.raises(KeyError, match="lacks \\['vt_feature'\\]"):
-        policy.select_action({"proprio": torch.zeros(15)})
+        policy.select_action({"proprio": torch.zeros(PROPRIO_DIM)})
 
 
 def test_ppo_settings_defaults_and_rejections():

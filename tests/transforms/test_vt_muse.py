@@ -15,6 +15,7 @@ from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import CatTensors, Compose, ParallelEnv, SerialEnv, StepCounter, TransformedEnv
 from torchrl.envs.utils import check_env_specs
 from vtrl.transforms import FrameEncodingCounter, VTMuseTransform
+from envs import PROPRIO_DIM
 
 FRAME_KEYS = ("rgb", "tactile_left", "tactile_right")
 
@@ -86,8 +87,8 @@ def test_compose(encoder):
         VTMuseTransform(encoder), CatTensors(["vt_feature", "proprio"], "state", del_keys=False), StepCounter()))
     check_env_specs(env)
     td = env.rollout(3)
-    assert td["state"].shape == (3, encoder.feature_dim + 15)
-    # CatTensors sorts its in_keys: proprio (15) first, then vt_feature.
+    assert td["state"].shape == (3, encoder.feature_dim + PROPRIO_DIM)
+    # CatTensors sorts its in_keys: proprio (PROPRIO_DIM) first, then vt_feature.
     assert torch.equal(td["state"], torch.cat([td["proprio"], td["vt_feature"]], dim=-1))
 
 

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from envs import PROPRIO_DIM
+
 VARIANTS = ("act-vision", "act-visuotactile", "act-vt-muse")
 """``act-vision``: current RGB + proprio. ``act-visuotactile``: + both tactile images.
 ``act-vt-muse`` (ours): + the frozen VT-MUSE memory ``vt_feature`` read through gated cross-attention."""
@@ -27,7 +29,7 @@ class ACTConfig:
     """Which observations the policy reads; one of ``VARIANTS``."""
 
     # --- Inputs and outputs ----------------------------------------------------------------------
-    proprio_dim: int = 15
+    proprio_dim: int = PROPRIO_DIM
     """Length of ``proprio`` (end-effector pose, finger opening, velocities)."""
     action_dim: int = 7
     """Length of ``action``: delta EE translation (3), delta rotation (3), gripper (1)."""

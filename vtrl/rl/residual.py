@@ -19,6 +19,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from envs import PROPRIO_DIM
+
 import torch
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import Tensor, nn
@@ -47,7 +49,7 @@ class ResidualConfig:
     """Initial log sigma of r (state-independent, learnt). ResiP: -2 to -3.5 over 1e8 GPU frames; we take
     the top of that range because our CPU budgets are 1e4-1e5 frames and need exploration to show."""
     vt_feature_dim: int = 512
-    proprio_dim: int = 15
+    proprio_dim: int = PROPRIO_DIM
     action_dim: int = 7
 
     def __post_init__(self):
