@@ -20,13 +20,14 @@ def preset_path(name_or_path: str) -> Path:
     return path
 
 
-def load_preset(cls, name_or_path: str, **overrides):
-    """A ``cls`` dataclass from a preset file, with ``overrides`` (None values ignored) on top."""
+def load_preset(cls, name_or_path: str, base: dict | None = None, **overrides):
+    """A ``cls`` dataclass from a preset file over ``base`` (values the preset may replace), with
+    ``overrides`` (None values ignored) on top."""
     path = preset_path(name_or_path)
     values = tomllib.loads(path.read_text())
     fields = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(values) - fields)
     if unknown:
         raise ValueError(f"{path}: unknown keys {unknown}; {cls.__name__} has {sorted(fields)}")
-    values.update({k: v for k, v in overrides.items() if v is not None})
+    values = {**(base or {}), **values, **{k: v for k, v in overrides.items() if v is not None}}
     return cls(**values)
