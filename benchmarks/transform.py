@@ -27,6 +27,7 @@ from tensordict import TensorDict
 from torchrl.envs import GymEnv, SerialEnv
 
 from encoders import VTMuseEncoder, load_config
+from vtrl.data.samplers import window_rows
 from vtrl.training.presets import preset_path
 from vtrl.transforms import FrameEncodingCounter, VTMuseTransform
 
@@ -56,14 +57,13 @@ def cached(encoder: VTMuseEncoder, td: TensorDict) -> None:
 
 
 def naive(encoder: VTMuseEncoder, td: TensorDict) -> None:
-    """Raw frames kept per env, the whole window through ``encode`` at every step (slots clamped to the
-    first frame, as the transform and the training sampler do)."""
+    """Raw frames kept per env, the whole window through ``encode`` at every step (the window rule of the
+    transform and the training sampler, ``window_rows``)."""
     cfg = encoder.cfg
-    offsets = torch.arange(cfg.window_length - 1, -1, -1) * cfg.stride  # (L,)
     frames = {k: torch.cat([td[k][:, :1], td["next", k]], dim=1) for k in FRAME_KEYS}  # (B, T+1, ...)
     task = torch.zeros(td.shape[0], dtype=torch.long)
-    for t in range(td.shape[1] + 1):
-        slots = (t - offsets).clamp(min=0)  # (L,)
+    for t in torch.arange(td.shape[1] + 1):
+        slots = window_rows(t, torch.zeros_like(t), cfg.window_length, cfg.stride)  # (L,)
         encoder.encode({**{k: frames[k][:, slots] for k in FRAME_KEYS}, "task_id": task})  # (B, Z)
 
 

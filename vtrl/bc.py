@@ -20,7 +20,7 @@ import torch
 from encoders import VTMuseEncoder, load_optimizer_state, save_optimizer_state
 from encoders.folders import replace_folder
 from vtrl.data.dataset import Dataset
-from vtrl.data.samplers import WindowSampler
+from vtrl.data.samplers import window_rows
 from vtrl.policies import ACTPolicy
 from vtrl.policies.act_policy import IMAGE_KEYS
 
@@ -64,14 +64,13 @@ def normalization_stats(ds: Dataset, rows: torch.Tensor, keys: tuple[str, ...],
 def vt_features(ds: Dataset, rows: torch.Tensor, encoder: VTMuseEncoder, task_id: int, batch_size: int = 64) -> torch.Tensor:
     """The frozen encoder's feature mu_p of the window ending at each row, (len(rows), D) float32.
 
-    Windows are built as in pretraining (``WindowSampler``: L slots at stride s, the first frame
-    repeated before the episode's start), which is also what ``VTMuseTransform`` keeps online.
+    Windows follow the one window rule (``vtrl.data.samplers.window_rows``: L slots at stride s, the
+    first frame repeated before the episode's start), as in pretraining and in ``VTMuseTransform``.
     """
     cfg = encoder.cfg
-    sampler = WindowSampler(rows, ds.episode_start, cfg.window_length, cfg.stride)
     out = []
     for chunk in rows.split(batch_size):
-        idx = sampler.window_indices(chunk)  # (b, L)
+        idx = window_rows(chunk, ds.episode_start[chunk], cfg.window_length, cfg.stride)  # (b, L)
         window = {k: torch.as_tensor(ds.td[k][idx.reshape(-1)]).reshape(*idx.shape, *ds.td[k].shape[1:])
                   for k in ("rgb", "tactile_left", "tactile_right")}
         window["task_id"] = torch.full((len(chunk),), task_id, dtype=torch.int64)

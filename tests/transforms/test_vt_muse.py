@@ -14,6 +14,7 @@ from tests.transforms.conftest import TASKS
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import CatTensors, Compose, ParallelEnv, SerialEnv, StepCounter, TransformedEnv
 from torchrl.envs.utils import check_env_specs
+from vtrl.data.samplers import WindowSampler
 from vtrl.transforms import FrameEncodingCounter, VTMuseTransform
 
 FRAME_KEYS = ("rgb", "tactile_left", "tactile_right")
@@ -154,10 +155,52 @@ def test_stage1_only_encoder(encoder):
     assert torch.equal(td["next", "vt_feature"], reference[:, 1:])
 
 
+class FrameIdEncoder(torch.nn.Module):
+    """An encoder that shows which frames a window reads: a frame's token is its id (its first pixel), and the
+    feature of a window is the ids of its L slots, oldest first."""
+
+    def __init__(self):
+        super().__init__()
+        self.cfg = tiny_config()  # L = 5, s = 2
+        self.feature_dim = self.cfg.window_length
+
+    def encode_frames(self, rgb, left, right):
+        ids = rgb[:, 0, 0, :1].float()  # (N, 1)
+        return ids, ids
+
+    def encode_tokens(self, visual, tactile, task_id):
+        return visual[..., 0]  # (B, L)
+
+
+def test_the_transform_reads_the_windows_the_sampler_draws():
+    """On the same episodes, both paths of the transform (offline ``forward`` and the env path's ring buffer)
+    read exactly the frames of the training sampler's windows (``WindowSampler``, which pretraining and
+    BC's features use)."""
+    lengths = (3, 12, 7)  # shorter than, and longer than, a window's span N = (L-1)s + 1 = 9
+    T = sum(lengths)
+    first = torch.tensor([sum(lengths[:i]) for i, n in enumerate(lengths) for _ in range(n)])  # (T,)
+    rows = torch.arange(T)
+    sampler = WindowSampler(rows, first, FrameIdEncoder().cfg.window_length, FrameIdEncoder().cfg.stride)
+    expected = sampler.window_indices(rows).float()  # (T, L)
+    frames = TensorDict({"rgb": rows.to(torch.uint8).reshape(1, T, 1, 1, 1).expand(1, T, 16, 16, 3),
+                         "tactile_left": torch.zeros(1, T, 8, 8, 3, dtype=torch.uint8),
+                         "tactile_right": torch.zeros(1, T, 8, 8, 3, dtype=torch.uint8)}, batch_size=[1, T])
+    last = torch.tensor([sum(lengths[:i + 1]) - 1 for i in range(len(lengths))])  # each episode's last step
+    frames["next", "done"] = (rows[:, None] == last).any(-1).reshape(1, T, 1)
+    offline = VTMuseTransform(FrameIdEncoder())(frames.clone())["vt_feature"][0]  # (T, L)
+    assert torch.equal(offline, expected)
+    transform, online = VTMuseTransform(FrameIdEncoder()), []
+    for t in range(T):
+        step = frames[:, t].select(*FRAME_KEYS)  # (1,)
+        out = transform._reset(step.empty(), step) if int(first[t]) == t else transform._call(step)
+        online.append(out["vt_feature"][0])
+    assert torch.equal(torch.stack(online), expected)
+
+
 # --- resets --------------------------------------------------------------------------------------------------
 
 
-def test_reset_fills_history_with_first_frame(encoder):
+def test_reset_starts_the_history_at_the_first_frame(encoder):
     transform = VTMuseTransform(encoder)
     env = TransformedEnv(SerialEnv(2, make_env), transform)
     env.rollout(5)
@@ -166,8 +209,8 @@ def test_reset_fills_history_with_first_frame(encoder):
     v, h = encoder.encode_frames(*(td[k] for k in FRAME_KEYS))  # (2, D) each
     N = (encoder.cfg.window_length - 1) * encoder.cfg.stride + 1
     assert transform.visual_history.shape == (2, N, encoder.cfg.token_dim)
-    assert torch.equal(transform.visual_history, v[:, None].expand(-1, N, -1))
-    assert torch.equal(transform.tactile_history, h[:, None].expand(-1, N, -1))
+    assert transform.steps.tolist() == [0, 0]
+    assert torch.equal(transform.visual_history[:, 0], v) and torch.equal(transform.tactile_history[:, 0], h)
     reference = offline_features(encoder, {k: td[k][:, None] for k in FRAME_KEYS}, torch.zeros(2, dtype=torch.long))
     assert torch.equal(td["vt_feature"], reference[:, 0])
 
@@ -183,8 +226,8 @@ def test_partial_reset_keeps_other_env_history(encoder):
     assert (count.visual, count.tactile) == (1, 1), "only the env that resets encodes its frame"
     assert torch.equal(transform.visual_history[1], visual[1]) and torch.equal(transform.tactile_history[1], tactile[1])
     v, h = encoder.encode_frames(*(td[k][:1] for k in FRAME_KEYS))  # (1, D) each
-    assert torch.equal(transform.visual_history[0], v.expand(transform.history_length, -1))
-    assert torch.equal(transform.tactile_history[0], h.expand(transform.history_length, -1))
+    assert transform.steps.tolist() == [0, 5]
+    assert torch.equal(transform.visual_history[0, 0], v[0]) and torch.equal(transform.tactile_history[0, 0], h[0])
     assert torch.equal(td["proprio"][1], last["proprio"][1]) and not torch.equal(td["proprio"][0], last["proprio"][0])
     # Stepping on: env 0's windows start at its new first frame, env 1's go on from its old episode.
     after = env.rollout(3, auto_reset=False, tensordict=td)

@@ -5,7 +5,9 @@ Two kinds of sample, each a TorchRL ``Sampler`` over the dataset's memory-mapped
 
 * **windows** for the encoder: ``L`` slots at stride ``s`` ending at a target step t, i.e. steps
   t-(L-1)s, ..., t-s, t (oldest first). Slots before the episode's first step repeat that first
-  step. With them come the depth changes between adjacent slots,
+  step. This rule, :func:`window_rows`, is the one every window follows: pretraining's, BC's features
+  (``vtrl.bc.vt_features``) and ``VTMuseTransform``'s, online and offline. With the windows come the
+  depth changes between adjacent slots,
   ``delta_depth_* = D[:, 1:] - D[:, :-1]`` (B, L-1, h, w), for both pads (zero between padded slots).
 * **chunks** for ACT: the observation at t and the next K actions a_t ... a_{t+K-1}, with
   ``action_is_pad`` True past the episode's last step (those actions repeat the last one).
@@ -25,6 +27,13 @@ from vtrl.data.dataset import Dataset
 
 WINDOW_KEYS = ("rgb", "tactile_left", "tactile_right", "tactile_depth_left", "tactile_depth_right", "proprio", "task_id")
 OBS_KEYS = ("rgb", "tactile_left", "tactile_right", "tactile_depth_left", "tactile_depth_right", "proprio", "task_id")
+
+
+def window_rows(targets: torch.Tensor, first: torch.Tensor, window: int, stride: int) -> torch.Tensor:
+    """The window rule: rows t (*,) and the first rows of their episodes (*,) -> (*, L) rows
+    t-(L-1)s, ..., t-s, t (oldest first), each clamped to its episode's first row."""
+    offsets = torch.arange(window - 1, -1, -1, device=targets.device) * stride  # (L,)
+    return torch.maximum(targets[..., None] - offsets, first[..., None])  # (*, L)
 
 
 class _TargetSampler(Sampler):
@@ -65,13 +74,11 @@ class WindowSampler(_TargetSampler):
         if window < 1 or stride < 1:
             raise ValueError(f"window and stride must be >= 1, got window={window}, stride={stride}")
         self.episode_start = episode_start
-        self.offsets = torch.arange(window - 1, -1, -1) * stride  # (L,) oldest slot first
-        self.window = window
+        self.window, self.stride = window, stride
 
     def window_indices(self, targets: torch.Tensor) -> torch.Tensor:
-        """(B,) target rows -> (B, L) rows, clamped to each episode's first row."""
-        idx = targets[:, None] - self.offsets[None, :]  # (B, L)
-        return torch.maximum(idx, self.episode_start[targets][:, None])
+        """(B,) target rows -> (B, L) rows, clamped to each episode's first row (:func:`window_rows`)."""
+        return window_rows(targets, self.episode_start[targets], self.window, self.stride)
 
     def sample(self, storage, batch_size: int):
         return self.window_indices(self.draw(batch_size)).reshape(-1), {}

@@ -2,11 +2,14 @@
 
 Per environment it keeps a history of per-frame tokens, not frames:
 
-    ring buffer of N = (L-1)*s + 1 frames     visual (B, N, D), tactile (B, N, D); slot ``head`` is the newest
+    ring buffer of N = (L-1)*s + 1 frames     visual (B, N, D), tactile (B, N, D); frame t of an episode in slot t % N
     each step:   v_t, h_t = encode_frames(rgb_t, tactile_left_t, tactile_right_t)      one ViT pass per frame
-                 window = frames t-(L-1)s, ..., t-s, t  (oldest first)  ->  encode_tokens(V, H, c) = mu_p (B, Z)
-    at a reset:  the env's N slots all hold the first frame's tokens (slots before the episode's first
-                 step repeat that step, as ``vtrl/data/samplers.py`` builds training windows)
+                 window = window_rows(t, 0): frames t-(L-1)s, ..., t-s, t (oldest first), clamped to the
+                 episode's first frame  ->  encode_tokens(V, H, c) = mu_p (B, Z)
+    at a reset:  t = 0, the first frame's tokens in slot 0 (the rule reads it for every slot before the start)
+
+``window_rows`` (``vtrl/data/samplers.py``) is the one window rule: the training windows, BC's features and
+both paths here follow it, so the features the policy trains on are the ones it sees in the env.
 
 ``encode_tokens`` replaces the visual tokens of the last K slots by the learnt mask tokens, as Stage II
 training does (``VTMuseEncoder.condition``), so the visual tokens of the newest K frames are stored but
@@ -31,6 +34,7 @@ from torchrl.envs.transforms import Transform
 from torchrl.envs.transforms.utils import _get_reset
 
 from encoders import load_encoder, read_checkpoint
+from vtrl.data.samplers import window_rows
 
 OUT_KEY = "vt_feature"
 
@@ -109,9 +113,6 @@ class VTMuseTransform(Transform):
         cfg = encoder.cfg
         self.window_length, self.stride = cfg.window_length, cfg.stride
         self.history_length = (cfg.window_length - 1) * cfg.stride + 1  # N frames span one window
-        # Frames back from the newest, per slot, oldest slot first: (L-1)s, ..., s, 0.
-        self.register_buffer("slot_offsets", torch.arange(cfg.window_length - 1, -1, -1) * cfg.stride,
-                             persistent=False)  # (L,)
         task_id = torch.as_tensor(task_id)
         if task_id.dtype not in (torch.int64, torch.int32, torch.int16, torch.uint8):
             raise TypeError(f"task_id: expected an int or an integer tensor, found {task_id.dtype}")
@@ -119,10 +120,11 @@ class VTMuseTransform(Transform):
             raise ValueError(f"task_id: expected values in [0, num_tasks={cfg.num_tasks}), found {task_id.tolist()}; "
                              f"use the task's index in the checkpoint's task list (VTMuseTransform.from_checkpoint)")
         self.register_buffer("task_id", task_id.long(), persistent=False)
-        # The history, allocated at the first full reset: tokens (B, N, D) x 2 and the newest slot.
+        # The history, allocated at the first full reset: tokens (B, N, D) x 2 and each env's step t in its
+        # episode (the newest frame's), (B,).
         self.register_buffer("visual_history", None, persistent=False)
         self.register_buffer("tactile_history", None, persistent=False)
-        self.head = 0
+        self.register_buffer("steps", None, persistent=False)
         self.batch_shape: torch.Size | None = None
 
     @classmethod
@@ -168,7 +170,7 @@ class VTMuseTransform(Transform):
 
     def _frames(self, tensordict: TensorDictBase) -> list[torch.Tensor]:
         """The frames of ``tensordict``, each flattened to (B, ...) over its batch dims, on the encoder's device."""
-        device = self.slot_offsets.device
+        device = self.task_id.device
         frames = []
         for key in self.in_keys:
             x = tensordict.get(key, None)
@@ -186,8 +188,10 @@ class VTMuseTransform(Transform):
 
     def _features(self) -> torch.Tensor:
         """mu_p of every env's current window, (B, Z)."""
-        idx = (self.head - self.slot_offsets) % self.history_length  # (L,) ring slots, oldest first
-        V, H = self.visual_history[:, idx], self.tactile_history[:, idx]  # (B, L, D) each
+        frames = window_rows(self.steps, torch.zeros_like(self.steps), self.window_length, self.stride)  # (B, L)
+        envs = torch.arange(len(self.steps), device=frames.device)[:, None]  # (B, 1)
+        slots = frames % self.history_length  # (B, L) ring slots, oldest first
+        V, H = self.visual_history[envs, slots], self.tactile_history[envs, slots]  # (B, L, D) each
         return self.encoder.encode_tokens(V, H, self._task_ids(self.batch_shape))  # (B, Z)
 
     def _write(self, tensordict: TensorDictBase, features: torch.Tensor) -> TensorDictBase:
@@ -202,7 +206,7 @@ class VTMuseTransform(Transform):
             raise RuntimeError(f"VTMuseTransform supports one reset key, the env has {self.parent.reset_keys}")
         batch_shape = tensordict_reset.batch_size
         reset = _get_reset(reset_key, tensordict).reshape(-1)  # (B,)
-        rows = reset.nonzero().squeeze(-1).to(self.slot_offsets.device)  # (R,) envs that reset
+        rows = reset.nonzero().squeeze(-1).to(self.task_id.device)  # (R,) envs that reset
         if self.batch_shape != batch_shape:
             if rows.numel() != reset.numel():
                 raise RuntimeError(f"VTMuseTransform: the first reset (or the first after the batch shape changed to "
@@ -216,8 +220,10 @@ class VTMuseTransform(Transform):
                 shape = (reset.numel(), self.history_length, v.shape[-1])  # (B, N, D)
                 self.visual_history = v.new_zeros(shape)
                 self.tactile_history = h.new_zeros(shape)
-            self.visual_history[rows] = v[:, None]  # (R, N, D): every slot holds the first frame
-            self.tactile_history[rows] = h[:, None]
+                self.steps = torch.zeros(reset.numel(), dtype=torch.int64, device=rows.device)  # (B,)
+            self.steps[rows] = 0  # the first frame goes to slot 0; the window rule repeats it before the start
+            self.visual_history[rows, 0] = v
+            self.tactile_history[rows, 0] = h
         if self.visual_history is None:
             raise RuntimeError("VTMuseTransform: reset the env before stepping it")
         return self._write(tensordict_reset, self._features())
@@ -232,9 +238,10 @@ class VTMuseTransform(Transform):
             raise RuntimeError(f"VTMuseTransform: no history for batch shape {tuple(next_tensordict.batch_size)}; "
                                f"reset the env before stepping it")
         v, h = self.encoder.encode_frames(*self._frames(next_tensordict))  # (B, D) each
-        self.head = (self.head + 1) % self.history_length
-        self.visual_history[:, self.head] = v
-        self.tactile_history[:, self.head] = h
+        self.steps += 1
+        envs, slots = torch.arange(len(self.steps), device=self.steps.device), self.steps % self.history_length
+        self.visual_history[envs, slots] = v
+        self.tactile_history[envs, slots] = h
         return self._write(next_tensordict, self._features())
 
     # --- outside an env: trajectories -----------------------------------------------------------------
@@ -258,13 +265,16 @@ class VTMuseTransform(Transform):
         batch = td.batch_size
         td = td.reshape(-1, batch[-1])  # (R, T)
         R, T = td.batch_size
-        t = torch.arange(T, device=self.slot_offsets.device)  # (T,)
+        t = torch.arange(T, device=self.task_id.device).expand(R, T)  # (R, T)
         done = td.get(("next", "done"), None)
         start = torch.zeros(R, T, dtype=torch.bool, device=t.device)  # (R, T) first steps of episodes
         start[:, 0] = True
         if done is not None:
             start[:, 1:] = done.reshape(R, T, -1).any(-1)[:, :-1].to(t.device)
         episode_start = torch.where(start, t, 0).cummax(dim=1).values  # (R, T) first step of each step's episode
+        slots = window_rows(t, episode_start, self.window_length, self.stride)  # (R, T, L) steps, oldest first
+        # The window of the next frame of step i: this episode's steps up to i, then the next frame as its newest.
+        next_slots = window_rows(t + 1, episode_start, self.window_length, self.stride)[..., :-1]  # (R, T, L-1)
         task = self._task_ids(torch.Size(batch[:-1])).reshape(-1, 1).expand(-1, T).reshape(R, T)  # (R, T)
         v, h = self._encode_steps(td)  # (R, T, D) each
         rows = torch.arange(R, device=t.device)[:, None]  # (R, 1)
@@ -273,13 +283,10 @@ class VTMuseTransform(Transform):
         if next_frames:
             v_next, h_next = self._encode_steps(td.get("next"))  # (R, T, D) each
         for i in range(T):
-            slots = torch.maximum(i - self.slot_offsets, episode_start[:, i:i + 1])  # (R, L) steps, oldest first
-            root.append(self.encoder.encode_tokens(v[rows, slots], h[rows, slots], task[:, i]))  # (R, Z)
+            root.append(self.encoder.encode_tokens(v[rows, slots[:, i]], h[rows, slots[:, i]], task[:, i]))  # (R, Z)
             if next_frames:
-                # The next frame is the newest slot; the older slots are this episode's steps up to i.
-                slots = torch.maximum(i + 1 - self.slot_offsets[:-1], episode_start[:, i:i + 1])  # (R, L-1)
-                V = torch.cat([v[rows, slots], v_next[:, i, None]], dim=1)  # (R, L, D)
-                H = torch.cat([h[rows, slots], h_next[:, i, None]], dim=1)  # (R, L, D)
+                V = torch.cat([v[rows, next_slots[:, i]], v_next[:, i, None]], dim=1)  # (R, L, D)
+                H = torch.cat([h[rows, next_slots[:, i]], h_next[:, i, None]], dim=1)  # (R, L, D)
                 nxt.append(self.encoder.encode_tokens(V, H, task[:, i]))  # (R, Z)
         out_key = self.out_keys[0]
         td.set(out_key, torch.stack(root, dim=1).to(td.device or t.device))  # (R, T, Z)
@@ -294,7 +301,7 @@ class VTMuseTransform(Transform):
 
     def _encode_steps(self, td: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
         """(R, T) frames -> tokens (R, T, D) x 2, one encode_frames call of R frames per time step."""
-        frames = [td.get(key).to(self.slot_offsets.device) for key in self.in_keys]  # (R, T, ...) each
+        frames = [td.get(key).to(self.task_id.device) for key in self.in_keys]  # (R, T, ...) each
         tokens = [self.encoder.encode_frames(*(x[:, i] for x in frames)) for i in range(td.shape[1])]
         v, h = zip(*tokens)
         return torch.stack(v, dim=1), torch.stack(h, dim=1)  # (R, T, D) each
