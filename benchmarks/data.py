@@ -24,7 +24,7 @@ import multiprocessing
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
 import envs
-from envs.recording import record_expert_episode
+from envs.episode import record_expert_episode
 from vtrl.data import ChunkLoader, WindowLoader, open_dataset
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -34,7 +34,7 @@ def steady_rate(task: str, episodes: int, workers: int) -> float:
     """Steps/s of the workers alone, from the first finished episode to the last (no start-up, no assembly)."""
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
-        futures = [pool.submit(record_expert_episode, envs.TASKS[task][0], seed, {}, 0.1) for seed in range(episodes)]
+        futures = [pool.submit(record_expert_episode, task, seed, {}, 0.1) for seed in range(episodes)]
         first, steps = None, 0
         for future in as_completed(futures):
             if first is None:

@@ -29,7 +29,6 @@ import time
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import envs  # noqa: E402  (before mujoco: it picks the GL backend when imported)
-import gymnasium as gym  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
@@ -37,17 +36,9 @@ _clock = time.perf_counter
 MODES = {"physics": dict(rgb=False, tactile=False), "+tactile": dict(rgb=False, tactile=True), "+rgb (full)": dict()}
 
 
-def record_actions(env_id: str, seed: int) -> list[np.ndarray]:
-    env = gym.make(env_id)
-    expert = envs.make_expert(env, seed=seed)
-    obs, _ = env.reset(seed=seed)
-    expert.reset()
-    actions = []
-    while True:
-        actions.append(expert(obs))
-        obs, _, terminated, truncated, _ = env.step(actions[-1])
-        if terminated or truncated:
-            return actions
+def record_actions(task: str, seed: int) -> list[np.ndarray]:
+    """The actions of the task's expert episode from ``reset(seed=seed)``."""
+    return envs.run_expert(envs.make_env(task), seed, keep=True).actions
 
 
 def floor_step(env, a) -> float:
@@ -84,11 +75,11 @@ def floor_step(env, a) -> float:
     return total
 
 
-def time_mode(env_id: str, mode: dict, actions, seed: int, repeats: int) -> tuple[float, float]:
+def time_mode(task: str, mode: dict, actions, seed: int, repeats: int) -> tuple[float, float]:
     """(env, floor) seconds per step: the env and its floor replayed in lockstep, each step's best
     time over ``repeats`` replays, averaged over the steps."""
-    env = gym.make(env_id, **mode).unwrapped
-    floor = gym.make(env_id, **mode).unwrapped
+    env = envs.make_env(task, **mode).unwrapped
+    floor = envs.make_env(task, **mode).unwrapped
     best = np.full((2, len(actions)), np.inf)
     for _ in range(repeats):
         env.reset(seed=seed)
@@ -119,10 +110,9 @@ def main(argv=None):
     print("| task | mode | floor steps/s | env steps/s | step / floor |")
     print("|---|---|---|---|---|")
     for task in args.tasks:
-        env_id = envs.TASKS[task][0]
-        actions = record_actions(env_id, args.seed)
+        actions = record_actions(task, args.seed)
         for name, mode in MODES.items():
-            e, f = time_mode(env_id, mode, actions, args.seed, args.repeats)
+            e, f = time_mode(task, mode, actions, args.seed, args.repeats)
             print(f"| {task} | {name} | {1 / f:,.0f} | {1 / e:,.0f} | {e / f:.2f}x |", flush=True)
 
 

@@ -24,18 +24,19 @@ import time
 import vtrl  # noqa: F401  (first: ``envs`` sets MUJOCO_GL before torchrl imports mujoco)
 import torch
 from tensordict import TensorDict
-from torchrl.envs import GymEnv, SerialEnv
+from torchrl.envs import SerialEnv
 
 from encoders import VTMuseEncoder, load_config
 from vtrl.data.samplers import window_rows
+from vtrl.rl.env import make_task_env
 from vtrl.training.presets import preset_path
 from vtrl.transforms import FrameEncodingCounter, VTMuseTransform
 
 FRAME_KEYS = ("rgb", "tactile_left", "tactile_right")
 
 
-def make_env() -> GymEnv:
-    return GymEnv("vtrl/LiftBottle-v1")
+def make_env():
+    return make_task_env("LiftBottle")
 
 
 def record(num_envs: int, steps: int) -> TensorDict:

@@ -23,24 +23,15 @@ from pathlib import Path
 VARIANTS = ("full", "blind", "fed-blank")
 
 
-def run_episode(task: str, seed: int, variant: str, noise: float) -> bool:
+def expert_succeeds(task: str, seed: int, variant: str, noise: float) -> bool:
     """Whether the task's expert (``variant``: full, blind or fed-blank) succeeds from ``reset(seed)``."""
-    import gymnasium as gym
-
     import envs
+    from envs.registry import process_env
 
-    env = _ENVS.get(task) or _ENVS.setdefault(task, gym.make(envs.TASKS[task][0]))
-    obs, _ = env.reset(seed=seed)
+    env = process_env(task)
     expert = envs.make_expert(env, noise=noise, seed=seed, touch=variant != "blind")
-    expert.reset()
-    while True:
-        seen = envs.blank_touch(obs) if variant == "fed-blank" else obs
-        obs, _, terminated, truncated, _ = env.step(expert(seen))
-        if terminated or truncated:
-            return bool(terminated)
-
-
-_ENVS: dict = {}
+    act = (lambda obs: expert(envs.blank_touch(obs))) if variant == "fed-blank" else expert
+    return envs.run_episode(env, act, seed, reset=expert.reset).success
 
 
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -68,7 +59,7 @@ def main(argv=None) -> dict:
     jobs = [(t, s, v) for t in args.tasks for v in args.variants for s in range(args.seeds)]
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(args.workers, mp_context=ctx) as pool:
-        outcomes = list(pool.map(run_episode, *zip(*jobs), [args.noise] * len(jobs), chunksize=8))
+        outcomes = list(pool.map(expert_succeeds, *zip(*jobs), [args.noise] * len(jobs), chunksize=8))
     results: dict = {t: {v: {} for v in args.variants} for t in args.tasks}
     for (task, seed, variant), ok in zip(jobs, outcomes):
         results[task][variant][seed] = ok

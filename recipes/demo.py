@@ -15,10 +15,7 @@ import json
 import time
 from pathlib import Path
 
-import gymnasium as gym
-
 import envs
-from vtrl.rollout import run_expert
 from vtrl.touch_figure import key_moments, touch_grid
 from vtrl.video import write_video
 
@@ -37,12 +34,11 @@ def main(argv=None) -> Path:
     summary = {"config": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}, "tasks": {}}
     for task in args.tasks:
         env_id = envs.TASKS[task][0]
-        env = gym.make(env_id)
+        env = envs.make_env(task)
         start = time.perf_counter()
-        episodes = [run_expert(env, args.seed + i, args.noise, record_frames=True, record_observations=args.grids and i == 0)
-                    for i in range(args.episodes)]
+        episodes = [envs.run_expert(env, args.seed + i, args.noise, keep=True) for i in range(args.episodes)]
         elapsed = time.perf_counter() - start
-        frames = [f for ep in episodes for f in ep.frames]
+        frames = [envs.compose_frame(obs) for ep in episodes for obs in ep.observations]
         video = write_video(args.out / f"{task}.mp4", frames, fps=env.unwrapped.config.control_hz)
         env.close()
         if args.grids:

@@ -6,11 +6,12 @@ one protocol: ``observation_keys``, ``env_transforms()`` (transforms appended af
 e.g. the residual's base policy), ``reset()`` at every episode start and ``select_action(obs)``.
 
 Every method is evaluated on the same seeds (``initial_conditions``), so that results pair up
-episode by episode. An episode runs in a TorchRL env built from the task (``GymEnv`` plus, for
-``act-vt-muse``, the ``VTMuseTransform`` of the policy's encoder), reset with ``reset(seed=s)``,
-which gives exactly the Gymnasium env's ``reset(seed=s)`` state. The policy acts in ``eval()`` mode
-and deterministically (ACT's z = 0). A result file holds the seeds and each episode's success,
-return and length; every summary is computed from those records.
+episode by episode. An episode is the one episode loop, ``envs.run_episode``, on the task's env
+(``envs.make_env``) from ``reset(seed=s)``, with the policy as its ``act`` (``PolicyActor``: the
+observations pass the policy's env transforms, for ``act-vt-muse`` the ``VTMuseTransform`` of its
+encoder, exactly as in a TorchRL ``TransformedEnv``). The policy acts in ``eval()`` mode and
+deterministically (ACT's z = 0). A result file holds the seeds and each episode's record
+(``envs.Episode.record``: success, return, length); every summary is computed from those records.
 """
 
 from __future__ import annotations
@@ -20,13 +21,12 @@ import json
 import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
-from torchrl.envs import Compose, GymEnv, TransformedEnv
-from torchrl.envs.utils import step_mdp
+from tensordict import TensorDict, TensorDictBase
+from torchrl.envs import Compose
 
 import envs
 from vtrl.bc import read_run
@@ -62,58 +62,51 @@ def load_policy(folder: str | Path):
     return getattr(importlib.import_module(module), name).from_pretrained(folder).eval()
 
 
-@dataclass
-class EpisodeRecord:
-    seed: int
-    success: bool
-    ret: float
-    length: int
+class PolicyActor:
+    """A loaded policy as the episode loop's ``act(obs) -> action``, for ``task``.
 
+    Each observation (a dict of arrays) becomes a TensorDict and passes the policy's env transforms: the
+    ``VTMuseTransform`` of the encoder checkpoint ``encoder`` if given, then ``policy.env_transforms()``.
+    They are called as a ``TransformedEnv`` calls them (``_reset`` at an episode's first observation,
+    ``_call`` at every later one), so the policy reads what it would read in the TorchRL env it trained in.
+    ``reset()`` starts an episode (pass it as ``run_episode``'s ``reset``).
+    """
 
-def make_env(task: str, encoder: str | None = None, env_kwargs: dict | None = None, transforms: list | None = None):
-    """The TorchRL env a policy of ``task`` acts in: with the VT-MUSE transform if ``encoder`` is given,
-    then ``transforms`` (a policy's ``env_transforms()``)."""
-    env = GymEnv(envs.TASKS[task][0], **(env_kwargs or {}))
-    chain = ([VTMuseTransform.from_checkpoint(encoder, task)] if encoder is not None else []) + list(transforms or [])
-    return TransformedEnv(env, Compose(*chain)) if chain else env
+    def __init__(self, policy, task: str, encoder: str | None = None):
+        self.policy = policy
+        chain = [VTMuseTransform.from_checkpoint(encoder, task)] if encoder is not None else []
+        self.transforms = Compose(*chain, *policy.env_transforms())
+        self.first = True
 
+    def reset(self) -> None:
+        self.policy.reset()
+        self.first = True
 
-def run_episode(env, policy, seed: int, record_frames: bool = False) -> tuple[EpisodeRecord, list]:
-    """One episode of ``policy`` (see the module docstring) from ``env.reset(seed=seed)``."""
-    td = env.reset(seed=seed)
-    policy.reset()
-    frames = [_frame(td)] if record_frames else []
-    ret, length = 0.0, 0
-    keys = policy.observation_keys
-    while True:
-        td["action"] = policy.select_action({k: td[k] for k in keys}).to(torch.float32)
-        td = env.step(td)
-        ret += float(td["next", "reward"])
-        length += 1
-        if record_frames:
-            frames.append(_frame(td["next"]))
-        if bool(td["next", "done"]):
-            success = bool(td["next", "terminated"])  # the tasks terminate only on success
-            return EpisodeRecord(seed, success, ret, length), frames
-        td = step_mdp(td)
+    def observe(self, obs: dict) -> TensorDictBase:
+        """``obs`` with what the env transforms write (``vt_feature``, ``base_action``), as tensors."""
+        td = TensorDict({k: torch.as_tensor(v) for k, v in obs.items()}, batch_size=[])
+        td = self.transforms._reset(td.empty(), td) if self.first else self.transforms._call(td)
+        self.first = False
+        return td
 
-
-def _frame(td) -> np.ndarray:
-    return envs.compose_frame({k: td[k].numpy() for k in ("rgb", "tactile_left", "tactile_right")})
+    def __call__(self, obs: dict) -> np.ndarray:
+        td = self.observe(obs)
+        return self.policy.select_action({k: td[k] for k in self.policy.observation_keys}).to(torch.float32).numpy()
 
 
 def _evaluate_seeds(policy_dir: str, task: str, seeds: list[int], video_seeds: list[int], video_dir: str | None) -> list[dict]:
     """Worker: load the policy and its env once, run the seeds (one torch thread: the other core has a twin)."""
     torch.set_num_threads(1)
-    policy = load_policy(policy_dir)
     run = read_run(policy_dir)
-    env = make_env(task, run["encoder"], run.get("env"), policy.env_transforms())
+    actor = PolicyActor(load_policy(policy_dir), task, run["encoder"])
+    env = envs.make_env(task, **(run.get("env") or {}))
     records = []
     for seed in seeds:
-        record, frames = run_episode(env, policy, seed, record_frames=seed in video_seeds)
-        if frames:
-            write_video(Path(video_dir) / f"{task}_{seed}.mp4", frames, fps=envs.EnvConfig().control_hz)
-        records.append(asdict(record))
+        episode = envs.run_episode(env, actor, seed, reset=actor.reset, keep=seed in video_seeds)
+        if episode.observations:
+            write_video(Path(video_dir) / f"{task}_{seed}.mp4", [envs.compose_frame(o) for o in episode.observations],
+                        fps=envs.EnvConfig().control_hz)
+        records.append(episode.record())
     env.close()
     return records
 
@@ -123,7 +116,7 @@ def evaluate(policy_dir: str | Path, task: str | None = None, episodes: int = 10
     """Evaluate the policy checkpoint ``policy_dir`` (BC, RL-tuned, SB3) on ``episodes`` fixed initial conditions.
 
     Returns the result record: ``task``, ``policy`` (its method: ``run.json``'s ``policy``), ``checkpoint``, ``seeds``, ``episodes``
-    (per-episode seed, success, return, length) and ``videos`` (files of the first ``videos`` seeds).
+    (per-episode ``envs.Episode.record()``: seed, success, return, length) and ``videos`` (files of the first ``videos`` seeds).
     """
     run = read_run(policy_dir)
     task = task or run["task"]

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import envs
-from vtrl.rollout import run_expert
+from envs.episode import run_expert
 
 TASK_IDS = [spec[0] for spec in envs.TASKS.values()]
 

@@ -15,7 +15,7 @@ from torch import nn
 from torchrl.envs import Compose, InitTracker, RewardSum, SerialEnv, StepCounter, TransformedEnv
 
 import envs
-from vtrl.evaluation import evaluate, make_env
+from vtrl.evaluation import evaluate
 from vtrl.policies.checkpoint import read_checkpoint, write_checkpoint
 from vtrl.rl.env import make_rl_env, make_task_env
 from vtrl.rl.sb3_baseline import (
@@ -58,6 +58,11 @@ def trained(encoder, env_kwargs, tmp_path_factory) -> Path:
     return train_sb3_ppo(TASK, encoder, out, frames=256, env_kwargs=env_kwargs, ppo_kwargs=TINY_PPO, parallel=False)
 
 
+def single_env(encoder: str, env_kwargs: dict) -> TransformedEnv:
+    """One env with the encoder's transform: what evaluation's ``PolicyActor`` observes (tests/vtrl/test_evaluation.py)."""
+    return TransformedEnv(make_task_env(TASK, env_kwargs), VTMuseTransform.from_checkpoint(encoder, TASK))
+
+
 def _split(obs: np.ndarray, feature_dim: int) -> dict[str, torch.Tensor]:
     """(*B, D) observation vectors -> the policy's observation keys."""
     obs = torch.as_tensor(obs)
@@ -76,7 +81,7 @@ def test_spaces_and_seeded_reset_match_the_evaluation_env(vec_env, encoder, env_
     assert vec_env.seed(7) == [7, 8]
     obs = vec_env.reset()
     assert obs.shape == (2, z + 15) and obs.dtype == np.float32
-    single = make_env(TASK, encoder, env_kwargs)  # what evaluation runs: env i got reset(seed=7 + i)
+    single = single_env(encoder, env_kwargs)  # what evaluation observes: env i got reset(seed=7 + i)
     for i, seed in enumerate((7, 8)):
         td = single.reset(seed=seed)
         np.testing.assert_array_equal(obs[i, z:], td["proprio"].numpy())
@@ -97,7 +102,7 @@ def test_step_truncates_at_the_horizon_and_resets_with_terminal_observation(vec_
     obs, reward, done, infos = vec_env.step(zeros)
     assert reward.shape == (2,) and reward.dtype == np.float32 and done.dtype == bool
     assert done.all()
-    single = make_env(TASK, encoder, env_kwargs)  # env 0's episode, replayed alone
+    single = single_env(encoder, env_kwargs)  # env 0's episode, replayed alone
     td = single.reset(seed=3)
     for _ in range(HORIZON):
         td = single.step(td.set("action", torch.zeros(7)))["next"]
@@ -220,7 +225,7 @@ def test_train_writes_a_pickle_free_policy_folder_that_evaluation_can_run(traine
     policy = SB3Policy.from_pretrained(trained)
     assert policy.eval() is policy and not policy.policy.training
     assert policy.observation_keys == OBSERVATION_KEYS and policy.env_transforms() == []
-    env = make_env(run["task"], run["encoder"], run["env"])  # as evaluation builds it from run.json
+    env = single_env(run["encoder"], run["env"])  # what evaluation observes, from run.json
     td = env.reset(seed=100_000)
     policy.reset()
     action = policy.select_action({k: td[k] for k in policy.observation_keys})

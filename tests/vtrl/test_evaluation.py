@@ -1,4 +1,5 @@
-"""Evaluation: fixed initial conditions, deterministic results whatever the number of workers."""
+"""Evaluation: fixed initial conditions, deterministic results whatever the number of workers, and the
+policy actor that runs a policy's env transforms outside a TorchRL env."""
 
 import gymnasium as gym
 import numpy as np
@@ -8,7 +9,7 @@ from torchrl.envs import GymEnv
 
 import envs
 from vtrl.bc import save_training_state
-from vtrl.evaluation import EVAL_SEED_BASE, evaluate, initial_conditions
+from vtrl.evaluation import EVAL_SEED_BASE, PolicyActor, evaluate, initial_conditions
 
 from ..policies.tiny_act import tiny_policy
 
@@ -70,3 +71,41 @@ def test_vt_muse_policies_read_the_transform_feature(tmp_path):
     first = evaluate(ckpt, episodes=1, workers=1)
     assert first["policy"] == "act-vt-muse" and first["episodes"][0]["length"] >= 1
     assert evaluate(ckpt, episodes=1, workers=1)["episodes"] == first["episodes"]
+
+
+def test_the_actor_observes_what_the_torchrl_env_stack_gives(tmp_path):
+    """A residual policy reads ``vt_feature`` and ``base_action`` from env transforms. Outside a TorchRL env
+    (``PolicyActor``, on ``envs.make_env``) they equal, bit for bit and step by step, those of the
+    ``TransformedEnv`` that RL trains in, through two re-plans of the base policy's chunks."""
+    from encoders import Stage2Model, save_checkpoint
+    from torchrl.envs import Compose, TransformedEnv
+    from torchrl.envs.utils import step_mdp
+
+    from vtrl.rl import ResidualAgent, ResidualPolicy, make_task_env
+    from vtrl.transforms import VTMuseTransform
+
+    from ..encoders.conftest import tiny_config as tiny_encoder_config
+
+    cfg = tiny_encoder_config()
+    torch.manual_seed(0)
+    encoder = str(save_checkpoint(tmp_path / "encoder", Stage2Model(cfg), cfg, 2, extra={"tasks": list(envs.TASKS)}))
+    base = tiny_policy("act-vt-muse", vt_feature_dim=cfg.latent_dim).eval()
+    agent = ResidualAgent.for_base(base, vt_feature_dim=cfg.latent_dim)
+    torch.nn.init.normal_(agent.actor_net.mlp[-1].weight)  # a residual that moves the action off the base
+    policy = ResidualPolicy(base, agent).eval()
+    env_kwargs = {"image_size": cfg.image_size, "tactile_shape": list(cfg.tactile_size)}
+    actor = PolicyActor(policy, "PullOutKey", encoder)
+    env = envs.make_env("PullOutKey", **env_kwargs)
+    stack = TransformedEnv(make_task_env("PullOutKey", env_kwargs),
+                           Compose(VTMuseTransform.from_checkpoint(encoder, "PullOutKey"), *policy.env_transforms()))
+    obs, _ = env.reset(seed=4)
+    actor.reset()
+    td = stack.reset(seed=4)
+    for _ in range(12):  # the tiny base executes chunks of 5
+        seen = actor.observe(obs)
+        for key in policy.observation_keys:
+            assert torch.equal(seen[key], td[key]), key
+        action = policy.select_action({k: td[k] for k in policy.observation_keys})
+        assert not torch.equal(action, td["base_action"])
+        obs, *_ = env.step(action.numpy())
+        td = step_mdp(stack.step(td.set("action", action)))

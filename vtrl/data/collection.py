@@ -1,7 +1,7 @@
 """Collecting scripted-expert demonstrations in worker processes, crash-safe and resumable.
 
 Each episode is a pure function of (task, seed, settings), run in a worker process
-(``envs.recording.record_expert_episode``, which needs no torch); its file is written atomically to
+(``envs.episode.record_expert_episode``, which needs no torch); its file is written atomically to
 a staging folder ``<out>.staging/<task>/<seed>.npz`` as soon as it comes back. A killed collection
 therefore loses only the episodes in flight, and rerunning the same command skips the episodes
 already on disk. Which episodes make the dataset depends only on per-seed outcomes: per task, the
@@ -24,7 +24,7 @@ import numpy as np
 from tqdm import tqdm
 
 import envs
-from envs.recording import record_expert_episode
+from envs.episode import record_expert_episode
 from vtrl.data.episode_file import EpisodeFileError, write_episode
 
 
@@ -108,7 +108,7 @@ def collect(cfg: CollectConfig, progress: bool = True) -> Path:
                     next_seed[task] += 1
                     if seed in outcomes[task]:
                         continue
-                    fut = pool.submit(record_expert_episode, envs.TASKS[task][0], seed, cfg.env_kwargs(), cfg.noise)
+                    fut = pool.submit(record_expert_episode, task, seed, cfg.env_kwargs(), cfg.noise)
                     in_flight[fut] = (task, seed)
             if not in_flight:
                 break

@@ -13,20 +13,20 @@ from __future__ import annotations
 import functools
 
 import torch
-from torchrl.envs import Compose, EnvBase, GymEnv, InitTracker, ParallelEnv, RewardSum, SerialEnv, StepCounter, TransformedEnv
+from torchrl.envs import Compose, EnvBase, GymWrapper, InitTracker, ParallelEnv, RewardSum, SerialEnv, StepCounter, TransformedEnv
 
 import envs
 from vtrl.policies import ACTPolicy
 from vtrl.transforms import BaseActionTransform, VTMuseTransform
 
 
-def make_task_env(task: str, env_kwargs: dict | None = None) -> GymEnv:
-    """One task env as a TorchRL ``GymEnv`` (picklable through ``functools.partial``: ``ParallelEnv`` workers
-    import this module, hence ``envs`` first, which chooses MuJoCo's GL backend before mujoco loads)."""
-    if task not in envs.TASKS:
-        raise ValueError(f"unknown task {task!r}; choose from {sorted(envs.TASKS)}")
+def make_task_env(task: str, env_kwargs: dict | None = None) -> GymWrapper:
+    """``envs.make_env(task, **env_kwargs)`` as a TorchRL env (picklable through ``functools.partial``:
+    ``ParallelEnv`` workers import this module, hence ``envs`` first, which chooses MuJoCo's GL backend
+    before mujoco loads)."""
+    env = envs.make_env(task, **(env_kwargs or {}))
     torch.set_num_threads(1)  # a worker's torch only converts arrays; spare the core its twin needs
-    return GymEnv(envs.TASKS[task][0], **(env_kwargs or {}))
+    return GymWrapper(env)
 
 
 def make_rl_env(task: str, encoder: str | None, num_envs: int = 2, env_kwargs: dict | None = None,
