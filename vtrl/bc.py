@@ -23,6 +23,7 @@ from vtrl.data.dataset import Dataset
 from vtrl.data.samplers import window_rows
 from vtrl.policies import ACTPolicy
 from vtrl.policies.act_policy import IMAGE_KEYS
+from vtrl.policies.normalization import RunningMeanStd
 
 RUN_FILE, TRAINER_FILE = "run.json", "trainer.json"
 
@@ -34,29 +35,19 @@ def normalization_stats(ds: Dataset, rows: torch.Tensor, keys: tuple[str, ...],
     convention): per dimension for ``proprio``, ``action`` and ``vt_feature`` (``vt_feature``: the
     precomputed features of those rows, (len(rows), Z), see :func:`vt_features`), per channel for the
     images (uint8 HWC, in the [0, 1] units the policy feeds its network), each (3,).
-    ``keys``: ``ACTConfig.normalized_keys``."""
+    ``keys``: ``ACTConfig.normalized_keys``. Accumulated 256 rows at a time (``RunningMeanStd``): a split's
+    frames as float64 would not fit in memory."""
+    if "vt_feature" in keys and (vt_feature is None or len(vt_feature) != len(rows)):
+        raise ValueError(f"vt_feature statistics need the features of the {len(rows)} rows; found "
+                         f"{None if vt_feature is None else tuple(vt_feature.shape)}: pass vt_features(...)")
     stats = {}
     for key in keys:
-        if key == "vt_feature":
-            if vt_feature is None or len(vt_feature) != len(rows):
-                raise ValueError(f"vt_feature statistics need the features of the {len(rows)} rows; found "
-                                 f"{None if vt_feature is None else tuple(vt_feature.shape)}: pass vt_features(...)")
-            values = vt_feature.double()  # (N, Z)
-            mean, var = values.mean(0), values.var(0, unbiased=False)
-        elif key in IMAGE_KEYS:
-            total = torch.zeros(3, dtype=torch.float64)
-            squares = torch.zeros(3, dtype=torch.float64)
-            for chunk in rows.split(256):  # chunked: a split's frames as float64 would not fit in memory
-                pixels = torch.as_tensor(ds.td[key][chunk]).reshape(-1, 3).double() / 255.0  # (n * H * W, 3)
-                total += pixels.sum(0)
-                squares += pixels.pow(2).sum(0)
-            count = len(rows) * ds.td[key][0].numel() // 3
-            mean = total / count
-            var = (squares / count - mean.pow(2)).clamp_min(0.0)
-        else:
-            values = torch.as_tensor(ds.td[key][rows]).double()  # (N, d)
-            mean, var = values.mean(0), values.var(0, unbiased=False)
-        stats[key] = {"mean": mean.float(), "std": var.sqrt().float()}
+        values = vt_feature if key == "vt_feature" else ds.td[key]  # (N, ...) or memory-mapped (rows of ds)
+        running = RunningMeanStd(3 if key in IMAGE_KEYS else values.shape[-1], dtype=torch.float64)
+        for i in range(0, len(rows), 256):
+            chunk = values[i:i + 256] if key == "vt_feature" else torch.as_tensor(values[rows[i:i + 256]])
+            running.update(chunk.double() / 255.0 if key in IMAGE_KEYS else chunk)  # (n, d) or (n, H, W, 3)
+        stats[key] = {"mean": running.mean.float(), "std": running.var.sqrt().float()}
     return stats
 
 

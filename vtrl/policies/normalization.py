@@ -1,4 +1,6 @@
-"""Mean / standard-deviation normalisation from dataset statistics, held as buffers (saved with the model)."""
+"""Mean / standard-deviation normalisation, held as buffers (saved with the model): ``Normalizer`` applies
+fixed dataset statistics, ``RunningMeanStd`` accumulates statistics batch by batch (the one running-statistics
+class: dataset statistics in ``vtrl.bc``, the residual agent's inputs, PPO's return scale)."""
 
 from __future__ import annotations
 
@@ -60,3 +62,31 @@ class Normalizer(nn.Module):
     def unnormalize(self, x: Tensor) -> Tensor:
         self._check()
         return x * self.std + self.mean
+
+
+class RunningMeanStd(nn.Module):
+    """Mean and variance (biased) per entry of ``shape`` of every sample passed to ``update``: each batch's
+    moments merged into the running ones by Chan et al.'s parallel rule, in float64, stored as ``dtype``.
+
+    ``count``: the starting sample count; 0 makes the statistics exactly those of the samples, SB3's
+    ``VecNormalize`` starts at 1e-4 with mean 0 and variance 1 so that they are defined before any sample.
+    """
+
+    def __init__(self, shape: int | tuple[int, ...] = (), dtype: torch.dtype = torch.float32, count: float = 0.0):
+        super().__init__()
+        shape = (shape,) if isinstance(shape, int) else tuple(shape)
+        self.register_buffer("mean", torch.zeros(shape, dtype=dtype))
+        self.register_buffer("var", torch.ones(shape, dtype=dtype))
+        self.register_buffer("count", torch.tensor(float(count), dtype=torch.float64))
+
+    @torch.no_grad()
+    def update(self, x: Tensor) -> None:
+        """Merge the samples ``x`` (N, *shape) (any leading dims) into the running statistics."""
+        x = torch.as_tensor(x).reshape(-1, *self.mean.shape).double()  # (N, *shape)
+        n, mean, var = x.shape[0], x.mean(0), x.var(0, unbiased=False)
+        total = self.count + n
+        delta = mean - self.mean.double()
+        m2 = self.var.double() * self.count + var * n + delta.pow(2) * self.count * n / total
+        self.mean.copy_(self.mean.double() + delta * n / total)
+        self.var.copy_(m2 / total)
+        self.count.copy_(total)

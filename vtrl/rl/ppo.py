@@ -34,7 +34,6 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from stable_baselines3.common.running_mean_std import RunningMeanStd
 from tensordict import TensorDictBase
 from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacement
 from torchrl.objectives import ClipPPOLoss
@@ -48,6 +47,7 @@ from vtrl.bc import read_run
 from vtrl.evaluation import evaluate, write_result
 from vtrl.policies import ACTPolicy
 from vtrl.policies.checkpoint import read_checkpoint, write_checkpoint
+from vtrl.policies.normalization import RunningMeanStd
 from vtrl.rl.collectors import make_collector, sync_weights
 from vtrl.rl.env import make_rl_env
 from vtrl.rl.residual import (CHECKPOINT_KIND, LOG_PROB_KEY, OBSERVATION_KEYS, RESIDUAL_KEY, ResidualAgent,
@@ -126,7 +126,7 @@ class ReturnScaler:
 
     def __init__(self, gamma: float, num_envs: int, clip: float = 10.0, eps: float = 1e-8):
         self.gamma, self.clip, self.eps = gamma, clip, eps
-        self.rms = RunningMeanStd(shape=())
+        self.rms = RunningMeanStd((), dtype=torch.float64, count=1e-4)  # SB3's VecNormalize start
         self.returns = np.zeros(num_envs)
 
     def __call__(self, reward: torch.Tensor, done: torch.Tensor) -> torch.Tensor:
@@ -137,15 +137,15 @@ class ReturnScaler:
             self.returns = self.returns * self.gamma + r[:, t]
             seen[:, t] = self.returns
             self.returns[d[:, t]] = 0.0
-        self.rms.update(seen.reshape(-1))
-        scaled = np.clip(r / np.sqrt(self.rms.var + self.eps), -self.clip, self.clip)
+        self.rms.update(torch.from_numpy(seen))
+        scaled = np.clip(r / np.sqrt(self.rms.var.item() + self.eps), -self.clip, self.clip)
         return torch.as_tensor(scaled, dtype=reward.dtype)[..., None]
 
     def state(self) -> dict:
-        return {"mean": float(self.rms.mean), "var": float(self.rms.var), "count": float(self.rms.count)}
+        return {key: value.item() for key, value in self.rms.state_dict().items()}  # mean, var, count
 
     def load(self, state: dict) -> None:
-        self.rms.mean, self.rms.var, self.rms.count = np.float64(state["mean"]), np.float64(state["var"]), state["count"]
+        self.rms.load_state_dict({key: torch.tensor(float(value), dtype=torch.float64) for key, value in state.items()})
 
 
 class ResidualPPO:

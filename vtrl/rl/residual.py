@@ -25,6 +25,7 @@ from torch import Tensor, nn
 from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
 
 from vtrl.policies import ACTPolicy
+from vtrl.policies.normalization import RunningMeanStd
 from vtrl.policies.checkpoint import check_weights_fit, config_differences, read_checkpoint, write_checkpoint
 from vtrl.transforms import BaseActionTransform
 
@@ -76,30 +77,17 @@ def _mlp(sizes: list[int]) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
-class ResidualInputs(nn.Module):
-    """(vt_feature, proprio, base_action) -> one input vector (*, vt + P + A): the state normalised by running
+class ResidualInputs(RunningMeanStd):
+    """(vt_feature, proprio, base_action) -> one input vector (*, vt + P + A): the state normalised by its running
     statistics (``update``), clipped to +-``clip``; the base action as it is."""
 
     def __init__(self, config: ResidualConfig, clip: float = 10.0, eps: float = 1e-8):
-        super().__init__()
+        super().__init__(config.vt_feature_dim + config.proprio_dim)
         self.config, self.clip, self.eps = config, clip, eps
-        dim = config.vt_feature_dim + config.proprio_dim
-        self.register_buffer("mean", torch.zeros(dim))
-        self.register_buffer("var", torch.ones(dim))
-        self.register_buffer("count", torch.zeros((), dtype=torch.float64))
 
-    @torch.no_grad()
     def update(self, vt_feature: Tensor, proprio: Tensor) -> None:
-        """Merge the moments of a batch of states (*, vt) and (*, P) into the running ones (Chan et al.)."""
-        x = torch.cat([vt_feature, proprio], dim=-1).reshape(-1, self.mean.numel()).double()  # (N, vt + P)
-        n, mean, var = x.shape[0], x.mean(0), x.var(0, unbiased=False)
-        total = self.count + n
-        delta = mean - self.mean.double()
-        new_mean = self.mean.double() + delta * n / total
-        m2 = self.var.double() * self.count + var * n + delta.pow(2) * self.count * n / total
-        self.mean.copy_(new_mean)
-        self.var.copy_(m2 / total)
-        self.count.copy_(total)
+        """Merge a batch of states (*, vt) and (*, P) into the running statistics."""
+        super().update(torch.cat([vt_feature, proprio], dim=-1))  # (*, vt + P)
 
     def forward(self, vt_feature: Tensor, proprio: Tensor, base_action: Tensor) -> Tensor:
         state = torch.cat([vt_feature, proprio], dim=-1)  # (*, vt + P)
