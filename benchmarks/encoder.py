@@ -15,9 +15,8 @@ from pathlib import Path
 
 import torch
 
-from encoders import build_stage1, load_config, save_checkpoint, stage1_loss, stage2_from_stage1, stage2_loss
+from encoders import VTMuseConfig, build_stage1, load_preset, save_checkpoint, stage1_loss, stage2_from_stage1, stage2_loss
 from vtrl.data import CollectConfig, WindowLoader, collect, open_dataset
-from vtrl.training.presets import preset_path
 
 
 def count(model) -> tuple[int, int]:
@@ -52,7 +51,7 @@ def main(argv=None):
     data = args.data or collect(CollectConfig(tasks=["LiftBottle", "InsertHole"], episodes=6, out=str(tmp / "data"),
                                               bc_per_task=1, heldout_per_task=1), progress=False)
     ds = open_dataset(data)
-    cfg = load_config(preset_path(args.preset))
+    cfg = load_preset(VTMuseConfig, args.preset)
     loader = WindowLoader(ds, ds.rows(), cfg.window_length, cfg.stride, args.batch_size)
     torch.manual_seed(0)
     stage1 = build_stage1(cfg).train()

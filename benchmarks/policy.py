@@ -14,7 +14,7 @@ import time
 import torch
 
 from vtrl.policies import VARIANTS, ACTConfig, ACTPolicy
-from vtrl.training.presets import preset_path
+from encoders import load_preset
 
 
 def batch_for(cfg: ACTConfig, b: int) -> dict:
@@ -43,7 +43,7 @@ def main(argv=None):
     print("| variant | parameters | BC training | predict_chunk (1 obs) | select_action, mean over a chunk |")
     print("|---|---|---|---|---|")
     for variant in VARIANTS:
-        cfg = ACTConfig.from_toml(preset_path("act_cpu_quick"), variant=variant)
+        cfg = load_preset(ACTConfig, "act_cpu_quick", variant=variant)
         torch.manual_seed(0)
         stats = {k: {"mean": torch.zeros(shape[0]), "std": torch.ones(shape[0])} for k, shape in cfg.normalized_keys.items()}
         policy = ACTPolicy(cfg, stats).train()

@@ -32,12 +32,11 @@ import vtrl  # noqa: F401  (first: ``envs`` sets MUJOCO_GL before torchrl import
 import torch
 
 import envs
-from encoders import Stage2Model, load_config, save_checkpoint
+from encoders import Stage2Model, VTMuseConfig, load_preset, save_checkpoint
 from vtrl.bc import save_training_state
 from vtrl.policies import ACTConfig, ACTPolicy
 from vtrl.rl.ppo import PPOConfig, ResidualPPO
 from vtrl.rl.sb3_baseline import train_sb3_ppo
-from vtrl.training.presets import load_preset, preset_path
 
 ENV = {"image_size": 64, "tactile_shape": [32, 32]}
 #: TorchRL's multi-process collection: 2 collectors of 1 env, each running the env, encoder and base policy.
@@ -46,10 +45,10 @@ PROCESS = {"backend": "process", "num_collectors": 2, "num_envs": 1}
 
 def checkpoints(root: Path, task: str) -> tuple[str, str]:
     """A random-weight quick-preset encoder and act-vt-muse BC checkpoint (with its run.json)."""
-    cfg = load_config(preset_path("encoder_cpu_quick"))
+    cfg = load_preset(VTMuseConfig, "encoder_cpu_quick")
     torch.manual_seed(0)
     encoder = save_checkpoint(root / "encoder", Stage2Model(cfg), cfg, 2, extra={"tasks": list(envs.TASKS)})
-    act = ACTConfig.from_toml(preset_path("act_cpu_quick"), variant="act-vt-muse")
+    act = load_preset(ACTConfig, "act_cpu_quick", variant="act-vt-muse")
     stats = {k: {"mean": torch.zeros(shape[0]), "std": torch.ones(shape[0])} for k, shape in act.normalized_keys.items()}
     stats["action"]["std"] = 0.3 * torch.ones(act.action_dim)
     policy = ACTPolicy(act, stats).eval()

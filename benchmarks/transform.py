@@ -26,10 +26,9 @@ import torch
 from tensordict import TensorDict
 from torchrl.envs import SerialEnv
 
-from encoders import VTMuseEncoder, load_config
+from encoders import VTMuseConfig, VTMuseEncoder, load_preset
 from vtrl.data.samplers import window_rows
 from vtrl.rl.env import make_task_env
-from vtrl.training.presets import preset_path
 from vtrl.transforms import FrameEncodingCounter, VTMuseTransform
 
 FRAME_KEYS = ("rgb", "tactile_left", "tactile_right")
@@ -89,7 +88,7 @@ def main(argv=None):
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--threads", type=int, default=torch.get_num_threads(), help="torch intra-op threads")
     args = parser.parse_args(argv)
-    cfg = load_config(preset_path(args.preset))
+    cfg = load_preset(VTMuseConfig, args.preset)
     torch.manual_seed(0)
     encoder = VTMuseEncoder(cfg).eval().requires_grad_(False)
     rows = []

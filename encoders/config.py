@@ -1,16 +1,14 @@
 """`VTMuseConfig`: every setting of the VT-MUSE encoder, its losses and its ablations, in one dataclass.
 
 Presets are data, not code: TOML files under ``recipes/configs/`` (``encoder_cpu_quick.toml``,
-``encoder_paper.toml``) read by :func:`load_config`. A preset names only the fields it changes.
+``encoder_paper.toml``) read by ``encoders.presets.load_preset(VTMuseConfig, name)``. A preset names only
+the fields it changes.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
-import tomllib
 from dataclasses import dataclass
-from pathlib import Path
 
 
 @dataclass(frozen=True)
@@ -178,26 +176,3 @@ class VTMuseConfig:
                 f"rename or remove the unknown keys and add the missing ones"
             )
         return cls(**data)
-
-    def to_json(self) -> str:
-        return json.dumps(self.to_dict(), indent=2, sort_keys=True)
-
-    @classmethod
-    def from_json(cls, text: str) -> VTMuseConfig:
-        return cls.from_dict(json.loads(text))
-
-
-def load_config(path: str | Path, **overrides) -> VTMuseConfig:
-    """Reads a TOML preset (a flat table of VTMuseConfig fields, omitted fields keep their defaults),
-    then applies keyword ``overrides``. Unknown keys are refused."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"no encoder preset at {path}; presets live in recipes/configs/encoder_*.toml")
-    with path.open("rb") as f:
-        data = tomllib.load(f)
-    data.update(overrides)
-    names = {f.name for f in dataclasses.fields(VTMuseConfig)}
-    unknown = sorted(set(data) - names)
-    if unknown:
-        raise ValueError(f"{path}: unknown VTMuseConfig keys {unknown}; valid keys are {sorted(names)}")
-    return VTMuseConfig(**data)

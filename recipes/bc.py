@@ -29,7 +29,7 @@ from vtrl.data import ChunkLoader, open_dataset
 from vtrl.policies import VARIANTS, ACTConfig, ACTPolicy
 from vtrl.training.logging import make_logger
 from vtrl.transforms import encoder_task_id
-from vtrl.training.presets import load_preset, preset_path
+from encoders.presets import load_preset
 
 
 @dataclass
@@ -66,7 +66,7 @@ def main(argv=None):
     train = load_preset(BCConfig, args.preset, steps=args.steps, batch_size=args.batch_size, ckpt_every=args.ckpt_every)
     if args.threads:
         torch.set_num_threads(args.threads)
-    cfg = ACTConfig.from_toml(preset_path(train.policy), variant=args.policy)
+    cfg = load_preset(ACTConfig, train.policy, variant=args.policy)
     if cfg.uses_vt_memory != (args.encoder is not None):
         parser.error(f"--encoder is {'required' if cfg.uses_vt_memory else 'only for act-vt-muse'} with --policy {args.policy}")
     out, ckpt_dir = Path(args.out), Path(args.out) / "checkpoint"

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import envs
 from recipes import bc, collect, compare, pretrain, rl, sb3_baseline
-from vtrl.training.presets import load_preset
+from encoders.presets import load_preset
 
 
 @dataclass

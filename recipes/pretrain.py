@@ -28,14 +28,14 @@ import torch
 from tqdm import tqdm
 
 from encoders import (
-    build_stage1, latent_diagnostics, load_config, load_encoder, load_model, load_optimizer, prior_fit_loss,
+    build_stage1, latent_diagnostics, load_encoder, load_model, load_optimizer, prior_fit_loss,
     read_checkpoint, save_checkpoint, VTMuseConfig, stage1_loss, stage2_from_stage1, stage2_loss,
 )
 from vtrl.data import WindowLoader, open_dataset
 from vtrl.diagnostics import latent_projection, reconstruction_metrics
 from vtrl.training.distributed import close_world, init_world
 from vtrl.training.logging import make_logger
-from vtrl.training.presets import load_preset, preset_path
+from encoders.presets import load_preset
 from vtrl.training.schedule import warmup_cosine
 
 
@@ -120,7 +120,7 @@ def main(argv=None):
         init_cfg = read_checkpoint(args.init, stage=1).config
         cfg = VTMuseConfig.from_dict({**init_cfg.to_dict(), **overrides})
     else:
-        cfg = load_config(preset_path(train.encoder), **overrides)
+        cfg = load_preset(VTMuseConfig, train.encoder, **overrides)
 
     # ---------------------------------------------------------------- data
     ds = open_dataset(args.data)

@@ -18,7 +18,7 @@ import argparse
 import torch
 
 from vtrl.rl.ppo import PPOConfig, ResidualPPO
-from vtrl.training.presets import load_preset
+from encoders.presets import load_preset
 
 
 def main(argv=None):

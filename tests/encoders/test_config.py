@@ -1,10 +1,12 @@
-"""VTMuseConfig: paper defaults, presets, JSON round trip, refused keys and cross-field checks."""
+"""VTMuseConfig: paper defaults, presets (the one TOML loader), JSON round trip, refused keys and cross-field checks."""
 
+import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 
-from encoders import VTMuseConfig, load_config
+from encoders import VTMuseConfig, load_preset, preset_path
 
 CONFIGS = Path(__file__).resolve().parents[2] / "recipes" / "configs"
 
@@ -19,25 +21,51 @@ def test_paper_constants_are_the_defaults():
 
 @pytest.mark.parametrize("name", ["encoder_cpu_quick", "encoder_paper"])
 def test_presets_load(name):
-    cfg = load_config(CONFIGS / f"{name}.toml")
+    cfg = load_preset(VTMuseConfig, name)
+    assert load_preset(VTMuseConfig, CONFIGS / f"{name}.toml") == cfg  # a name or a path
     assert cfg.latent_dim == 512 and cfg.window_length == 5
     if name == "encoder_paper":
         assert (cfg.vit_dim, cfg.vit_depth, cfg.patch_size, cfg.image_size) == (768, 12, 16, 224)
 
 
 def test_preset_overrides_and_unknown_keys(tmp_path):
-    assert load_config(CONFIGS / "encoder_cpu_quick.toml", window_length=3).window_length == 3
+    assert load_preset(VTMuseConfig, "encoder_cpu_quick", window_length=3).window_length == 3
     bad = tmp_path / "bad.toml"
     bad.write_text("windw_length = 4\n")
-    with pytest.raises(ValueError, match="windw_length"):
-        load_config(bad)
+    with pytest.raises(ValueError, match=r"bad.toml: unknown keys \['windw_length'\]; expected fields of VTMuseConfig"):
+        load_preset(VTMuseConfig, bad)
     with pytest.raises(FileNotFoundError, match="recipes/configs"):
-        load_config(tmp_path / "none.toml")
+        load_preset(VTMuseConfig, tmp_path / "none.toml")
+
+
+@dataclass
+class Settings:
+    steps: int = 10
+    lr: float = 1e-3
+
+    def __post_init__(self):
+        if self.steps < 1:
+            raise ValueError(f"steps must be >= 1, got {self.steps}")
+
+
+def test_the_toml_loader_reads_any_dataclass_and_names_what_is_wrong(tmp_path):
+    path = tmp_path / "train.toml"
+    path.write_text("steps = 5\n")
+    assert load_preset(Settings, path) == Settings(steps=5)
+    assert load_preset(Settings, path, lr=0.5, steps=None) == Settings(steps=5, lr=0.5)  # None: the preset's value
+    path.write_text("steps = 0\n")
+    with pytest.raises(ValueError, match=r"train.toml: steps must be >= 1, got 0"):
+        load_preset(Settings, path)
+    path.write_text("steps = 5\nseed = 1\n")
+    with pytest.raises(ValueError, match=r"unknown keys \['seed'\]; expected fields of Settings, \['lr', 'steps'\]"):
+        load_preset(Settings, path)
+    with pytest.raises(FileNotFoundError, match=r"no preset 'encoder_cpu_quik' .* one of \[.*'encoder_cpu_quick'"):
+        preset_path("encoder_cpu_quik")
 
 
 def test_json_round_trip():
     cfg = VTMuseConfig(window_length=4, tactile_size=(16, 24), pretrained_visual="/x.safetensors")
-    assert VTMuseConfig.from_json(cfg.to_json()) == cfg
+    assert VTMuseConfig.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg  # as checkpoints store it
 
 
 def test_from_dict_names_unknown_and_missing_keys():

@@ -4,6 +4,7 @@ from pathlib import Path
 
 import pytest
 
+from encoders import load_preset
 from vtrl.policies import ACTConfig, ACTPolicy
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -60,7 +61,7 @@ def test_dict_round_trip_and_unknown_keys():
 
 @pytest.mark.parametrize("path", PRESETS, ids=lambda p: p.name)
 def test_presets_load_for_every_variant(path, variant):
-    config = ACTConfig.from_toml(path, variant=variant)
+    config = load_preset(ACTConfig, path, variant=variant)
     assert config.variant == variant
     assert ACTConfig.from_dict(config.to_dict()) == config
 
@@ -70,14 +71,14 @@ def test_presets_exist():
 
 
 def test_paper_preset_is_act_sized():
-    config = ACTConfig.from_toml(ROOT / "recipes/configs/act_paper.toml")
+    config = load_preset(ACTConfig, "act_paper")
     assert (config.chunk_size, config.d_model, config.dim_feedforward, config.n_heads) == (100, 512, 3200, 8)
 
 
 def test_cpu_preset_parameter_count():
     counts = {}
     for variant in ("act-vision", "act-visuotactile", "act-vt-muse"):
-        policy = ACTPolicy(ACTConfig.from_toml(ROOT / "recipes/configs/act_cpu_quick.toml", variant=variant))
+        policy = ACTPolicy(load_preset(ACTConfig, "act_cpu_quick", variant=variant))
         counts[variant] = sum(p.numel() for p in policy.parameters())
     assert counts["act-vision"] < counts["act-visuotactile"] < counts["act-vt-muse"] < 5_000_000
 
@@ -86,4 +87,4 @@ def test_bad_preset_names_the_file(tmp_path):
     bad = tmp_path / "act_bad.toml"
     bad.write_text("chunk_size = 10\nn_action_steps = 50\n")
     with pytest.raises(ValueError, match="act_bad.toml"):
-        ACTConfig.from_toml(bad)
+        load_preset(ACTConfig, bad)

@@ -2,15 +2,14 @@
 
 Defaults follow ACT (Zhao et al. 2023, and LeRobot's ``configuration_act.py``) and the VT-MUSE paper
 (``shared/paper/vt-muse.tex``, "Action Policy" and "Policy Training"); every departure sits next to
-the default it changes, with the reason. Presets are data: ``recipes/configs/act_*.toml``.
+the default it changes, with the reason. Presets are data: ``recipes/configs/act_*.toml``, read by
+``encoders.presets.load_preset(ACTConfig, name, variant=...)``.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 VARIANTS = ("act-vision", "act-visuotactile", "act-vt-muse")
@@ -203,14 +202,3 @@ class ACTConfig:
         if unknown:
             raise ValueError(f"unknown ACTConfig fields {unknown}; known fields: {sorted(known)}")
         return cls(**values)
-
-    @classmethod
-    def from_toml(cls, path: str | Path, **overrides: Any) -> ACTConfig:
-        """A preset from ``recipes/configs/act_*.toml`` (flat keys = fields), then ``overrides``."""
-        with open(path, "rb") as f:
-            values = tomllib.load(f)
-        values.update(overrides)
-        try:
-            return cls.from_dict(values)
-        except (TypeError, ValueError) as err:
-            raise ValueError(f"{path}: {err}") from err

@@ -1,1 +1,1 @@
-"""Shared machinery of the training recipes: presets, loggers, distributed set-up, schedules."""
+"""Shared machinery of the training recipes: loggers, distributed set-up, schedules (presets: ``encoders.presets``)."""
