@@ -60,10 +60,6 @@ class ViT(nn.Module):
         nn.init.trunc_normal_(self.pos_embed, std=0.02)
         nn.init.normal_(self.cls_token, std=1e-6)
 
-    @property
-    def num_patches(self) -> int:
-        return self.grid**2
-
     def forward(self, x: torch.Tensor, keep: torch.Tensor | None = None) -> torch.Tensor:
         """``keep`` (B, n_keep) int64: indices of the patches each image keeps (random visual masking);
         the others are dropped before the first block. None keeps all."""

@@ -13,12 +13,11 @@ observations (uint8 images, float proprio) into them and normalised action chunk
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import torch
-from tensordict.nn import TensorDictModule
 from torch import Tensor, nn
 
 from vtrl.policies.act_config import ACTConfig
@@ -210,26 +209,6 @@ class ACTPolicy(nn.Module):
         action = self._action_queue.popleft()  # (B, A)
         return action[0] if unbatched else action
 
-    def as_tensordict_module(
-        self, in_keys: Sequence[str] | None = None, reset_key: str | None = None
-    ) -> TensorDictModule:
-        """A ``TensorDictModule`` for TorchRL collectors: reads the observation keys, writes ``action``.
-
-        ``in_keys``: where the observations live in the TensorDict, in ``config.observation_keys``
-        order (default: those keys at the top level). ``reset_key``: a boolean key marking the first
-        step of an episode (TorchRL's ``InitTracker`` writes ``is_init``); when any entry is True the
-        policy's queue / ensembler is reset for the whole batch (every environment then re-plans, which
-        keeps all environments on one shared queue). Without it, call ``reset()`` yourself.
-        """
-        in_keys = list(self.config.observation_keys if in_keys is None else in_keys)
-        if len(in_keys) != len(self.config.observation_keys):
-            raise ValueError(
-                f"in_keys must name {len(self.config.observation_keys)} keys for {list(self.config.observation_keys)}, "
-                f"got {in_keys}"
-            )
-        actor = _SelectAction(self, with_reset=reset_key is not None)
-        return TensorDictModule(actor, in_keys=in_keys + ([reset_key] if reset_key else []), out_keys=["action"])
-
     # --- Save / load ------------------------------------------------------------------------------
     def save_pretrained(self, folder: str | Path) -> Path:
         """Write ``config.json`` + ``model.safetensors`` (weights and normalisation statistics)."""
@@ -258,20 +237,3 @@ class ACTPolicy(nn.Module):
         check_weights_fit(policy.state_dict(), tensors, str(folder), "the model its config.json describes")
         policy.load_state_dict(tensors, strict=True)
         return policy.eval()
-
-
-class _SelectAction(nn.Module):
-    """Positional tensors in ``config.observation_keys`` order (+ the reset flag) -> ``select_action``."""
-
-    def __init__(self, policy: ACTPolicy, with_reset: bool):
-        super().__init__()
-        self.policy = policy
-        self.with_reset = with_reset
-
-    def forward(self, *tensors: Tensor) -> Tensor:
-        if self.with_reset:
-            *tensors, is_init = tensors
-            if bool(is_init.any()):
-                self.policy.reset()
-        obs = dict(zip(self.policy.config.observation_keys, tensors, strict=True))
-        return self.policy.select_action(obs)
