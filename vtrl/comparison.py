@@ -15,13 +15,10 @@ import csv
 import json
 from pathlib import Path
 
-import matplotlib
+import torch
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import torch  # noqa: E402
-
-from vtrl.report import interval  # noqa: E402
+from vtrl.report import interval
 
 
 def evaluation_curve(run_dir: str | Path) -> list[dict]:
@@ -56,7 +53,8 @@ def plot_curves(curves: dict[str, list[dict]], path: str | Path, levels: dict[st
                 title: str = "") -> Path:
     """Success (%) against environment frames, one line per curve (shaded intervals where the points have
     them), and horizontal lines at ``levels`` (e.g. the BC policy's rate)."""
-    fig, ax = plt.subplots(figsize=(5.6, 3.6), dpi=120)
+    fig = Figure(figsize=(5.6, 3.6), dpi=120)
+    ax = fig.subplots()
     for label, points in curves.items():
         if not points:
             continue
@@ -73,7 +71,6 @@ def plot_curves(curves: dict[str, list[dict]], path: str | Path, levels: dict[st
     ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path)
-    plt.close(fig)
     return Path(path)
 
 

@@ -6,13 +6,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import torch
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import torch  # noqa: E402
-
-from encoders import Stage2Model, mse, psnr, ssim  # noqa: E402
+from encoders import Stage2Model, mse, psnr, ssim
 
 
 @torch.no_grad()
@@ -46,7 +43,8 @@ def latent_projection(features: torch.Tensor, task_ids: torch.Tensor, tasks: lis
     centred = features - features.mean(0, keepdim=True)
     _, _, v = torch.pca_lowrank(centred, q=2, center=False)
     xy = centred @ v[:, :2]  # (N, 2)
-    fig, ax = plt.subplots(figsize=(5, 4), dpi=120)
+    fig = Figure(figsize=(5, 4), dpi=120)
+    ax = fig.subplots()
     for i, name in enumerate(tasks):
         sel = task_ids == i
         if sel.any():
@@ -58,7 +56,6 @@ def latent_projection(features: torch.Tensor, task_ids: torch.Tensor, tasks: lis
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path)
-    plt.close(fig)
     return path
 
 

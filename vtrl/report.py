@@ -14,12 +14,9 @@ import os
 from collections import defaultdict
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import torch  # noqa: E402
-from torchrl.collectors import bootstrap_estimate, paired_comparison  # noqa: E402
+import torch
+from matplotlib.figure import Figure
+from torchrl.collectors import bootstrap_estimate, paired_comparison
 
 RESAMPLES, CONFIDENCE, STAT_SEED = 2000, 0.95, 0
 
@@ -137,7 +134,8 @@ def _plot(summary: dict, path: Path) -> None:
     tasks = summary["tasks"] + ["avg"]
     methods = list(summary["methods"])
     width = 0.8 / max(1, len(methods))
-    fig, ax = plt.subplots(figsize=(1.6 + 1.4 * len(tasks), 3.6), dpi=120)
+    fig = Figure(figsize=(1.6 + 1.4 * len(tasks), 3.6), dpi=120)
+    ax = fig.subplots()
     for i, method in enumerate(methods):
         row = summary["methods"][method]
         cells = [row["tasks"].get(t) for t in summary["tasks"]] + [row["average"]]
@@ -151,7 +149,6 @@ def _plot(summary: dict, path: Path) -> None:
     ax.legend(fontsize=7, ncol=min(3, len(methods)))
     fig.tight_layout()
     fig.savefig(path)
-    plt.close(fig)
 
 
 def _atomic_write(path: Path, text: str) -> Path:

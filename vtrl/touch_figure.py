@@ -12,6 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from matplotlib.figure import Figure
 
 
 def _touching(obs: dict) -> bool:
@@ -46,14 +47,10 @@ def key_moments(observations: list[dict]) -> dict[str, int]:
 
 def touch_grid(observations: list[dict], moments: dict[str, int], path: str | Path, title: str = "") -> Path:
     """Write the grid of ``moments`` (label -> step) of ``observations`` to ``path`` (PNG)."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
     columns = ["camera", "tactile L", "tactile R", "depth L (mm)", "depth R (mm)", "shear L (mm)", "shear R (mm)"]
     depth_max = max(1e-3, max(_depth(observations[t]) for t in moments.values()))
     shear_max = max(1e-3, max(_shear(observations[t]) for t in moments.values()))
     fig = Figure(figsize=(1.6 * len(columns), 1.8 * len(moments) + 0.4), dpi=100)
-    FigureCanvasAgg(fig)
     axes = fig.subplots(len(moments), len(columns), squeeze=False)
     for row, (label, step) in enumerate(moments.items()):
         obs = observations[step]
