@@ -129,7 +129,7 @@ class GelMarkers:
         ec = (np.arange(w)[None, :] - self.rest[:, 1:]) * (self.mm_per_pixel[1] / sigma_mm)  # (M, w)
         # Separable dots summed elementwise (not a BLAS product, whose rounding can depend on alignment).
         mask = np.minimum((np.exp(-0.5 * er * er)[:, :, None] * np.exp(-0.5 * ec * ec)[:, None, :]).sum(axis=0), 1.0)
-        mask[mask < 1e-12] = 0.0  # no subnormal float32 (they would slow every product 50x)
+        mask[mask < 1e-12] = 0.0  # no subnormal float32 (they would slow every product down)
         self.rest_mask = mask.astype(np.float32)
         #: What the markers leave of the light, (h, w): 1 - MARKER_ALPHA * mask.
         self.rest_factor = (1.0 - MARKER_ALPHA * self.rest_mask).astype(np.float32)
@@ -271,7 +271,7 @@ class GelShader:
             if rng is None:
                 raise ValueError("noise_std > 0 needs a random generator: pass the env's np_random")
             # OpenCV's generator, seeded from ``rng`` for each image: deterministic given the env's
-            # seed, and 2.5x cheaper than NumPy's normal draws at this size.
+            # seed, and cheaper than NumPy's normal draws (BENCHMARKS.md, "Environment step").
             noise = self._noise.get(n)
             if noise is None:
                 noise = self._noise[n] = np.empty((n * h, w * 3), np.float32)
@@ -297,6 +297,6 @@ class _Work:
 def _to_uint8(image: np.ndarray) -> np.ndarray:
     """Round to the nearest integer and saturate to [0, 255] (in place on ``image``)."""
     image += 0.5
-    np.maximum(image, 0.0, out=image)  # np.clip's values, without its Python wrapper (~2 us)
+    np.maximum(image, 0.0, out=image)  # np.clip's values, without its Python wrapper's overhead
     np.minimum(image, 255.0, out=image)
     return image.astype(np.uint8)

@@ -340,7 +340,7 @@ def winkler_depths(gap_mm: np.ndarray, volume_mm: np.ndarray, thickness: float, 
     the depths each pad must reach (``F / (k A_px)``); returns (P, N) float32."""
     n_pads, n = gap_mm.shape
     g = np.sort(gap_mm, axis=1)  # misses (1000 mm) last
-    # Running sums along each row (OpenCV's integral image, 4x faster than np.cumsum here).
+    # Running sums along each row (OpenCV's integral image, faster than np.cumsum here).
     integral = cv2.integral(np.ascontiguousarray(g, dtype=np.float32), sdepth=cv2.CV_64F)  # (P + 1, N + 1)
     s_all = integral[1:, 1:] - integral[:-1, 1:]
     s_all += volume_mm[:, None]

@@ -115,8 +115,7 @@ class InsertHoleEnv(VisuoTactileEnv):
     Full expert (probe, estimate the tilt from the felt turn rate, retreat, insert along the
     estimate and follow the felt turn, ``envs.experts.insert_hole``): 99 %. The full expert fed
     ``envs.blank_touch(obs)`` acts as the blind one (nothing felt reads as the prior): 20 %.
-    Speed (``benchmarks/env_step.py``, full observation, one core of a shared, loaded machine):
-    566 steps/s (physics alone 2,329).
+    Speed: ``BENCHMARKS.md``, "Environment step" (``benchmarks/env_step.py``).
 
     ## Version history
     v0: initial release (bore clearance 2.5 mm, alignment within 8.1°, turning in the hand allowed).

@@ -1,7 +1,7 @@
 """Demonstration datasets: collection, storage, import and sampling.
 
 Names are imported on first use (PEP 562), so that collection's worker processes, which re-import
-the recipe that started them, load only ``envs`` and NumPy and not torch (about 4 s per worker).
+the recipe that started them, load only ``envs`` and NumPy and not torch (its import cost: ``BENCHMARKS.md``, "Data layer").
 """
 
 import importlib

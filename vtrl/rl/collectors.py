@@ -67,21 +67,14 @@ several they would not. With the copy, workers use new weights only after ``sync
 policy)``, on every backend. Do not call ``collector.update_policy_weights_()`` without weights: it
 would send the copy's initial ones.
 
-Cost on this machine (2 cores, another process holding about one of them; ``benchmarks/collectors.py``:
-LiftBottle at 64 px and 32x32 touch, a linear policy, no encoder, 2 envs in all, 2000 frames in
-batches of 200, a ``sync_weights`` per batch, best of 2):
-
-    | layout                          | start (s) | frames/s | sync_weights (ms) | shutdown (s) |
-    | direct, ParallelEnv of 2        |       8.3 |      300 |               0.2 |          0.0 |
-    | direct, SerialEnv of 2          |       0.2 |      377 |               0.2 |          0.0 |
-    | process, 2 x SerialEnv of 1     |       4.1 |      626 |               1.8 |          0.8 |
-    | distributed, 2 x SerialEnv of 1 |       4.5 |      601 |               4.5 |          5.9 |
+Start-up, throughput, weight-sync and shutdown cost of each layout on this machine: ``BENCHMARKS.md``,
+"Collectors" (``benchmarks/collectors.py``).
 
 ``"distributed"`` also builds one ``create_env()`` in the training process and collects one batch share
 there before it starts (TorchRL's ``DistributedCollector`` reads the batch layout from it), makes the
 training process rank 0 of a process group (one such collector at a time per process, and none in a
-process that already uses torch.distributed), and its ``shutdown()`` takes about 6 s (each worker joins
-its weight-sync receiver thread, blocked in a ``TCPStore.get``, with a 5 s timeout).
+process that already uses torch.distributed), and its ``shutdown()`` waits for each worker to join
+its weight-sync receiver thread, blocked in a ``TCPStore.get`` with a 5 s timeout.
 """
 
 from __future__ import annotations
