@@ -24,17 +24,18 @@ import time
 import vtrl  # noqa: F401  (first: ``envs`` sets MUJOCO_GL before torchrl imports mujoco)
 import torch
 from tensordict import TensorDict
-from torchrl.envs import GymEnv, SerialEnv
+from torchrl.envs import SerialEnv
 
-from encoders import VTMuseEncoder, load_config
-from vtrl.training.presets import preset_path
+from encoders import VTMuseConfig, VTMuseEncoder, load_preset
+from vtrl.data.samplers import window_rows
+from vtrl.rl.env import make_task_env
 from vtrl.transforms import FrameEncodingCounter, VTMuseTransform
 
 FRAME_KEYS = ("rgb", "tactile_left", "tactile_right")
 
 
-def make_env() -> GymEnv:
-    return GymEnv("vtrl/LiftBottle-v1")
+def make_env():
+    return make_task_env("LiftBottle")
 
 
 def record(num_envs: int, steps: int) -> TensorDict:
@@ -56,14 +57,13 @@ def cached(encoder: VTMuseEncoder, td: TensorDict) -> None:
 
 
 def naive(encoder: VTMuseEncoder, td: TensorDict) -> None:
-    """Raw frames kept per env, the whole window through ``encode`` at every step (slots clamped to the
-    first frame, as the transform and the training sampler do)."""
+    """Raw frames kept per env, the whole window through ``encode`` at every step (the window rule of the
+    transform and the training sampler, ``window_rows``)."""
     cfg = encoder.cfg
-    offsets = torch.arange(cfg.window_length - 1, -1, -1) * cfg.stride  # (L,)
     frames = {k: torch.cat([td[k][:, :1], td["next", k]], dim=1) for k in FRAME_KEYS}  # (B, T+1, ...)
     task = torch.zeros(td.shape[0], dtype=torch.long)
-    for t in range(td.shape[1] + 1):
-        slots = (t - offsets).clamp(min=0)  # (L,)
+    for t in torch.arange(td.shape[1] + 1):
+        slots = window_rows(t, torch.zeros_like(t), cfg.window_length, cfg.stride)  # (L,)
         encoder.encode({**{k: frames[k][:, slots] for k in FRAME_KEYS}, "task_id": task})  # (B, Z)
 
 
@@ -88,7 +88,7 @@ def main(argv=None):
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--threads", type=int, default=torch.get_num_threads(), help="torch intra-op threads")
     args = parser.parse_args(argv)
-    cfg = load_config(preset_path(args.preset))
+    cfg = load_preset(VTMuseConfig, args.preset)
     torch.manual_seed(0)
     encoder = VTMuseEncoder(cfg).eval().requires_grad_(False)
     rows = []

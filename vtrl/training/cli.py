@@ -14,7 +14,7 @@ from typing import TypeVar
 
 import tyro
 
-from vtrl.training.presets import load_preset
+from encoders.presets import load_preset
 
 T = TypeVar("T")
 
