@@ -20,6 +20,8 @@ import os
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+from encoders.atomic import write_atomic  # the standard library only: the workers stay light
+
 VARIANTS = ("full", "blind", "fed-blank")
 
 
@@ -83,12 +85,9 @@ def main(argv=None) -> dict:
             cells.append(f"{100 * k / n:.0f} [{100 * lo:.0f}, {100 * hi:.0f}]")
         print(f"| {task} | {' | '.join(cells)} |")
     if args.out is not None:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
         record = {"seeds": args.seeds, "noise": args.noise, "env_ids": {t: envs.TASKS[t][0] for t in args.tasks},
                   "outcomes": results}
-        tmp = args.out.with_name(args.out.name + ".partial")
-        tmp.write_text(json.dumps(record, indent=1))
-        os.replace(tmp, args.out)
+        write_atomic(args.out, json.dumps(record, indent=1))
     return results
 
 

@@ -10,7 +10,6 @@ must share their seed list, or the comparison is refused.
 from __future__ import annotations
 
 import json
-import os
 from collections import defaultdict
 from pathlib import Path
 
@@ -20,6 +19,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import torch  # noqa: E402
 from torchrl.collectors import bootstrap_estimate, paired_comparison  # noqa: E402
+
+from encoders.atomic import write_atomic  # noqa: E402
 
 RESAMPLES, CONFIDENCE, STAT_SEED = 2000, 0.95, 0
 
@@ -129,8 +130,8 @@ def write_report(summary: dict, out: str | Path, title: str = "Success rate (%)"
         lines += ["", notes]
     lines += ["", "![success rates](success.png)", ""]
     _plot(summary, out / "success.png")
-    _atomic_write(out / "results.json", json.dumps(summary, indent=1))
-    return _atomic_write(out / "report.md", "\n".join(lines))
+    write_atomic(out / "results.json", json.dumps(summary, indent=1))
+    return write_atomic(out / "report.md", "\n".join(lines))
 
 
 def _plot(summary: dict, path: Path) -> None:
@@ -152,10 +153,3 @@ def _plot(summary: dict, path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
-
-
-def _atomic_write(path: Path, text: str) -> Path:
-    tmp = path.with_name(f".{path.name}.partial")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-    return path

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from encoders.atomic import unfinished
 from vtrl.data import DatasetError, EpisodeFileError, build_dataset, open_dataset, read_episode, write_episode
 from vtrl.data.dataset import ROW_KEYS
 
@@ -73,7 +74,7 @@ def test_dataset_round_trip_is_exact(tmp_path, episode_files):
 def test_publishing_is_atomic_and_refuses_to_overwrite(tmp_path, episode_files):
     files, _ = episode_files
     out = build(tmp_path, files)
-    assert not list(tmp_path.glob("ds.partial*"))
+    assert not unfinished(out)
     with pytest.raises(DatasetError, match="exists already"):
         build(tmp_path, files)
     broken = [files[0], tmp_path / "missing.npz"]
@@ -84,7 +85,7 @@ def test_publishing_is_atomic_and_refuses_to_overwrite(tmp_path, episode_files):
 
 
 def test_an_unfinished_dataset_is_named_as_such(tmp_path):
-    (tmp_path / "ds.partial-123").mkdir()
+    (tmp_path / ".ds.tmp-123").mkdir()  # what a killed build leaves
     with pytest.raises(DatasetError, match="unfinished"):
         open_dataset(tmp_path / "ds")
 

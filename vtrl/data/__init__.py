@@ -4,9 +4,9 @@ Names are imported on first use (PEP 562), so that collection's worker processes
 the recipe that started them, load only ``envs`` and NumPy and not torch (about 4 s per worker).
 """
 
-import importlib
+from encoders.lazy import lazy_exports
 
-_EXPORTS = {
+__getattr__, __all__ = lazy_exports(__name__, {
     "CollectConfig": "vtrl.data.collection",
     "collect": "vtrl.data.collection",
     "Dataset": "vtrl.data.dataset",
@@ -18,11 +18,4 @@ _EXPORTS = {
     "write_episode": "vtrl.data.episode_file",
     "ChunkLoader": "vtrl.data.samplers",
     "WindowLoader": "vtrl.data.samplers",
-}
-__all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name: str):
-    if name not in _EXPORTS:
-        raise AttributeError(f"module 'vtrl.data' has no attribute {name!r}")
-    return getattr(importlib.import_module(_EXPORTS[name]), name)
+})

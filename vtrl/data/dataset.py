@@ -17,10 +17,7 @@ metadata disagree, naming the problem.
 
 from __future__ import annotations
 
-import hashlib
 import json
-import os
-import shutil
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,6 +26,7 @@ import numpy as np
 import torch
 from tensordict import MemoryMappedTensor, TensorDict
 
+from encoders.atomic import file_sha256, publish_folder, unfinished
 from vtrl.data.episode_file import STEP_KEYS, read_episode
 
 FORMAT_VERSION = 1
@@ -87,61 +85,53 @@ def build_dataset(
             lengths.append(len(f["action"]))
     total = int(sum(lengths))
 
-    tmp = out.with_name(f"{out.name}.partial-{os.getpid()}")
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    (tmp / "td").mkdir(parents=True)
-    td = TensorDict(
-        {
-            k: MemoryMappedTensor.empty((total, *tails.get(k, ())), dtype=dtype, filename=tmp / "td" / f"{k}.memmap")
-            for k, dtype in ROW_KEYS.items()
-        },
-        batch_size=[total],
-    )
-    episodes, start = [], 0
-    for index, path in enumerate(episode_files):
-        steps, task, seed, hidden = read_episode(path)
-        for key, tail in tails.items():
-            if steps[key].shape[1:] != tail:
-                raise DatasetError(f"{path}: {key} has shape {steps[key].shape[1:]} per step, the first episode {tail}")
-        if task not in tasks:
-            raise DatasetError(f"{path}: task {task!r} is not in the task list {tasks}")
-        n = len(steps["action"])
-        rows = slice(start, start + n)
-        for key in STEP_KEYS:
-            td[key][rows] = torch.from_numpy(steps[key])
-        td["task_id"][rows] = tasks.index(task)
-        td["episode"][rows] = index
-        td["step"][rows] = torch.arange(n)
-        td["is_first"][rows] = torch.arange(n) == 0
-        td["is_last"][rows] = torch.arange(n) == n - 1
-        episodes.append(Episode(index, task, seed, start, n, bool(steps["success"][-1]), hidden).__dict__)
-        start += n
-    td.memmap_(tmp / "td", existsok=True)  # writes tensordict's own index of the memmap files
+    with publish_folder(out) as tmp:
+        (tmp / "td").mkdir(parents=True)
+        td = TensorDict(
+            {
+                k: MemoryMappedTensor.empty((total, *tails.get(k, ())), dtype=dtype,
+                                            filename=tmp / "td" / f"{k}.memmap")
+                for k, dtype in ROW_KEYS.items()
+            },
+            batch_size=[total],
+        )
+        episodes, start = [], 0
+        for index, path in enumerate(episode_files):
+            steps, task, seed, hidden = read_episode(path)
+            for key, tail in tails.items():
+                if steps[key].shape[1:] != tail:
+                    raise DatasetError(f"{path}: {key} has shape {steps[key].shape[1:]} per step, the first episode "
+                                       f"{tail}")
+            if task not in tasks:
+                raise DatasetError(f"{path}: task {task!r} is not in the task list {tasks}")
+            n = len(steps["action"])
+            rows = slice(start, start + n)
+            for key in STEP_KEYS:
+                td[key][rows] = torch.from_numpy(steps[key])
+            td["task_id"][rows] = tasks.index(task)
+            td["episode"][rows] = index
+            td["step"][rows] = torch.arange(n)
+            td["is_first"][rows] = torch.arange(n) == 0
+            td["is_last"][rows] = torch.arange(n) == n - 1
+            episodes.append(Episode(index, task, seed, start, n, bool(steps["success"][-1]), hidden).__dict__)
+            start += n
+        td.memmap_(tmp / "td", existsok=True)  # writes tensordict's own index of the memmap files
 
-    full_meta = {
-        "format_version": FORMAT_VERSION,
-        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-        "tasks": list(tasks),
-        "n_rows": total,
-        "n_episodes": len(episodes),
-        "keys": {k: {"shape": list(tails.get(k, ())), "dtype": str(d).removeprefix("torch.")} for k, d in ROW_KEYS.items()},
-        "splits": {"bc_per_task": bc_per_task, "heldout_per_task": heldout_per_task},
-        "episodes": episodes,
-        "checksums": {k: _sha256(tmp / "td" / f"{k}.memmap") for k in ROW_KEYS},
-        **(meta or {}),
-    }
-    (tmp / "meta.json").write_text(json.dumps(full_meta, indent=1))
-    os.replace(tmp, out)
+        full_meta = {
+            "format_version": FORMAT_VERSION,
+            "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            "tasks": list(tasks),
+            "n_rows": total,
+            "n_episodes": len(episodes),
+            "keys": {k: {"shape": list(tails.get(k, ())), "dtype": str(d).removeprefix("torch.")}
+                     for k, d in ROW_KEYS.items()},
+            "splits": {"bc_per_task": bc_per_task, "heldout_per_task": heldout_per_task},
+            "episodes": episodes,
+            "checksums": {k: file_sha256(tmp / "td" / f"{k}.memmap") for k in ROW_KEYS},
+            **(meta or {}),
+        }
+        (tmp / "meta.json").write_text(json.dumps(full_meta, indent=1))
     return out
-
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 22), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 class Dataset:
@@ -202,7 +192,7 @@ def open_dataset(path: str | Path, verify: str = "quick") -> Dataset:
     if verify not in ("quick", "full"):
         raise ValueError(f"verify must be 'quick' or 'full', got {verify!r}")
     if not path.is_dir():
-        partial = sorted(path.parent.glob(f"{path.name}.partial*")) if path.parent.is_dir() else []
+        partial = unfinished(path)
         hint = f" ({partial[0].name} exists: an unfinished collection; rerun it to finish)" if partial else ""
         raise DatasetError(f"no dataset at {path}{hint}")
     try:
@@ -226,7 +216,7 @@ def open_dataset(path: str | Path, verify: str = "quick") -> Dataset:
                 f"{path}: {file.name} holds {file.stat().st_size} bytes, meta.json says {n} rows of "
                 f"{meta['keys'][key]['shape']} {meta['keys'][key]['dtype']} = {expected} bytes: truncated or overwritten"
             )
-        if verify == "full" and _sha256(file) != meta["checksums"][key]:
+        if verify == "full" and file_sha256(file) != meta["checksums"][key]:
             raise DatasetError(f"{path}: {file.name} does not match its checksum in meta.json: the data is corrupted")
     try:
         td = TensorDict.load_memmap(path / "td", allow_pickle=False)

@@ -22,11 +22,12 @@ Real-robot recordings can be brought in by writing this format (see ``vtrl.data.
 from __future__ import annotations
 
 import json
-import os
 import zipfile
 from pathlib import Path
 
 import numpy as np
+
+from encoders.atomic import write_atomic  # the standard library only: collection stays torch-free
 
 #: Observation keys stored per step, with their dtypes.
 OBS_KEYS = {
@@ -69,14 +70,10 @@ def write_episode(
     path = Path(path)
     validate_steps(steps, source=str(path))
     hidden = {} if hidden is None else {str(k): float(v) for k, v in hidden.items()}
-    tmp = path.with_name(f".{path.name}.partial")
-    with open(tmp, "wb") as f:
-        np.savez(
-            f, task=np.array(task), seed=np.array(seed, np.int64), hidden=np.array(json.dumps(hidden, sort_keys=True)),
-            **{k: steps[k] for k in STEP_KEYS},
-        )
-    os.replace(tmp, path)
-    return path
+    return write_atomic(path, lambda tmp: np.savez(
+        tmp, task=np.array(task), seed=np.array(seed, np.int64), hidden=np.array(json.dumps(hidden, sort_keys=True)),
+        **{k: steps[k] for k in STEP_KEYS},
+    ))
 
 
 def read_episode(path: str | Path) -> tuple[dict[str, np.ndarray], str, int, dict]:
