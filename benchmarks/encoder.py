@@ -15,7 +15,7 @@ from pathlib import Path
 
 import torch
 
-from encoders import build_stage1, load_config, save_checkpoint, stage1_loss, stage2_from_stage1, stage2_loss
+from encoders import build_stage1, load_config, save_model, stage1_loss, stage2_from_stage1, stage2_loss
 from vtrl.data import CollectConfig, WindowLoader, collect, open_dataset
 from vtrl.training.presets import preset_path
 
@@ -57,10 +57,10 @@ def main(argv=None):
     torch.manual_seed(0)
     stage1 = build_stage1(cfg).train()
     s1_rate, s1_wait = train_rate(stage1, stage1_loss, loader, args.steps)
-    save_checkpoint(tmp / "s1", stage1, cfg, 1)
+    save_model(tmp / "s1", stage1, cfg, 1)
     stage2 = stage2_from_stage1(tmp / "s1").train()
     s2_rate, s2_wait = train_rate(stage2, stage2_loss, loader, args.steps)
-    save_checkpoint(tmp / "s2", stage2, cfg, 2)
+    save_model(tmp / "s2", stage2, cfg, 2)
     from encoders import load_encoder
 
     encoder = load_encoder(tmp / "s2")

@@ -32,11 +32,12 @@ import vtrl  # noqa: F401  (first: ``envs`` sets MUJOCO_GL before torchrl import
 import torch
 
 import envs
-from encoders import Stage2Model, load_config, save_checkpoint
+from encoders import Stage2Model, load_config, save_model
 from vtrl.bc import save_training_state
 from vtrl.policies import ACTConfig, ACTPolicy
 from vtrl.rl.ppo import PPOConfig, ResidualPPO
 from vtrl.rl.sb3_baseline import train_sb3_ppo
+from vtrl.run_info import RunInfo
 from vtrl.training.presets import load_preset, preset_path
 
 ENV = {"image_size": 64, "tactile_shape": [32, 32]}
@@ -48,12 +49,12 @@ def checkpoints(root: Path, task: str) -> tuple[str, str]:
     """A random-weight quick-preset encoder and act-vt-muse BC checkpoint (with its run.json)."""
     cfg = load_config(preset_path("encoder_cpu_quick"))
     torch.manual_seed(0)
-    encoder = save_checkpoint(root / "encoder", Stage2Model(cfg), cfg, 2, extra={"tasks": list(envs.TASKS)})
+    encoder = save_model(root / "encoder", Stage2Model(cfg), cfg, 2, tasks=list(envs.TASKS))
     act = ACTConfig.from_toml(preset_path("act_cpu_quick"), variant="act-vt-muse")
     stats = {k: {"mean": torch.zeros(shape[0]), "std": torch.ones(shape[0])} for k, shape in act.normalized_keys.items()}
     stats["action"]["std"] = 0.3 * torch.ones(act.action_dim)
     policy = ACTPolicy(act, stats).eval()
-    run = {"task": task, "policy": "act-vt-muse", "encoder": str(encoder), "env": ENV}
+    run = RunInfo(stage="bc", seed=0, settings={}, task=task, variant="act-vt-muse", encoder=str(encoder), env=ENV)
     bc = save_training_state(root / "bc", policy, policy.make_optimizer(), run, {"step": 0})
     return str(encoder), str(bc)
 

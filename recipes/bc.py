@@ -9,13 +9,14 @@ The statistics of that split (per dimension for proprio, actions and the VT-MUSE
 for the images) are stored with the policy, which standardises every input with them. ``act-vt-muse`` reads
 the frozen encoder's feature of the window ending at each sample, computed once before training.
 Writes ``<out>/checkpoint/`` (the policy; the same command resumes from it after a kill, losing at
-most ``ckpt_every`` steps) and ``<out>/logs/``.
+most ``ckpt_every`` steps), ``<out>/run.json`` and ``<out>/logs/``. ``--encoder`` takes the encoder's
+checkpoint or its pretraining run folder.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import dataclasses
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -23,10 +24,11 @@ from pathlib import Path
 import torch
 from tqdm import tqdm
 
-from encoders import load_encoder
+from encoders import ENCODER_KINDS, find_checkpoint, load_encoder
 from vtrl.bc import load_training_state, normalization_stats, save_training_state, vt_features
 from vtrl.data import ChunkLoader, open_dataset
 from vtrl.policies import VARIANTS, ACTConfig, ACTPolicy
+from vtrl.run_info import RunInfo
 from vtrl.training.logging import make_logger
 from vtrl.transforms import encoder_task_id
 from vtrl.training.presets import load_preset, preset_path
@@ -51,7 +53,7 @@ def main(argv=None):
     parser.add_argument("--policy", required=True, choices=VARIANTS)
     parser.add_argument("--task", required=True)
     parser.add_argument("--data", required=True, help="dataset folder (recipes/collect.py)")
-    parser.add_argument("--encoder", default=None, help="VT-MUSE encoder checkpoint (act-vt-muse only)")
+    parser.add_argument("--encoder", default=None, help="VT-MUSE encoder checkpoint or run folder (act-vt-muse only)")
     parser.add_argument("--out", required=True)
     parser.add_argument("--preset", default="bc_cpu_quick")
     parser.add_argument("--steps", type=int, default=None)
@@ -70,6 +72,7 @@ def main(argv=None):
     if cfg.uses_vt_memory != (args.encoder is not None):
         parser.error(f"--encoder is {'required' if cfg.uses_vt_memory else 'only for act-vt-muse'} with --policy {args.policy}")
     out, ckpt_dir = Path(args.out), Path(args.out) / "checkpoint"
+    encoder_dir = str(find_checkpoint(args.encoder, ENCODER_KINDS).resolve()) if args.encoder else None
 
     # ---------------------------------------------------------------- data
     ds = open_dataset(args.data)
@@ -78,22 +81,22 @@ def main(argv=None):
         raise SystemExit(f"{args.data} has no behaviour-cloning episodes of {args.task}")
     features = None
     if cfg.uses_vt_memory:
-        encoder = load_encoder(args.encoder)
+        encoder = load_encoder(encoder_dir)
         if encoder.feature_dim != cfg.vt_feature_dim:
             raise SystemExit(f"the encoder gives {encoder.feature_dim}-d features, the ACT preset expects "
                              f"vt_feature_dim={cfg.vt_feature_dim}: set vt_feature_dim in the preset")
-        features = vt_features(ds, rows, encoder, encoder_task_id(args.encoder, args.task))  # (N_bc, D)
+        features = vt_features(ds, rows, encoder, encoder_task_id(encoder_dir, args.task))  # (N_bc, D)
         position = torch.full((len(ds),), -1, dtype=torch.int64)
         position[rows] = torch.arange(len(rows))
     stats = normalization_stats(ds, rows, tuple(cfg.normalized_keys), vt_feature=features)
     loader = ChunkLoader(ds, rows, cfg.chunk_size, train.batch_size, seed=args.seed,
                          keys=tuple(k for k in cfg.observation_keys if k != "vt_feature"))
-    run = {"task": args.task, "policy": args.policy, "data": str(Path(args.data).resolve()),
-           # The observation sizes the policy is trained on: evaluation builds its envs with them.
-           "env": {"image_size": ds.meta["keys"]["rgb"]["shape"][0], "tactile_shape": ds.meta["keys"]["tactile_left"]["shape"][:2]},
-           "encoder": str(Path(args.encoder).resolve()) if args.encoder else None,
-           "bc_episodes": len(ds.episodes(args.task, "bc")), "bc_rows": int(rows.numel()), "train": asdict(train),
-           "seed": args.seed}
+    run = RunInfo(stage="bc", seed=args.seed, settings=asdict(train), task=args.task, variant=args.policy,
+                  data=str(Path(args.data).resolve()), encoder=encoder_dir,
+                  # The observation sizes the policy is trained on: evaluation builds its envs with them.
+                  env={"image_size": ds.meta["keys"]["rgb"]["shape"][0],
+                       "tactile_shape": ds.meta["keys"]["tactile_left"]["shape"][:2]},
+                  derived={"bc_episodes": len(ds.episodes(args.task, "bc")), "bc_rows": int(rows.numel())})
 
     # ---------------------------------------------------------------- model (or resume)
     torch.manual_seed(args.seed)
@@ -109,9 +112,10 @@ def main(argv=None):
         policy = ACTPolicy(cfg, stats).train()
         optimizer = policy.make_optimizer()
     logger = make_logger(args.logger, out / "logs", f"bc_{args.policy}")
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "run.json").write_text(json.dumps({**run, "resumed_at": start}, indent=1))
-    print(f"{args.policy} on {args.task}: {run['bc_episodes']} episodes, {run['bc_rows']} steps; from step {start} of {train.steps}")
+    run = dataclasses.replace(run, resumed_at=start)
+    run.write(out)
+    print(f"{args.policy} on {args.task}: {run.derived['bc_episodes']} episodes, {run.derived['bc_rows']} steps; "
+          f"from step {start} of {train.steps}")
 
     # ---------------------------------------------------------------- loop
     bar = tqdm(range(start, train.steps), initial=start, total=train.steps, desc=f"bc {args.policy}")

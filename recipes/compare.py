@@ -2,11 +2,12 @@
 
     python -m recipes.compare --root runs/main --tasks LiftBottle --episodes 50 --out runs/main/report
 
-Reads the run layout the main job writes (``recipes/pipeline.py``), per task:
+Reads the run folders the main job writes (``recipes/pipeline.py``), per task; each is evaluated through
+the policy it holds (``encoders.find_checkpoint``):
 
-    <root>/<task>/bc/<variant>/checkpoint     act-vision, act-visuotactile, act-vt-muse (BC only)
-    <root>/<task>/rl/                         residual PPO over act-vt-muse (policy/, evals/, episodes.csv)
-    <root>/<task>/sb3/                        SB3 PPO from scratch on the same observation (policy/, episodes.csv)
+    <root>/<task>/bc/<variant>/     act-vision, act-visuotactile, act-vt-muse (BC only; checkpoint/)
+    <root>/<task>/rl/               residual PPO over act-vt-muse (policy/, evals/, episodes.csv)
+    <root>/<task>/sb3/              SB3 PPO from scratch on the same observation (policy/, episodes.csv)
 
 Every method is evaluated on the same ``--episodes`` fixed initial conditions (one result file per method
 and task under ``<out>/results/``, reused when present); the table, the paired comparisons against BC-only
@@ -22,18 +23,20 @@ import json
 from pathlib import Path
 
 import envs
+from encoders import find_checkpoint
 from vtrl.comparison import evaluation_curve, plot_curves, training_curve, verdicts
-from vtrl.evaluation import evaluate, initial_conditions, write_result
+from vtrl.evaluation import POLICY_KINDS, evaluate, initial_conditions, write_result
 from vtrl.report import load_results, summarize, write_report
+from vtrl.run_info import RunInfo
 
 OURS, TUNED, SB3 = "act-vt-muse (BC)", "act-vt-muse + residual PPO", "SB3 PPO from scratch"
-#: method -> its policy folder under <root>/<task>/
+#: method -> its run folder under <root>/<task>/
 METHODS = {
-    "act-vision (BC)": "bc/act-vision/checkpoint",
-    "act-visuotactile (BC)": "bc/act-visuotactile/checkpoint",
-    OURS: "bc/act-vt-muse/checkpoint",
-    TUNED: "rl/policy",
-    SB3: "sb3/policy",
+    "act-vision (BC)": "bc/act-vision",
+    "act-visuotactile (BC)": "bc/act-visuotactile",
+    OURS: "bc/act-vt-muse",
+    TUNED: "rl",
+    SB3: "sb3",
 }
 
 
@@ -52,9 +55,10 @@ def main(argv=None):
     files, labels = [], {}
     for task in args.tasks:
         for method, rel in METHODS.items():
-            folder = root / task / rel
-            if not folder.exists():
-                print(f"{task}: no {method} at {folder}; left out")
+            try:
+                folder = find_checkpoint(root / task / rel, POLICY_KINDS)
+            except FileNotFoundError:
+                print(f"{task}: no {method} policy in {root / task / rel}; left out")
                 continue
             path = out / "results" / task / f"{method.split(' ')[0]}{'-tuned' if method == TUNED else ''}.json"
             if not _is_current(path, args.episodes):
@@ -78,8 +82,8 @@ def main(argv=None):
         rl, sb3 = root / task / "rl", root / task / "sb3"
         if not (rl / "evals").exists():
             continue
-        run = json.loads((rl / "run.json").read_text())
-        bin_frames = run["ppo"]["frames_per_batch"] * 2
+        run = RunInfo.read(rl)  # stage "rl": its settings are PPOConfig's
+        bin_frames = run.settings["frames_per_batch"] * 2
         curves[task] = {
             f"{TUNED}, evaluation": evaluation_curve(rl),
             f"{TUNED}, training episodes": training_curve(rl / "episodes.csv", bin_frames),
@@ -91,8 +95,8 @@ def main(argv=None):
         plot_curves(curves[task], out / f"curves_{task}.png", levels, title=task)
         first = curves[task][f"{TUNED}, evaluation"][0]
         lines += ["", f"### {task}: learning curve", "",
-                  f"Residual PPO ran {run['frames']} frames "
-                  f"({run['ppo']['num_envs'] * run['ppo']['num_collectors']} envs). Its evaluation at "
+                  f"Residual PPO ran {run.settings['total_frames']} frames "
+                  f"({run.settings['num_envs'] * run.settings['num_collectors']} envs). Its evaluation at "
                   f"{first['frames']} frames (the residual is zero there, so this is the BC policy) succeeded in "
                   f"{100 * first['rate']:.0f} % of {first['episodes']} episodes.", "",
                   f"![learning curves](curves_{task}.png)"]

@@ -17,7 +17,8 @@ from vtrl.report import summarize
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--policy", required=True, help="policy checkpoint folder (recipes/bc.py)")
+    parser.add_argument("--policy", required=True,
+                        help="policy checkpoint or run folder (recipes/bc.py, rl.py, sb3_baseline.py)")
     parser.add_argument("--task", default=None, help="default: the task the policy was trained on")
     parser.add_argument("--episodes", type=int, default=100, help="initial conditions (the paper: 100 per task)")
     parser.add_argument("--seed-base", type=int, default=EVAL_SEED_BASE, help="first seed of the fixed list")

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import envs
 from recipes import bc, collect, compare, pretrain, rl, sb3_baseline
+from vtrl.run_info import RunInfo
 from vtrl.training.presets import load_preset
 
 
@@ -92,9 +93,9 @@ def main(argv=None) -> Path:
     stage("stage1", lambda: pretrain.main(["--stage", "1", "--data", str(data), "--out", str(stage1), "--preset",
                                            cfg.pretrain_preset, *steps(cfg.stage1_steps), *threads]))
     stage("stage2", lambda: pretrain.main(["--stage", "2", "--data", str(data), "--out", str(stage2), "--init",
-                                           str(stage1 / "checkpoint"), "--preset", cfg.pretrain_preset,
+                                           str(stage1), "--preset", cfg.pretrain_preset,
                                            *steps(cfg.stage2_steps), *threads]))
-    encoder = str(stage2 / "checkpoint")
+    encoder = str(stage2)
     for task in cfg.tasks:
         for variant in cfg.variants:
             extra = ["--encoder", encoder] if variant == "act-vt-muse" else []
@@ -102,7 +103,7 @@ def main(argv=None) -> Path:
                 ["--policy", v, "--task", t, "--data", str(data), "--out", str(out / t / "bc" / v), "--preset",
                  cfg.bc_preset, *steps(cfg.bc_steps), *e, *threads]))
         stage(f"rl-{task}", lambda t=task: rl.main(
-            ["--base", str(out / t / "bc" / "act-vt-muse" / "checkpoint"), "--task", t, "--frames", str(cfg.rl_frames),
+            ["--base", str(out / t / "bc" / "act-vt-muse"), "--task", t, "--frames", str(cfg.rl_frames),
              "--out", str(out / t / "rl"), "--preset", cfg.rl_preset,
              *([] if cfg.rl_eval_episodes is None else ["--eval-episodes", str(cfg.rl_eval_episodes)])]))
         stage(f"sb3-{task}", lambda t=task: _sb3(t, encoder, out, cfg))
@@ -116,7 +117,7 @@ def main(argv=None) -> Path:
 
 
 def _sb3(task: str, encoder: str, out: Path, cfg: PipelineConfig) -> None:
-    env = json.loads((out / task / "bc" / "act-vt-muse" / "checkpoint" / "run.json").read_text())["env"]
+    env = RunInfo.read(out / task / "bc" / "act-vt-muse").env
     sb3_baseline.main(["--task", task, "--encoder", encoder, "--frames", str(cfg.sb3_frames), "--out",
                        str(out / task / "sb3"), "--image-size", str(env["image_size"]),
                        "--tactile-size", *map(str, env["tactile_shape"])])

@@ -1,12 +1,12 @@
 """Pretrain the VT-MUSE encoder, one stage per run (Stage II starts from a Stage I checkpoint).
 
     python -m recipes.pretrain --stage 1 --data data/demos --out runs/enc1
-    python -m recipes.pretrain --stage 2 --data data/demos --init runs/enc1/checkpoint --out runs/enc2
+    python -m recipes.pretrain --stage 2 --data data/demos --init runs/enc1 --out runs/enc2
     torchrun --nproc_per_node 2 -m recipes.pretrain --stage 1 ...    # data parallel, gathered negatives
 
-Writes ``<out>/checkpoint/`` (config.json + model.safetensors + optimiser state; ``extra.tasks`` is
-the dataset's task list, which ``task_id`` indexes; the same command resumes from it after a kill,
-losing at most ``ckpt_every`` steps), ``<out>/logs/`` (CSV metrics),
+Writes ``<out>/checkpoint/`` (a checkpoint folder, ``encoders.save_model``, with the dataset's task list,
+which ``task_id`` indexes, and the optimiser and trainer state: the same command resumes from it after a
+kill, losing at most ``ckpt_every`` steps), ``<out>/run.json``, ``<out>/logs/`` (CSV metrics),
 and for Stage II ``<out>/diagnostics.json`` (PSNR/SSIM/MSE of the masked frames and MSE of the depth
 changes on held-out windows, z = mu_p, and the collapse diagnostics below) and ``<out>/latents_pca.png``.
 
@@ -28,11 +28,12 @@ import torch
 from tqdm import tqdm
 
 from encoders import (
-    build_stage1, latent_diagnostics, load_config, load_encoder, load_model, load_optimizer, prior_fit_loss,
-    read_checkpoint, save_checkpoint, VTMuseConfig, stage1_loss, stage2_from_stage1, stage2_loss,
+    STAGE_KINDS, VTMuseConfig, build_stage1, find_checkpoint, latent_diagnostics, load_config, load_encoder,
+    load_model, load_optimizer, prior_fit_loss, read_model, save_model, stage1_loss, stage2_from_stage1, stage2_loss,
 )
 from vtrl.data import WindowLoader, open_dataset
 from vtrl.diagnostics import latent_projection, reconstruction_metrics
+from vtrl.run_info import RunInfo
 from vtrl.training.distributed import close_world, init_world
 from vtrl.training.logging import make_logger
 from vtrl.training.presets import load_preset, preset_path
@@ -87,7 +88,7 @@ def main(argv=None):
     parser.add_argument("--stage", type=int, choices=(1, 2), required=True)
     parser.add_argument("--data", required=True, help="dataset folder (recipes/collect.py)")
     parser.add_argument("--out", required=True, help="run folder")
-    parser.add_argument("--init", default=None, help="Stage I checkpoint (required for --stage 2)")
+    parser.add_argument("--init", default=None, help="Stage I checkpoint or run folder (required for --stage 2)")
     parser.add_argument("--preset", default="pretrain_cpu_quick", help="training preset name or TOML path")
     parser.add_argument("--steps", type=int, default=None)
     parser.add_argument("--batch-size", type=int, default=None)
@@ -116,8 +117,9 @@ def main(argv=None):
     overrides = dict(ABLATIONS[args.ablation])
     if args.window_length is not None:
         overrides["window_length"] = args.window_length
+    init = str(find_checkpoint(args.init, STAGE_KINDS[1]).resolve()) if args.init else None
     if args.stage == 2:
-        init_cfg = read_checkpoint(args.init, stage=1).config
+        init_cfg = read_model(init, stage=1)[0] if init else read_model(ckpt_dir, stage=2)[0]  # or resuming
         cfg = VTMuseConfig.from_dict({**init_cfg.to_dict(), **overrides})
     else:
         cfg = load_config(preset_path(train.encoder), **overrides)
@@ -139,28 +141,31 @@ def main(argv=None):
     start = 0
     if ckpt_dir.exists():
         model, ckpt = load_model(ckpt_dir, cfg)
-        if ckpt.stage != args.stage:
-            raise SystemExit(f"{ckpt_dir} holds a Stage {ckpt.stage} checkpoint; this run is Stage {args.stage}")
-        start = int(ckpt.extra["step"])
-        loader.sampler.load_state_dict({"generator": torch.tensor(ckpt.extra["sampler"][world.rank], dtype=torch.uint8)})
-        masks_gen.set_state(torch.tensor(ckpt.extra["masks"][world.rank], dtype=torch.uint8))
-        torch.set_rng_state(torch.tensor(ckpt.extra["torch_rng"][world.rank], dtype=torch.uint8))  # dropout
+        if ckpt.kind != STAGE_KINDS[args.stage]:
+            raise SystemExit(f"{ckpt_dir} holds a {ckpt.kind} checkpoint; this run is Stage {args.stage}: use "
+                             f"another --out")
+        state = ckpt.trainer
+        start = int(state["step"])
+        loader.sampler.load_state_dict({"generator": torch.tensor(state["sampler"][world.rank], dtype=torch.uint8)})
+        masks_gen.set_state(torch.tensor(state["masks"][world.rank], dtype=torch.uint8))
+        torch.set_rng_state(torch.tensor(state["torch_rng"][world.rank], dtype=torch.uint8))  # dropout
     else:
-        model = build_stage1(cfg) if args.stage == 1 else stage2_from_stage1(args.init, cfg)
+        model = build_stage1(cfg) if args.stage == 1 else stage2_from_stage1(init, cfg)
     model = model.to(world.device).train()
     params = [p for p in model.parameters() if p.requires_grad]
     optimizer = torch.optim.AdamW(params, lr=train.lr, weight_decay=train.weight_decay)
     if start:
-        load_optimizer(ckpt_dir, optimizer)
+        load_optimizer(ckpt, optimizer)
     net = torch.nn.parallel.DistributedDataParallel(model) if world.size > 1 else model
     loss_fn = stage1_loss if args.stage == 1 else stage2_loss
     loss_kwargs = {"gather": world.size > 1} if args.stage == 1 else {}
 
     logger = make_logger(args.logger, out / "logs", f"stage{args.stage}") if world.is_main else None
     if world.is_main:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "run.json").write_text(json.dumps({"args": vars(args), "train": asdict(train), "encoder": cfg.to_dict(),
-                                                  "derived": derived, "resumed_at": start}, indent=1))
+        RunInfo(stage=f"stage{args.stage}", seed=args.seed, data=str(Path(args.data).resolve()), encoder=init,
+                settings={"train": asdict(train), "ablation": args.ablation, "vt_muse": cfg.to_dict()},
+                env={"image_size": cfg.image_size, "tactile_shape": list(cfg.tactile_size)}, derived=derived,
+                resumed_at=start).write(out)
         print(f"stage {args.stage}: {derived}; starting at step {start} of {train.steps}")
 
     # ---------------------------------------------------------------- loop
@@ -170,8 +175,8 @@ def main(argv=None):
             ("sampler", loader.sampler.generator.get_state()), ("masks", masks_gen.get_state()),
             ("torch_rng", torch.get_rng_state()))}
         if world.is_main:
-            save_checkpoint(ckpt_dir, model, cfg, args.stage, optimizer,
-                            extra={"step": step, "tasks": ds.tasks, **states})
+            save_model(ckpt_dir, model, cfg, args.stage, tasks=ds.tasks, optimizer=optimizer,
+                       trainer={"step": step, **states})
 
     # Stage II collapse diagnostics: held-out windows (the pretraining ones if the dataset holds none).
     held = ds.rows(split="heldout")

@@ -23,12 +23,12 @@ from vtrl.training.presets import load_preset
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--base", required=True, help="BC policy checkpoint folder (recipes/bc.py)")
+    parser.add_argument("--base", required=True, help="BC policy checkpoint or run folder (recipes/bc.py)")
     parser.add_argument("--task", default=None, help="default: the task the base policy was trained on")
     parser.add_argument("--frames", type=int, required=True, help="environment steps in all (resumes count)")
     parser.add_argument("--out", required=True)
     parser.add_argument("--preset", default="rl_cpu_quick")
-    parser.add_argument("--encoder", default=None, help="VT-MUSE checkpoint (default: the base policy's)")
+    parser.add_argument("--encoder", default=None, help="VT-MUSE checkpoint or run folder (default: the base's)")
     parser.add_argument("--reward", default=None, choices=("sparse", "dense"), help="default: the preset's")
     parser.add_argument("--eval-episodes", type=int, default=None)
     parser.add_argument("--seed", type=int, default=None)
@@ -41,7 +41,7 @@ def main(argv=None):
                          seed=args.seed)
     trainer = ResidualPPO.from_bc(config, args.base, args.out, task=args.task, encoder=args.encoder,
                                   logger=args.logger)
-    print(f"residual PPO on {trainer.run['task']} over {trainer.run['base']}: {trainer.frames} of {args.frames} frames done")
+    print(f"residual PPO on {trainer.run.task} over {trainer.run.policy}: {trainer.frames} of {args.frames} frames done")
     policy = trainer.fit(args.frames)
     print(f"policy: {policy}")
     return policy

@@ -22,7 +22,8 @@ from vtrl.rl.sb3_baseline import train_sb3_ppo
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--task", required=True, choices=list(envs.TASKS))
-    parser.add_argument("--encoder", required=True, help="VT-MUSE encoder checkpoint (recipes/pretrain.py)")
+    parser.add_argument("--encoder", required=True,
+                        help="VT-MUSE encoder checkpoint or run folder (recipes/pretrain.py)")
     parser.add_argument("--frames", type=int, required=True)
     parser.add_argument("--out", required=True)
     parser.add_argument("--num-envs", type=int, default=2)

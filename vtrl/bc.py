@@ -1,30 +1,26 @@
 """Behaviour cloning's data-side pieces: normalisation statistics, frozen VT-MUSE features for the
 training samples, and a resumable training-state folder.
 
-A BC run folder's ``checkpoint/`` holds the policy (``config.json`` + ``model.safetensors`` with the
-normalisation statistics, readable by ``ACTPolicy.from_pretrained``), ``run.json`` (the task, the
-encoder checkpoint for ``act-vt-muse``, the dataset), and for resuming ``optimizer.*`` and
-``trainer.json`` (step and random-generator states). The folder is written aside and renamed into
-place, so a kill leaves the previous checkpoint whole.
+A BC run folder's ``checkpoint/`` is the policy's checkpoint folder (``encoders.checkpoint``: weights with
+the normalisation statistics, readable by ``ACTPolicy.from_pretrained``) holding, for resuming, the
+optimiser and trainer state (step and random-generator states), and the run's ``run.json``
+(``vtrl.run_info.RunInfo``: the task, the dataset, the encoder checkpoint for ``act-vt-muse``). It is
+published atomically, so a kill leaves the previous checkpoint whole.
 """
 
 from __future__ import annotations
 
-import json
-import os
-import shutil
 from pathlib import Path
 
 import torch
 
-from encoders import VTMuseEncoder, load_optimizer_state, save_optimizer_state
-from encoders.folders import replace_folder
+from encoders import VTMuseEncoder
+from encoders.checkpoint import load_optimizer, read_checkpoint
 from vtrl.data.dataset import Dataset
 from vtrl.data.samplers import WindowSampler
 from vtrl.policies import ACTPolicy
-from vtrl.policies.act_policy import IMAGE_KEYS
-
-RUN_FILE, TRAINER_FILE = "run.json", "trainer.json"
+from vtrl.policies.act_policy import CHECKPOINT_KIND, IMAGE_KEYS
+from vtrl.run_info import RunInfo
 
 
 @torch.no_grad()
@@ -79,28 +75,16 @@ def vt_features(ds: Dataset, rows: torch.Tensor, encoder: VTMuseEncoder, task_id
     return torch.cat(out)
 
 
-def save_training_state(folder: str | Path, policy: ACTPolicy, optimizer, run: dict, trainer: dict) -> Path:
-    """Write the policy, the run description and the optimiser and trainer state atomically to ``folder``."""
-    folder = Path(folder)
-    tmp = folder.with_name(f".{folder.name}.tmp-{os.getpid()}")
-    shutil.rmtree(tmp, ignore_errors=True)
-    policy.save_pretrained(tmp)
-    save_optimizer_state(tmp, optimizer)
-    (tmp / RUN_FILE).write_text(json.dumps(run, indent=1))
-    (tmp / TRAINER_FILE).write_text(json.dumps(trainer))
-    return replace_folder(tmp, folder)
+def save_training_state(folder: str | Path, policy: ACTPolicy, optimizer, run: RunInfo, trainer: dict) -> Path:
+    """Publish the policy with the run's ``run.json`` and the optimiser and trainer state at ``folder``."""
+    return policy.save_pretrained(folder, optimizer=optimizer, trainer=trainer, beside=[run.write])
 
 
 def load_training_state(folder: str | Path, optimizer) -> dict:
     """Restore the optimiser from ``folder`` and return the trainer state (step, generator states)."""
-    folder = Path(folder)
-    load_optimizer_state(folder, optimizer)
-    return json.loads((folder / TRAINER_FILE).read_text())
-
-
-def read_run(folder: str | Path) -> dict:
-    """The run description stored beside a BC policy checkpoint."""
-    path = Path(folder) / RUN_FILE
-    if not path.is_file():
-        raise FileNotFoundError(f"{path} is missing: {folder} is not a policy checkpoint written by recipes/bc.py or recipes/rl.py")
-    return json.loads(path.read_text())
+    ckpt = read_checkpoint(folder, CHECKPOINT_KIND)
+    if ckpt.trainer is None:
+        raise ValueError(f"{ckpt.path} holds a policy without trainer state, not the checkpoint of a BC run: "
+                         f"resume into the --out that wrote it, or start in a fresh --out")
+    load_optimizer(ckpt, optimizer)
+    return ckpt.trainer

@@ -1,7 +1,8 @@
 """Evaluating a policy on a fixed list of initial conditions, on both cores.
 
-A policy is a checkpoint folder: ``config.json`` names its ``kind`` (``POLICY_KINDS``: BC's ACT, the
-RL-tuned residual, the SB3 baseline) and ``run.json`` its task, encoder and env sizes. Loaded, it follows
+A policy is a checkpoint folder (``encoders.checkpoint``; or the run folder that holds it): its ``kind``
+is one of ``POLICY_KINDS`` (BC's ACT, the RL-tuned residual, the SB3 baseline) and its ``run.json``
+(``vtrl.run_info.RunInfo``) gives its task, encoder and env sizes. Loaded, it follows
 one protocol: ``observation_keys``, ``env_transforms()`` (transforms appended after the VT-MUSE transform,
 e.g. the residual's base policy), ``reset()`` at every episode start and ``select_action(obs)``.
 
@@ -18,7 +19,6 @@ from __future__ import annotations
 import importlib
 import json
 import multiprocessing
-import os
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -29,7 +29,9 @@ from torchrl.envs import Compose, GymEnv, TransformedEnv
 from torchrl.envs.utils import step_mdp
 
 import envs
-from vtrl.bc import read_run
+from encoders.atomic import write_atomic
+from encoders.checkpoint import CONFIG_FILE, find_checkpoint
+from vtrl.run_info import RunInfo
 from vtrl.transforms import VTMuseTransform
 from vtrl.video import write_video
 
@@ -51,13 +53,13 @@ POLICY_KINDS = {
 
 
 def load_policy(folder: str | Path):
-    """The deployable policy saved in ``folder``, in ``eval()`` mode, whatever its kind."""
-    path = Path(folder) / "config.json"
-    if not path.is_file():
-        raise FileNotFoundError(f"{path} not found: {folder} is not a policy checkpoint (recipes/bc.py, recipes/rl.py)")
-    kind = json.loads(path.read_text()).get("kind")
+    """The deployable policy saved in ``folder`` (or in the run folder ``folder``), in ``eval()`` mode, whatever
+    its kind."""
+    folder = find_checkpoint(folder, POLICY_KINDS)
+    kind = json.loads((folder / CONFIG_FILE).read_text()).get("kind")
     if kind not in POLICY_KINDS:
-        raise ValueError(f"{path}: policy kind {kind!r} is not one of {sorted(POLICY_KINDS)}")
+        raise ValueError(f"{folder}: expected a policy of kind {' or '.join(POLICY_KINDS)}, found {kind!r}: pass the "
+                         f"policy of a bc, rl or sb3 run")
     module, name = POLICY_KINDS[kind].split(":")
     return getattr(importlib.import_module(module), name).from_pretrained(folder).eval()
 
@@ -106,8 +108,8 @@ def _evaluate_seeds(policy_dir: str, task: str, seeds: list[int], video_seeds: l
     """Worker: load the policy and its env once, run the seeds (one torch thread: the other core has a twin)."""
     torch.set_num_threads(1)
     policy = load_policy(policy_dir)
-    run = read_run(policy_dir)
-    env = make_env(task, run["encoder"], run.get("env"), policy.env_transforms())
+    run = RunInfo.read(policy_dir)
+    env = make_env(task, run.encoder, run.env, policy.env_transforms())
     records = []
     for seed in seeds:
         record, frames = run_episode(env, policy, seed, record_frames=seed in video_seeds)
@@ -120,13 +122,15 @@ def _evaluate_seeds(policy_dir: str, task: str, seeds: list[int], video_seeds: l
 
 def evaluate(policy_dir: str | Path, task: str | None = None, episodes: int = 100, workers: int = 2,
              videos: int = 0, video_dir: str | Path | None = None, seed_base: int = EVAL_SEED_BASE) -> dict:
-    """Evaluate the policy checkpoint ``policy_dir`` (BC, RL-tuned, SB3) on ``episodes`` fixed initial conditions.
+    """Evaluate the policy checkpoint ``policy_dir`` (BC, RL-tuned, SB3; or the run folder that holds it) on
+    ``episodes`` fixed initial conditions.
 
-    Returns the result record: ``task``, ``policy`` (its method: ``run.json``'s ``policy``), ``checkpoint``, ``seeds``, ``episodes``
-    (per-episode seed, success, return, length) and ``videos`` (files of the first ``videos`` seeds).
+    Returns the result record: ``task``, ``policy`` (its method: ``RunInfo.method``), ``checkpoint``, ``seeds``,
+    ``episodes`` (per-episode seed, success, return, length) and ``videos`` (files of the first ``videos`` seeds).
     """
-    run = read_run(policy_dir)
-    task = task or run["task"]
+    policy_dir = find_checkpoint(policy_dir, POLICY_KINDS)
+    run = RunInfo.read(policy_dir)
+    task = task or run.task
     if task not in envs.TASKS:
         raise ValueError(f"unknown task {task!r}; choose from {sorted(envs.TASKS)}")
     seeds = initial_conditions(episodes, seed_base)
@@ -145,7 +149,7 @@ def evaluate(policy_dir: str | Path, task: str | None = None, episodes: int = 10
     by_seed = {r["seed"]: r for part in parts for r in part}
     return {
         "task": task,
-        "policy": run["policy"],
+        "policy": run.method,
         "checkpoint": str(Path(policy_dir).resolve()),
         "seeds": seeds,
         "episodes": [by_seed[s] for s in seeds],
@@ -155,9 +159,4 @@ def evaluate(policy_dir: str | Path, task: str | None = None, episodes: int = 10
 
 def write_result(result: dict, path: str | Path) -> Path:
     """Write a result record as JSON, atomically."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.partial")
-    tmp.write_text(json.dumps(result, indent=1))
-    os.replace(tmp, path)
-    return path
+    return write_atomic(path, json.dumps(result, indent=1))

@@ -2,7 +2,7 @@
 
 import torch
 
-from encoders import build_stage1, save_checkpoint, stage1_loss, stage2_from_stage1, stage2_loss
+from encoders import build_stage1, save_model, stage1_loss, stage2_from_stage1, stage2_loss
 
 from .conftest import make_batch
 
@@ -36,7 +36,7 @@ def test_both_stages_overfit_a_batch(tmp_path, cfg):
     stage1 = build_stage1(cfg)
     losses = _fit(stage1, stage1_loss, batch, steps=20, lr=1e-3)
     assert sum(losses[-3:]) / 3 < 0.75 * sum(losses[:3]) / 3, losses
-    save_checkpoint(tmp_path / "s1", stage1, cfg, stage=1)
+    save_model(tmp_path / "s1", stage1, cfg, stage=1)
     stage2 = stage2_from_stage1(tmp_path / "s1").train()
     losses = _fit(stage2, stage2_loss, batch, steps=60, lr=2e-3)
     # a quarter down needs the decoders to read z: fitting the batch mean alone gives about -15 %

@@ -1,4 +1,4 @@
-"""Save / load: config.json + model.safetensors, bit-exact, no pickle, clear errors."""
+"""Save / load: a checkpoint folder (encoders.checkpoint), bit-exact, no pickle, clear errors."""
 
 import json
 from pathlib import Path
@@ -6,9 +6,10 @@ from pathlib import Path
 import pytest
 import torch
 
+from encoders import checkpoint
+from encoders.checkpoint import write_checkpoint
 from tests.policies.tiny_act import observations, tiny_config, tiny_policy, training_batch
-from vtrl.policies import ACTPolicy, checkpoint
-from vtrl.policies.checkpoint import write_checkpoint
+from vtrl.policies import ACTPolicy
 
 SOURCES = Path(__file__).resolve().parents[2] / "vtrl" / "policies"
 
@@ -66,8 +67,16 @@ def test_overwrite_replaces_both_files(tmp_path):
 
 
 def test_missing_folder(tmp_path):
-    with pytest.raises(FileNotFoundError, match="config.json"):
+    with pytest.raises(FileNotFoundError, match="nowhere is not a checkpoint of 'act': it does not exist"):
         ACTPolicy.from_pretrained(tmp_path / "nowhere")
+
+
+def test_a_run_folder_is_accepted(tmp_path, capsys):
+    policy = tiny_policy()
+    policy.save_pretrained(tmp_path / "run" / "checkpoint")
+    loaded = ACTPolicy.from_pretrained(tmp_path / "run")
+    assert "using its checkpoint" in capsys.readouterr().out
+    assert torch.equal(loaded.state_dict()["network.action_out.weight"], policy.state_dict()["network.action_out.weight"])
 
 
 def test_truncated_weights(tmp_path):
@@ -81,7 +90,7 @@ def test_truncated_weights(tmp_path):
 def test_garbage_weights(tmp_path):
     folder = tiny_policy().save_pretrained(tmp_path / "act")
     (folder / "model.safetensors").write_bytes(b"\x80\x04not a safetensors file")
-    with pytest.raises(ValueError, match="save the policy again"):
+    with pytest.raises(ValueError, match="corrupted or truncated.*save again"):
         ACTPolicy.from_pretrained(folder)
 
 
@@ -111,7 +120,7 @@ def test_weights_that_do_not_fit_the_config(tmp_path):
 
 def test_expected_config_mismatch(tmp_path):
     folder = tiny_policy().save_pretrained(tmp_path / "act")
-    with pytest.raises(ValueError, match=r"'variant': \('act-vision', 'act-vt-muse'\)"):
+    with pytest.raises(ValueError, match=r"different config.*'variant': \('act-vision', 'act-vt-muse'\).*without"):
         ACTPolicy.from_pretrained(folder, expected_config=tiny_config("act-vision"))
     assert ACTPolicy.from_pretrained(folder, expected_config=tiny_config()).config == tiny_config()
 

@@ -8,13 +8,11 @@ from pathlib import Path
 
 import pytest
 import torch
-from safetensors import safe_open
-from safetensors.torch import load_file, save_file
-
-from encoders import Stage2Model, VTMuseConfig, load_encoder, save_checkpoint
-from vtrl.bc import normalization_stats, read_run, vt_features
+from encoders import Stage2Model, VTMuseConfig, load_encoder, read_checkpoint, save_model, write_checkpoint
+from vtrl.bc import normalization_stats, vt_features
 from vtrl.data import build_dataset, open_dataset, write_episode
 from vtrl.policies import ACTPolicy
+from vtrl.run_info import RunInfo
 from vtrl.transforms import encoder_task_id
 
 from ..data.conftest import make_steps
@@ -52,7 +50,7 @@ def setup(tmp_path_factory):
                        trainable_blocks=2, vit_heads=2, token_dim=16, num_heads=2, memory_depth=1, latent_depth=1,
                        latent_dim=16, decoder_channels=4)
     torch.manual_seed(0)
-    encoder = save_checkpoint(root / "encoder", Stage2Model(cfg), cfg, 2, extra={"tasks": ["LiftBottle", "InsertHole"]})
+    encoder = save_model(root / "enc" / "checkpoint", Stage2Model(cfg), cfg, 2, tasks=["LiftBottle", "InsertHole"])
     return root, data, encoder
 
 
@@ -71,7 +69,7 @@ def bc(*args):
 @pytest.mark.parametrize("variant", ["act-vision", "act-visuotactile", "act-vt-muse"])
 def test_every_variant_trains_and_stores_its_statistics(setup, tmp_path, variant):
     root, data, encoder = setup
-    extra = ["--encoder", str(encoder)] if variant == "act-vt-muse" else []
+    extra = ["--encoder", str(encoder.parent)] if variant == "act-vt-muse" else []  # the pretraining run folder
     bc("--policy", variant, "--task", "InsertHole", "--data", str(data), "--out", str(tmp_path), "--preset", str(bc_preset(root, 2)), *extra)
     policy = ACTPolicy.from_pretrained(tmp_path / "checkpoint")
     assert policy.config.variant == variant and policy.config.chunk_size == 4
@@ -84,8 +82,11 @@ def test_every_variant_trains_and_stores_its_statistics(setup, tmp_path, variant
     for key, values in stats.items():
         torch.testing.assert_close(policy.normalizer(key).mean.flatten(), values["mean"])
         torch.testing.assert_close(policy.normalizer(key).std.flatten(), values["std"].clamp_min(1e-3))
-    run = read_run(tmp_path / "checkpoint")
-    assert run["task"] == "InsertHole" and run["bc_episodes"] == 2 and (run["encoder"] is not None) == (variant == "act-vt-muse")
+    run = RunInfo.read(tmp_path / "checkpoint")
+    assert run == RunInfo.read(tmp_path) and run.stage == "bc" and run.variant == variant and run.method == variant
+    assert run.task == "InsertHole" and run.derived["bc_episodes"] == 2 and run.env == {"image_size": 16,
+                                                                                       "tactile_shape": [8, 8]}
+    assert run.encoder == (str(encoder.resolve()) if variant == "act-vt-muse" else None)
     assert list((tmp_path / "logs").rglob("l1_loss.csv"))
 
 
@@ -107,11 +108,9 @@ def test_a_checkpoint_without_statistics_is_refused_clearly(setup, tmp_path):
     root, data, encoder = setup
     bc("--policy", "act-vt-muse", "--task", "InsertHole", "--data", str(data), "--out", str(tmp_path),
        "--preset", str(bc_preset(root, 2)), "--encoder", str(encoder))
-    weights = tmp_path / "checkpoint" / "model.safetensors"
-    with safe_open(weights, "pt") as f:
-        header = f.metadata()  # the config travels in the header
-    tensors = {k: v for k, v in load_file(weights).items() if not k.startswith(("vt_feature_", "rgb_", "tactile_"))}
-    save_file(tensors, weights, metadata=header)
+    ckpt = read_checkpoint(tmp_path / "checkpoint", "act")
+    tensors = {k: v for k, v in ckpt.tensors.items() if not k.startswith(("vt_feature_", "rgb_", "tactile_"))}
+    write_checkpoint(ckpt.path, "act", ckpt.config, tensors)
     with pytest.raises(ValueError, match=r"no normalisation statistics for \['rgb', 'tactile_left', 'tactile_right', "
                                          r"'vt_feature'\].*retrain the policy with recipes/bc.py"):
         ACTPolicy.from_pretrained(tmp_path / "checkpoint")
@@ -122,7 +121,7 @@ def test_a_rerun_resumes_from_the_checkpoint(setup, tmp_path):
     args = ["--policy", "act-vision", "--task", "LiftBottle", "--data", str(data), "--out", str(tmp_path)]
     bc(*args, "--preset", str(bc_preset(root, 2)))
     bc(*args, "--preset", str(bc_preset(root, 4)))
-    assert json.loads((tmp_path / "run.json").read_text())["resumed_at"] == 2
+    assert RunInfo.read(tmp_path).resumed_at == 2
     assert json.loads((tmp_path / "checkpoint" / "trainer.json").read_text())["step"] == 4
 
 
@@ -140,7 +139,7 @@ def test_an_encoder_of_other_tasks_is_refused(setup, tmp_path):
     cfg = VTMuseConfig(image_size=16, tactile_size=(8, 8), tactile_image_size=16, patch_size=8, vit_dim=16, vit_depth=2,
                        trainable_blocks=2, vit_heads=2, token_dim=16, num_heads=2, memory_depth=1, latent_depth=1,
                        latent_dim=16, decoder_channels=4)
-    other = save_checkpoint(tmp_path / "enc", Stage2Model(cfg), cfg, 2, extra={"tasks": ["PullOutKey"]})
+    other = save_model(tmp_path / "enc", Stage2Model(cfg), cfg, 2, tasks=["PullOutKey"])
     with pytest.raises(subprocess.CalledProcessError) as err:
         bc("--policy", "act-vt-muse", "--task", "LiftBottle", "--data", str(data), "--out", str(tmp_path / "o"),
            "--preset", str(bc_preset(root, 2)), "--encoder", str(other))

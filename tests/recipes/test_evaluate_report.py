@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from vtrl.bc import save_training_state
+from vtrl.run_info import RunInfo
 
 from ..policies.tiny_act import tiny_policy
 
@@ -20,11 +21,16 @@ def test_evaluate_then_report(tmp_path):
     paths = []
     for i, variant in enumerate(["act-vision", "act-visuotactile"]):
         policy = tiny_policy(variant, seed=i).eval()
-        ckpt = save_training_state(tmp_path / variant, policy, policy.make_optimizer(),
-                                   {"task": "InsertHDMI", "policy": variant, "encoder": None}, {"step": 0})
+        info = RunInfo(stage="bc", seed=0, settings={}, task="InsertHDMI", variant=variant)
+        ckpt = save_training_state(tmp_path / variant / "checkpoint", policy, policy.make_optimizer(), info,
+                                   {"step": 0})
+        info.write(tmp_path / variant)
         out = tmp_path / "eval" / f"{variant}.json"
-        printed = run("recipes.evaluate", "--policy", str(ckpt), "--episodes", "2", "--workers", "2", "--out", str(out)).stdout
+        folder = ckpt if i == 0 else ckpt.parent  # a checkpoint folder, or the run folder holding it
+        printed = run("recipes.evaluate", "--policy", str(folder), "--episodes", "2", "--workers", "2",
+                      "--out", str(out)).stdout
         assert f"{variant} on InsertHDMI: success" in printed
+        assert (f"using its checkpoint {ckpt}" in printed) == (folder != ckpt)
         paths.append(out)
     run("recipes.report", "--results", *map(str, paths), "--reference", "act-vision", "--out", str(tmp_path / "report"))
     summary = json.loads((tmp_path / "report" / "results.json").read_text())

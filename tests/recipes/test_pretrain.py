@@ -14,8 +14,9 @@ import pytest
 import torch
 from safetensors.torch import load_file
 
-from encoders import load_encoder
+from encoders import load_encoder, read_model
 from vtrl.data import build_dataset, write_episode
+from vtrl.run_info import RunInfo
 
 from ..data.conftest import make_steps
 
@@ -75,9 +76,13 @@ def test_both_stages_and_diagnostics(setup):
     root, data = setup
     s1, s2 = root / "s1", root / "s2"
     pretrain("--stage", "1", "--data", str(data), "--out", str(s1), "--preset", str(preset(root, 6, 3)))
-    run = pretrain("--stage", "2", "--data", str(data), "--out", str(s2), "--init", str(s1 / "checkpoint"),
+    run = pretrain("--stage", "2", "--data", str(data), "--out", str(s2), "--init", str(s1),  # the run folder
                    "--preset", str(preset(root, 6, 3)))
-    assert json.loads((s1 / "checkpoint" / "config.json").read_text())["extra"]["step"] == 6
+    assert f"{s1} is a run folder: using its checkpoint {s1 / 'checkpoint'}" in run.stdout
+    assert json.loads((s1 / "checkpoint" / "trainer.json").read_text())["step"] == 6
+    info = RunInfo.read(s2)
+    assert info.stage == "stage2" and info.encoder == str((s1 / "checkpoint").resolve()) and info.resumed_at == 0
+    assert info.data == str(data.resolve()) and info.settings["train"]["steps"] == 6
     diagnostics = json.loads((s2 / "diagnostics.json").read_text())
     assert diagnostics["split"] == "heldout" and {"rgb_psnr", "rgb_ssim", "rgb_mse", "depth_change_mse"} <= set(diagnostics)
     assert (s2 / "latents_pca.png").stat().st_size > 0
@@ -104,13 +109,13 @@ def test_ablation_reaches_the_encoder_config(setup, tmp_path):
     s1 = tmp_path / "s1"
     pretrain("--stage", "1", "--data", str(data), "--out", str(s1), "--preset", str(preset(root, 2, 2)),
              "--ablation", "no-temporal-contrast", "--window-length", "3")
-    cfg = json.loads((s1 / "checkpoint" / "config.json").read_text())["config"]
-    assert cfg["temporal_contrast"] is False and cfg["window_length"] == 3
+    cfg = read_model(s1)[0]
+    assert cfg.temporal_contrast is False and cfg.window_length == 3
     s2 = tmp_path / "s2"
     pretrain("--stage", "2", "--data", str(data), "--out", str(s2), "--init", str(s1 / "checkpoint"),
              "--preset", str(preset(root, 2, 2)), "--ablation", "no-depth-prediction")
-    cfg = json.loads((s2 / "checkpoint" / "config.json").read_text())["config"]
-    assert cfg["depth_prediction"] is False and cfg["window_length"] == 3
+    cfg = read_model(s2)[0]
+    assert cfg.depth_prediction is False and cfg.window_length == 3
     assert "depth_change_mse" not in json.loads((s2 / "diagnostics.json").read_text())
 
 
@@ -133,16 +138,16 @@ def test_a_killed_run_resumes_exactly(setup, tmp_path):
            "--out", str(killed), "--preset", str(train)]
     proc = subprocess.Popen(cmd, cwd=ROOT, env={**os.environ, "OMP_NUM_THREADS": "1"}, start_new_session=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    config = killed / "checkpoint" / "config.json"
+    state = killed / "checkpoint" / "trainer.json"
     deadline = time.time() + 300
-    while time.time() < deadline and not (config.exists() and json.loads(config.read_text())["extra"]["step"] >= 8):
+    while time.time() < deadline and not (state.exists() and json.loads(state.read_text())["step"] >= 8):
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
-    saved = json.loads(config.read_text())["extra"]["step"]
+    saved = json.loads(state.read_text())["step"]
     assert 8 <= saved < 24
     pretrain("--stage", "1", "--data", str(data), "--out", str(killed), "--preset", str(train))
-    assert json.loads((killed / "run.json").read_text())["resumed_at"] == saved
+    assert RunInfo.read(killed).resumed_at == saved
     a = load_file(killed / "checkpoint" / "model.safetensors")
     b = load_file(straight / "checkpoint" / "model.safetensors")
     for key in b:
@@ -156,7 +161,7 @@ def test_torchrun_data_parallel(setup, tmp_path):
     out = tmp_path / "ddp"
     pretrain("--stage", "1", "--data", str(data), "--out", str(out), "--preset", str(preset(root, 4, 2)),
              launcher=(torchrun, "--nproc_per_node", "2", "--master_port", "29517", "-m"), timeout=120)
-    run = json.loads((out / "run.json").read_text())
-    assert run["derived"]["world_size"] == 2 and run["derived"]["windows_per_step"] == 8
-    extra = json.loads((out / "checkpoint" / "config.json").read_text())["extra"]
-    assert extra["step"] == 4 and len(extra["sampler"]) == 2 and extra["sampler"][0] != extra["sampler"][1]
+    run = RunInfo.read(out)
+    assert run.derived["world_size"] == 2 and run.derived["windows_per_step"] == 8
+    state = json.loads((out / "checkpoint" / "trainer.json").read_text())
+    assert state["step"] == 4 and len(state["sampler"]) == 2 and state["sampler"][0] != state["sampler"][1]

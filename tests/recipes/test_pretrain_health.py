@@ -4,7 +4,7 @@
 import pytest
 import torch
 
-from encoders import (build_stage1, latent_diagnostics, prior_fit_loss, save_checkpoint, stage1_loss,
+from encoders import (build_stage1, latent_diagnostics, prior_fit_loss, save_model, stage1_loss,
                       stage2_from_stage1, stage2_loss)
 from recipes.pretrain import PretrainConfig
 from vtrl.diagnostics import ridge_r2
@@ -70,7 +70,7 @@ def trained(tmp_path_factory):
     g = torch.Generator().manual_seed(0)
     stage1 = build_stage1(cfg)
     _train(stage1, stage1_loss, train, 20, g)
-    folder = save_checkpoint(tmp_path_factory.mktemp("health") / "s1", stage1, cfg, stage=1)
+    folder = save_model(tmp_path_factory.mktemp("health") / "s1", stage1, cfg, stage=1)
     stage2 = stage2_from_stage1(folder).train()
     _train(stage2, stage2_loss, train, 200, g, prior_fit_steps=round(PretrainConfig.prior_fit_fraction * 200))
     return stage2.eval(), (train, y_train), (test, y_test)

@@ -4,8 +4,9 @@ import pytest
 import torch
 
 import envs
-from encoders import Stage2Model, save_checkpoint
+from encoders import Stage2Model, save_model
 from vtrl.bc import save_training_state
+from vtrl.run_info import RunInfo
 
 from ..encoders.conftest import tiny_config
 from ..policies.tiny_act import tiny_policy
@@ -19,7 +20,7 @@ def tiny_encoder(tmp_path_factory) -> str:
     cfg = tiny_config()
     torch.manual_seed(0)
     folder = tmp_path_factory.mktemp("rl") / "encoder"
-    return str(save_checkpoint(folder, Stage2Model(cfg), cfg, 2, extra={"tasks": list(envs.TASKS)}))
+    return str(save_model(folder, Stage2Model(cfg), cfg, 2, tasks=list(envs.TASKS)))
 
 
 @pytest.fixture(scope="session")
@@ -32,6 +33,7 @@ def env_kwargs() -> dict:
 def bc_dir(tmp_path_factory, tiny_encoder, env_kwargs) -> str:
     """A BC checkpoint folder (act-vt-muse, chunks of 5) as recipes/bc.py writes it."""
     policy = tiny_policy("act-vt-muse", vt_feature_dim=tiny_config().latent_dim).eval()
-    run = {"task": TASK, "policy": "act-vt-muse", "encoder": tiny_encoder, "env": env_kwargs}
+    run = RunInfo(stage="bc", seed=0, settings={}, task=TASK, variant="act-vt-muse", encoder=tiny_encoder,
+                  env=env_kwargs)
     folder = tmp_path_factory.mktemp("rl") / "bc"
     return str(save_training_state(folder, policy, policy.make_optimizer(), run, {"step": 0}))

@@ -3,6 +3,7 @@ real stack (ParallelEnv, VT-MUSE transform, base policy, evaluations of saved po
 
 import csv
 import json
+import shutil
 import signal
 import subprocess
 import sys
@@ -17,6 +18,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from vtrl.evaluation import evaluate, load_policy
 from vtrl.rl.ppo import PPOConfig, ResidualPPO, ReturnScaler
 from vtrl.rl.residual import ResidualPolicy
+from vtrl.run_info import RunInfo
 
 from .reach import make_reach_env
 from .train_reach import make_trainer
@@ -105,15 +107,20 @@ def test_a_killed_run_resumes_from_its_last_iteration(tmp_path):
 @pytest.mark.timeout(300)
 def test_residual_ppo_over_a_bc_checkpoint_on_the_real_stack(bc_dir, tmp_path):
     config = PPOConfig(frames_per_batch=256, minibatch_size=128, eval_every=512, eval_episodes=1, eval_workers=1)
-    trainer = ResidualPPO.from_bc(config, bc_dir, tmp_path / "rl")
+    bc_run = tmp_path / "bc"  # a BC run folder: its checkpoint/ is the base
+    shutil.copytree(bc_dir, bc_run / "checkpoint")
+    trainer = ResidualPPO.from_bc(config, bc_run, tmp_path / "rl")
+    assert trainer.run.policy == str((bc_run / "checkpoint").resolve())
     policy_dir = trainer.fit(512)
     evals = sorted(p.name for p in (tmp_path / "rl" / "evals").iterdir())
     assert evals == ["frames_00000000.json", "frames_00000512.json"]
     first = json.loads((tmp_path / "rl" / "evals" / evals[0]).read_text())
     assert first["episodes"] == evaluate(bc_dir, episodes=1, workers=1)["episodes"]  # 0 frames: the BC policy
-    run = json.loads((policy_dir / "run.json").read_text())
-    assert run["frames"] == 512 and run["policy"] == "act-vt-muse+residual-ppo" and run["task"] == "LiftBottle"
-    assert isinstance(load_policy(policy_dir), ResidualPolicy)
+    run = RunInfo.read(policy_dir)
+    assert run.frames == 512 and run.method == "act-vt-muse+residual-ppo" and run.task == "LiftBottle"
+    assert run.stage == "rl" and run.settings == {**config.to_dict(), "total_frames": 512}
+    assert RunInfo.read(tmp_path / "rl").frames is None and RunInfo.read(tmp_path / "rl").settings == run.settings
+    assert isinstance(load_policy(tmp_path / "rl"), ResidualPolicy)  # the run folder: its policy/
     rows = list(csv.DictReader((tmp_path / "rl" / "episodes.csv").open()))
     assert rows and all(int(r["length"]) <= 120 for r in rows)
     logs = tmp_path / "rl" / "logs" / "residual_ppo" / "scalars"

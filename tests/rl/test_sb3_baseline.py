@@ -16,7 +16,7 @@ from torchrl.envs import Compose, InitTracker, RewardSum, SerialEnv, StepCounter
 
 import envs
 from vtrl.evaluation import evaluate, make_env
-from vtrl.policies.checkpoint import read_checkpoint, write_checkpoint
+from encoders.checkpoint import read_checkpoint, write_checkpoint
 from vtrl.rl.env import make_rl_env, make_task_env
 from vtrl.rl.sb3_baseline import (
     CHECKPOINT_KIND,
@@ -29,6 +29,7 @@ from vtrl.rl.sb3_baseline import (
     ppo_settings,
     train_sb3_ppo,
 )
+from vtrl.run_info import RunInfo
 from vtrl.transforms import VTMuseTransform
 
 from ..encoders.conftest import tiny_config
@@ -193,18 +194,19 @@ def test_train_writes_a_pickle_free_policy_folder_that_evaluation_can_run(traine
     out = trained.parent
     files = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
     assert files == ["episodes.csv", "policy/config.json", "policy/model.safetensors", "policy/run.json",
-                     "progress.csv"]
+                     "progress.csv", "run.json"]
     for path in out.rglob("*"):
         if path.is_file():
             head = path.read_bytes()[:2]
             assert head[:1] != b"\x80" and head != b"PK", f"{path} looks like a pickle / torch.save archive"
     assert json.loads((trained / "config.json").read_text())["kind"] == CHECKPOINT_KIND
 
-    run = json.loads((trained / "run.json").read_text())
-    assert run["task"] == TASK and run["policy"] == "sb3-ppo" and run["frames"] == 256
-    assert run["encoder"] == str(Path(encoder).resolve()) and Path(run["encoder"]).is_absolute()
-    assert run["env"] == env_kwargs and run["reward_type"] == "sparse"
-    assert run["ppo"]["n_steps"] == 64 and run["ppo"]["n_epochs"] == 4
+    run = RunInfo.read(trained)
+    assert run == RunInfo.read(out)  # the run folder's record and the policy's are the same
+    assert run.stage == "sb3" and run.task == TASK and run.method == "sb3-ppo" and run.frames == 256
+    assert run.encoder == str(Path(encoder).resolve()) and Path(run.encoder).is_absolute()
+    assert run.env == env_kwargs and run.settings["reward_type"] == "sparse" and run.settings["num_envs"] == 2
+    assert run.settings["n_steps"] == 64 and run.settings["n_epochs"] == 4
 
     with open(out / "episodes.csv", newline="") as f:
         rows = list(csv.DictReader(f))
@@ -220,7 +222,7 @@ def test_train_writes_a_pickle_free_policy_folder_that_evaluation_can_run(traine
     policy = SB3Policy.from_pretrained(trained)
     assert policy.eval() is policy and not policy.policy.training
     assert policy.observation_keys == OBSERVATION_KEYS and policy.env_transforms() == []
-    env = make_env(run["task"], run["encoder"], run["env"])  # as evaluation builds it from run.json
+    env = make_env(run.task, run.encoder, run.env)  # as evaluation builds it from run.json
     td = env.reset(seed=100_000)
     policy.reset()
     action = policy.select_action({k: td[k] for k in policy.observation_keys})
@@ -245,10 +247,11 @@ def test_a_corrupted_weights_file_gives_a_clear_error(trained, tmp_path):
 
 def test_weights_that_do_not_fit_the_config_are_named(trained, tmp_path):
     folder = shutil.copytree(trained, tmp_path / "policy")
-    config, tensors = read_checkpoint(folder, CHECKPOINT_KIND)
+    ckpt = read_checkpoint(folder, CHECKPOINT_KIND)
+    tensors = dict(ckpt.tensors)
     del tensors["action_net.bias"]
     tensors["value_net.weight"] = torch.zeros(1, 32)
-    write_checkpoint(folder, CHECKPOINT_KIND, config, tensors)
+    write_checkpoint(folder, CHECKPOINT_KIND, ckpt.config, tensors)
     named = r"missing \['action_net.bias'\].*'value_net.weight': \(\(1, 64\), \(1, 32\)\)"  # (expected, found)
     with pytest.raises(ValueError, match=named):
         SB3Policy.from_pretrained(folder)

@@ -3,7 +3,7 @@
 import pytest
 import torch
 
-from encoders import Stage2Model, VTMuseEncoder, save_checkpoint
+from encoders import Stage2Model, VTMuseEncoder, save_model
 from tests.encoders.conftest import tiny_config
 
 TASKS = ["LiftBottle", "PullOutKey", "InsertHole", "InsertHDMI"]
@@ -27,4 +27,4 @@ def checkpoint(tmp_path):
     """A Stage II checkpoint folder with the pretraining recipe's task list."""
     cfg = tiny_config()
     torch.manual_seed(0)
-    return save_checkpoint(tmp_path / "encoder", Stage2Model(cfg), cfg, stage=2, extra={"tasks": TASKS})
+    return save_model(tmp_path / "encoder", Stage2Model(cfg), cfg, stage=2, tasks=TASKS)

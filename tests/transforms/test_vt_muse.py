@@ -8,7 +8,7 @@ import torch
 from tensordict import TensorDict
 
 from tests.transforms.tiny import make_env  # first: imports vtrl (MUJOCO_GL) before torchrl
-from encoders import Stage1Model, Stage2Model, load_encoder, save_checkpoint
+from encoders import Stage1Model, Stage2Model, load_encoder, save_model
 from tests.encoders.conftest import tiny_config
 from tests.transforms.conftest import TASKS
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
@@ -243,7 +243,7 @@ def test_from_checkpoint(checkpoint):
 
 def test_checkpoint_without_task_list(tmp_path):
     cfg = tiny_config()
-    path = save_checkpoint(tmp_path / "bare", Stage2Model(cfg), cfg, stage=2)
+    path = save_model(tmp_path / "bare", Stage2Model(cfg), cfg, stage=2)
     with pytest.raises(ValueError, match="stores no task list"):
         VTMuseTransform.from_checkpoint(path, "LiftBottle")
 

@@ -9,6 +9,7 @@ from torchrl.envs import GymEnv
 import envs
 from vtrl.bc import save_training_state
 from vtrl.evaluation import EVAL_SEED_BASE, evaluate, initial_conditions
+from vtrl.run_info import RunInfo
 
 from ..policies.tiny_act import tiny_policy
 
@@ -17,7 +18,7 @@ from ..policies.tiny_act import tiny_policy
 def policy_dir(tmp_path):
     policy = tiny_policy("act-vision").eval()
     optimizer = policy.make_optimizer()
-    run = {"task": "InsertHDMI", "policy": "act-vision", "encoder": None}
+    run = RunInfo(stage="bc", seed=0, settings={}, task="InsertHDMI", variant="act-vision")
     return save_training_state(tmp_path / "checkpoint", policy, optimizer, run, {"step": 0})
 
 
@@ -56,16 +57,16 @@ def test_videos_need_a_folder(policy_dir):
 
 
 def test_vt_muse_policies_read_the_transform_feature(tmp_path):
-    from encoders import Stage2Model, save_checkpoint
+    from encoders import Stage2Model, save_model
 
     from ..encoders.conftest import tiny_config as tiny_encoder_config
 
     cfg = tiny_encoder_config()  # 16 px camera, 8x8 tactile, 16-d features
     torch.manual_seed(0)
-    encoder = save_checkpoint(tmp_path / "encoder", Stage2Model(cfg), cfg, 2, extra={"tasks": list(envs.TASKS)})
+    encoder = save_model(tmp_path / "encoder", Stage2Model(cfg), cfg, 2, tasks=list(envs.TASKS))
     policy = tiny_policy("act-vt-muse", vt_feature_dim=cfg.latent_dim).eval()
-    run = {"task": "InsertHDMI", "policy": "act-vt-muse", "encoder": str(encoder),
-           "env": {"image_size": cfg.image_size, "tactile_shape": list(cfg.tactile_size)}}
+    run = RunInfo(stage="bc", seed=0, settings={}, task="InsertHDMI", variant="act-vt-muse", encoder=str(encoder),
+                  env={"image_size": cfg.image_size, "tactile_shape": list(cfg.tactile_size)})
     ckpt = save_training_state(tmp_path / "policy", policy, policy.make_optimizer(), run, {"step": 0})
     first = evaluate(ckpt, episodes=1, workers=1)
     assert first["policy"] == "act-vt-muse" and first["episodes"][0]["length"] >= 1

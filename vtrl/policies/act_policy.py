@@ -7,13 +7,13 @@ observations (uint8 images, float proprio) into them and normalised action chunk
     loss, logs = policy(batch)                  # training: L1 (padding masked) + kl_weight * KL
     policy.eval(); policy.reset()               # at every episode start
     action = policy.select_action(obs)          # (7,) or (B, 7)
-    policy.save_pretrained("runs/act")          # config.json + model.safetensors
+    policy.save_pretrained("runs/act")          # a checkpoint folder (encoders.checkpoint)
 """
 
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -21,9 +21,9 @@ import torch
 from tensordict.nn import TensorDictModule
 from torch import Tensor, nn
 
+from encoders.checkpoint import check_same_config, load_weights, read_checkpoint, write_checkpoint
 from vtrl.policies.act_config import ACTConfig
 from vtrl.policies.act_network import ACTNetwork
-from vtrl.policies.checkpoint import check_weights_fit, config_differences, read_checkpoint, write_checkpoint
 from vtrl.policies.normalization import Normalizer
 from vtrl.policies.temporal_ensembler import TemporalEnsembler
 
@@ -231,33 +231,32 @@ class ACTPolicy(nn.Module):
         return TensorDictModule(actor, in_keys=in_keys + ([reset_key] if reset_key else []), out_keys=["action"])
 
     # --- Save / load ------------------------------------------------------------------------------
-    def save_pretrained(self, folder: str | Path) -> Path:
-        """Write ``config.json`` + ``model.safetensors`` (weights and normalisation statistics)."""
-        return write_checkpoint(folder, CHECKPOINT_KIND, self.config.to_dict(), self.state_dict())
+    def save_pretrained(self, folder: str | Path, optimizer: torch.optim.Optimizer | None = None,
+                        trainer: dict | None = None, beside: Sequence[Callable[[Path], object]] = ()) -> Path:
+        """Publish the checkpoint folder (``encoders.checkpoint``): config, weights and normalisation statistics;
+        ``optimizer``, ``trainer`` and ``beside`` go to ``write_checkpoint`` (a training run's state, run.json)."""
+        return write_checkpoint(folder, CHECKPOINT_KIND, self.config.to_dict(), self.state_dict(), optimizer=optimizer,
+                                trainer=trainer, beside=beside)
 
     @classmethod
     def from_pretrained(cls, folder: str | Path, expected_config: ACTConfig | None = None) -> ACTPolicy:
-        """The policy saved in ``folder``, in ``eval()`` mode. With ``expected_config`` the stored
-        config must equal it (the error lists each differing field as expected vs found)."""
-        values, tensors = read_checkpoint(folder, CHECKPOINT_KIND)
-        config = ACTConfig.from_dict(values)
-        if expected_config is not None and expected_config != config:
-            differences = config_differences(expected_config.to_dict(), config.to_dict())
-            raise ValueError(
-                f"{folder} holds a policy with a different config; {{field: (expected, found)}}: {differences}. "
-                "Load it without expected_config, or pass the config it was trained with"
-            )
+        """The policy saved in ``folder`` (or in the run folder ``folder``), in ``eval()`` mode. With
+        ``expected_config`` the stored config must equal it (the error lists each differing field)."""
+        ckpt = read_checkpoint(folder, CHECKPOINT_KIND)
+        config = ACTConfig.from_dict(ckpt.config)
+        if expected_config is not None:
+            check_same_config(expected_config.to_dict(), config.to_dict(), f"{ckpt.path} holds a policy with a "
+                              f"different config", "Load it without expected_config, or pass the config it was "
+                              f"trained with")
         policy = cls(config)
-        absent = [k for k in policy.normalized_keys if f"{k}_normalizer.mean" not in tensors]
+        absent = [k for k in policy.normalized_keys if f"{k}_normalizer.mean" not in ckpt.tensors]
         if absent:
             raise ValueError(
-                f"{folder} has no normalisation statistics for {absent}: it was saved before every policy input "
+                f"{ckpt.path} has no normalisation statistics for {absent}: it was saved before every policy input "
                 "was standardised (vtrl issue 11). The statistics cannot be recovered from the weights: retrain the "
                 "policy with recipes/bc.py"
             )
-        check_weights_fit(policy.state_dict(), tensors, str(folder), "the model its config.json describes")
-        policy.load_state_dict(tensors, strict=True)
-        return policy.eval()
+        return load_weights(policy, ckpt.tensors, str(ckpt.path)).eval()
 
 
 class _SelectAction(nn.Module):

@@ -6,6 +6,6 @@
 
 import vtrl  # noqa: F401  (first: sets MUJOCO_GL before torchrl imports mujoco)
 from vtrl.rl.env import make_rl_env, make_task_env
-from vtrl.rl.residual import ResidualAgent, ResidualConfig, ResidualPolicy, load_agent
+from vtrl.rl.residual import ResidualAgent, ResidualConfig, ResidualPolicy
 
-__all__ = ["ResidualAgent", "ResidualConfig", "ResidualPolicy", "load_agent", "make_rl_env", "make_task_env"]
+__all__ = ["ResidualAgent", "ResidualConfig", "ResidualPolicy", "make_rl_env", "make_task_env"]

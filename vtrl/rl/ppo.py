@@ -23,11 +23,9 @@ RNG state, frames done). A killed run resumes from its last iteration: the envs 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import functools
-import json
 import math
-import os
-import shutil
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -41,20 +39,18 @@ from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 from tqdm import tqdm
 
-from encoders import load_encoder
-from encoders.folders import replace_folder
-from encoders.optimizer_state import load_optimizer_state, save_optimizer_state
-from vtrl.bc import read_run
+from encoders import ENCODER_KINDS, load_encoder
+from encoders.checkpoint import check_same_config, find_checkpoint, load_optimizer, read_checkpoint, write_checkpoint
 from vtrl.evaluation import evaluate, write_result
 from vtrl.policies import ACTPolicy
-from vtrl.policies.checkpoint import read_checkpoint, write_checkpoint
+from vtrl.policies.act_policy import CHECKPOINT_KIND as ACT_KIND
 from vtrl.rl.collectors import make_collector, sync_weights
 from vtrl.rl.env import make_rl_env
-from vtrl.rl.residual import (CHECKPOINT_KIND, LOG_PROB_KEY, OBSERVATION_KEYS, RESIDUAL_KEY, ResidualAgent,
+from vtrl.rl.residual import (AGENT_KIND, LOG_PROB_KEY, OBSERVATION_KEYS, RESIDUAL_KEY, ResidualAgent,
                               ResidualConfig, ResidualPolicy)
+from vtrl.run_info import RunInfo
 from vtrl.training.logging import make_logger
 
-TRAINER_FILE, RUN_FILE = "trainer.json", "run.json"
 #: Training episodes draw their initial conditions from here on (demos use 0, 1, ...; evaluation 100000 on).
 TRAIN_SEED_BASE = 200_000
 #: What PPO's minibatches keep of a collected batch (the images stay out of the replay buffer).
@@ -158,19 +154,22 @@ class ResidualPPO:
             observation keys, ``episode_reward`` (``RewardSum``) and ``step_count`` (``StepCounter``), as
             ``make_rl_env`` builds it.
         out: the run folder (``checkpoint/``, ``policies/``, ``evals/``, ``episodes.csv``, ``logs/``).
-        save_policy: ``(agent, folder) -> folder`` writes the deployable policy (default: the agent alone).
+        save_policy: ``(agent, folder, beside) -> folder`` publishes the deployable policy with what ``beside``
+            writes (``write_checkpoint``'s argument: the run.json); default: the agent alone.
         evaluate: ``folder -> result record`` evaluates a saved policy on the fixed initial conditions
             (``vtrl.evaluation.evaluate``); None: no evaluations.
-        run: the run description written to ``<out>/run.json`` and beside every saved policy.
+        run: the run description (``RunInfo``, stage "rl"; its settings are set here) written to
+            ``<out>/run.json`` and beside every saved policy.
         logger: ``"csv"`` or ``"tensorboard"``.
     """
 
     def __init__(self, config: PPOConfig, agent: ResidualAgent, make_env, out: str | Path, *,
-                 save_policy=None, evaluate=None, run: dict | None = None, logger: str = "csv"):
+                 save_policy=None, evaluate=None, run: RunInfo | None = None, logger: str = "csv"):
         self.config, self.agent, self.make_env, self.out = config, agent, make_env, Path(out)
         self._save_policy = save_policy or _save_agent
         self._evaluate = evaluate
-        self.run = {**(run or {}), "ppo": config.to_dict()}
+        self.run = dataclasses.replace(run or RunInfo(stage="rl", seed=config.seed, settings={}),
+                                       settings=config.to_dict())
         self.optimizer = torch.optim.Adam(agent.parameters(), lr=config.lr)
         self.scaler = ReturnScaler(config.gamma, config.num_envs * config.num_collectors)
         self.frames, self.iteration = 0, 0
@@ -189,66 +188,55 @@ class ResidualPPO:
     @classmethod
     def from_bc(cls, config: PPOConfig, base: str | Path, out: str | Path, task: str | None = None,
                 encoder: str | Path | None = None, logger: str = "csv") -> ResidualPPO:
-        """Residual PPO over the BC checkpoint ``base`` (``recipes/bc.py``, any variant) on ``task`` (default:
-        the base's), reading the feature of ``encoder`` (default: the base's; required for the ``act-vision``
-        and ``act-visuotactile`` bases, which have none). The env's image sizes come from the base's run."""
-        bc_run = read_run(base)
-        task = task or bc_run["task"]
-        encoder = str(Path(encoder).resolve()) if encoder else bc_run.get("encoder")
+        """Residual PPO over the BC checkpoint ``base`` (``recipes/bc.py``, any variant; or its run folder) on
+        ``task`` (default: the base's), reading the feature of ``encoder`` (default: the base's; required for
+        the ``act-vision`` and ``act-visuotactile`` bases, which have none). The env's image sizes come from
+        the base's run."""
+        base = find_checkpoint(base, ACT_KIND).resolve()
+        bc_run = RunInfo.read(base)
+        task = task or bc_run.task
+        encoder = str(find_checkpoint(encoder, ENCODER_KINDS).resolve()) if encoder else bc_run.encoder
         if encoder is None:
-            raise ValueError(f"the base policy {base} ({bc_run.get('policy')}) has no encoder: the residual reads "
+            raise ValueError(f"the base policy {base} ({bc_run.variant}) has no encoder: the residual reads "
                              "vt_feature, so pass the VT-MUSE encoder checkpoint (encoder=...)")
         policy = ACTPolicy.from_pretrained(base)
         torch.manual_seed(config.seed)
         agent = ResidualAgent.for_base(policy, config.residual, vt_feature_dim=load_encoder(encoder).feature_dim)
-        env_kwargs = {**bc_run.get("env", {}), "reward_type": config.reward_type}
-        run = {"task": task, "policy": f"{bc_run.get('policy')}+residual-ppo", "base": str(Path(base).resolve()),
-               "encoder": encoder, "env": bc_run.get("env", {})}
+        env_kwargs = {**bc_run.env, "reward_type": config.reward_type}
+        run = RunInfo(stage="rl", seed=config.seed, settings={}, task=task, variant=bc_run.variant,
+                      data=bc_run.data, encoder=encoder, policy=str(base), env=bc_run.env)
         # One env per collector steps in the collector's own process (a ParallelEnv of one only adds a round trip).
         make_env = functools.partial(make_rl_env, task, encoder, config.num_envs, env_kwargs, policy,
                                      parallel=config.num_envs > 1)
         return cls(config, agent, make_env,
-                   out, save_policy=lambda agent, folder: ResidualPolicy(policy, agent).save_pretrained(folder),
+                   out, save_policy=lambda agent, folder, beside: ResidualPolicy(policy, agent).save_pretrained(
+                       folder, beside),
                    evaluate=lambda folder: evaluate(folder, task, config.eval_episodes, config.eval_workers),
                    run=run, logger=logger)
 
     # --- checkpoints ------------------------------------------------------------------------------------
     def _resume(self) -> None:
-        folder = self.out / "checkpoint"
-        values, tensors = read_checkpoint(folder, CHECKPOINT_KIND)
-        if values != self.agent.config.to_dict():
-            raise ValueError(f"{folder} was written with residual config {values}, this run has "
-                             f"{self.agent.config.to_dict()}: use another --out or the same preset")
-        stored = json.loads((folder / TRAINER_FILE).read_text())
-        if stored["ppo"] != self.config.to_dict():
-            raise ValueError(f"{folder} was written with other PPO settings: {stored['ppo']} (this run: "
-                             f"{self.config.to_dict()}): use another --out or the same preset")
-        self.agent.load_tensors(tensors, str(folder))
-        load_optimizer_state(folder, self.optimizer)
+        ckpt = read_checkpoint(self.out / "checkpoint", AGENT_KIND)
+        check_same_config(self.agent.config.to_dict(), ckpt.config, f"{ckpt.path} was written with another residual "
+                          f"config than this run's (expected)", "Use another --out, or the same preset")
+        stored = ckpt.trainer
+        check_same_config(self.config.to_dict(), stored["ppo"], f"{ckpt.path} was written with other PPO settings "
+                          f"than this run's (expected)", "Use another --out, or the same preset")
+        self.agent.load_tensors(ckpt.tensors, str(ckpt.path))
+        load_optimizer(ckpt, self.optimizer)
         self.scaler.load(stored["reward_stats"])
         torch.set_rng_state(torch.tensor(stored["torch_rng"], dtype=torch.uint8))
         self.frames, self.iteration = stored["frames"], stored["iteration"]
 
     def _save(self) -> None:
-        folder = self.out / "checkpoint"
-        tmp = folder.with_name(f".{folder.name}.tmp-{os.getpid()}")
-        shutil.rmtree(tmp, ignore_errors=True)
-        write_checkpoint(tmp, CHECKPOINT_KIND, self.agent.config.to_dict(), self.agent.tensors())
-        save_optimizer_state(tmp, self.optimizer)
         state = {"frames": self.frames, "iteration": self.iteration, "ppo": self.config.to_dict(),
                  "reward_stats": self.scaler.state(), "torch_rng": torch.get_rng_state().tolist()}
-        (tmp / TRAINER_FILE).write_text(json.dumps(state))
-        replace_folder(tmp, folder)
+        write_checkpoint(self.out / "checkpoint", AGENT_KIND, self.agent.config.to_dict(), self.agent.tensors(),
+                         optimizer=self.optimizer, trainer=state)
 
     def save_policy(self, folder: str | Path) -> Path:
-        """The deployable policy with its ``run.json`` (the frames it was trained for), atomically."""
-        folder = Path(folder)
-        tmp = folder.with_name(f".{folder.name}.tmp-{os.getpid()}")
-        shutil.rmtree(tmp, ignore_errors=True)
-        self._save_policy(self.agent, tmp)
-        (tmp / RUN_FILE).write_text(json.dumps({**self.run, "frames": self.frames}, indent=1))
-        folder.parent.mkdir(parents=True, exist_ok=True)
-        return replace_folder(tmp, folder)
+        """Publish the deployable policy with its ``run.json`` (the frames it was trained for)."""
+        return self._save_policy(self.agent, Path(folder), [dataclasses.replace(self.run, frames=self.frames).write])
 
     # --- evaluation ---------------------------------------------------------------------------------------
     def evaluate_now(self) -> dict | None:
@@ -267,8 +255,8 @@ class ResidualPPO:
         """Train until ``frames`` environment steps in all (resumed runs count what they did). Returns the
         final policy folder ``<out>/policy``."""
         cfg = self.config
-        self.out.mkdir(parents=True, exist_ok=True)
-        (self.out / RUN_FILE).write_text(json.dumps({**self.run, "frames": frames}, indent=1))
+        self.run = dataclasses.replace(self.run, settings={**self.config.to_dict(), "total_frames": frames})
+        dataclasses.replace(self.run, resumed_at=self.frames).write(self.out)
         iterations = math.ceil(frames / cfg.frames_per_batch)
         self._evaluate_if_due(iterations)  # at 0 frames, or one a kill interrupted
         remaining = iterations - self.iteration
@@ -383,5 +371,5 @@ class ResidualPPO:
 
 
 
-def _save_agent(agent: ResidualAgent, folder: Path) -> Path:
-    return write_checkpoint(folder, CHECKPOINT_KIND, agent.config.to_dict(), agent.tensors())
+def _save_agent(agent: ResidualAgent, folder: Path, beside) -> Path:
+    return write_checkpoint(folder, AGENT_KIND, agent.config.to_dict(), agent.tensors(), beside=beside)

@@ -14,7 +14,7 @@ which PPO updates between iterations and which are saved with the agent; ``a_bas
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -24,11 +24,13 @@ from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import Tensor, nn
 from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
 
+from encoders.checkpoint import check_same_config, check_weights_fit, read_checkpoint, write_checkpoint
 from vtrl.policies import ACTPolicy
-from vtrl.policies.checkpoint import check_weights_fit, config_differences, read_checkpoint, write_checkpoint
 from vtrl.transforms import BaseActionTransform
 
-CHECKPOINT_KIND = "residual"
+#: Checkpoint kinds: the deployable policy (the agent, with its BC base in ``base/``) and the agent alone
+#: (what residual PPO resumes from).
+CHECKPOINT_KIND, AGENT_KIND = "residual", "residual-agent"
 BASE_FOLDER = "base"
 OBSERVATION_KEYS = ("vt_feature", "proprio", "base_action")
 RESIDUAL_KEY = "residual"
@@ -224,26 +226,22 @@ class ResidualPolicy(nn.Module):
         loc, _ = self.agent.actor_net(*x)  # (*, A)
         return (x[2] + self.config.residual_scale * loc).clamp(-1.0, 1.0)
 
-    def save_pretrained(self, folder: str | Path) -> Path:
-        """``config.json`` + ``model.safetensors`` (the agent) and ``base/`` (the BC policy), self-contained."""
-        folder = Path(folder)
-        self.base.save_pretrained(folder / BASE_FOLDER)
-        return write_checkpoint(folder, CHECKPOINT_KIND, self.config.to_dict(), self.agent.tensors())
+    def save_pretrained(self, folder: str | Path, beside: Sequence[Callable[[Path], object]] = ()) -> Path:
+        """Publish the checkpoint folder (``encoders.checkpoint``) of the agent, with ``base/`` (the BC policy) and
+        what ``beside`` writes (a run.json) inside it: self-contained."""
+        return write_checkpoint(folder, CHECKPOINT_KIND, self.config.to_dict(), self.agent.tensors(),
+                                beside=[lambda tmp: self.base.save_pretrained(tmp / BASE_FOLDER), *beside])
 
     @classmethod
     def from_pretrained(cls, folder: str | Path, expected_config: ResidualConfig | None = None) -> ResidualPolicy:
-        folder = Path(folder)
-        agent = load_agent(folder, expected_config)
-        return cls(ACTPolicy.from_pretrained(folder / BASE_FOLDER), agent).eval()
-
-
-def load_agent(folder: str | Path, expected_config: ResidualConfig | None = None) -> ResidualAgent:
-    """The ``ResidualAgent`` saved in ``folder`` (``ResidualPolicy.save_pretrained``)."""
-    values, tensors = read_checkpoint(folder, CHECKPOINT_KIND)
-    config = ResidualConfig(**values)
-    if expected_config is not None and expected_config != config:
-        raise ValueError(f"{folder} holds a residual agent with another config; {{field: (expected, found)}}: "
-                         f"{config_differences(expected_config.to_dict(), config.to_dict())}")
-    agent = ResidualAgent(config)
-    agent.load_tensors(tensors, str(folder))
-    return agent
+        """The policy saved in ``folder`` (or in the run folder ``folder``), in ``eval()`` mode; with
+        ``expected_config`` the agent's config must equal it."""
+        ckpt = read_checkpoint(folder, CHECKPOINT_KIND)
+        config = ResidualConfig(**ckpt.config)
+        if expected_config is not None:
+            check_same_config(expected_config.to_dict(), config.to_dict(), f"{ckpt.path} holds a residual agent "
+                              f"with another config", "Load it without expected_config, or pass the config it was "
+                              f"trained with")
+        agent = ResidualAgent(config)
+        agent.load_tensors(ckpt.tensors, str(ckpt.path))
+        return cls(ACTPolicy.from_pretrained(ckpt.path / BASE_FOLDER), agent).eval()

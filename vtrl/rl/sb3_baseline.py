@@ -11,17 +11,16 @@ the same frozen-encoder ``VTMuseTransform`` encoding all envs' frames in one bat
 envs), without the BC base policy. SB3's policy observes ``concat(vt_feature, proprio)``
 (``OBSERVATION_KEYS``); the residual actor and critic additionally observe the base action.
 
-The trained policy is saved without pickle (SB3's ``model.save``/``load`` pickle; they are not used): the
-``ActorCriticPolicy`` weights as safetensors (``write_checkpoint``, kind ``"sb3-ppo"``) and, in
-config.json, what rebuilds it (observation keys and sizes, action bounds, ``net_arch`` and activation).
+The trained policy is saved without pickle (SB3's ``model.save``/``load`` pickle; they are not used): a
+checkpoint folder (``encoders.checkpoint``, kind ``"sb3-ppo"``) of the ``ActorCriticPolicy`` weights and, in
+its config, what rebuilds it (observation keys and sizes, action bounds, ``net_arch`` and activation).
 """
 
 from __future__ import annotations
 
 import csv
 import json
-import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -38,13 +37,14 @@ from tensordict import TensorDictBase
 from torch import nn
 from torchrl.envs import EnvBase
 
-from vtrl.bc import RUN_FILE
-from vtrl.policies.checkpoint import check_weights_fit, read_checkpoint, write_checkpoint
+from encoders.build import ENCODER_KINDS
+from encoders.checkpoint import find_checkpoint, load_weights, read_checkpoint, write_checkpoint
 from vtrl.rl.env import make_rl_env
+from vtrl.run_info import RunInfo
 
 #: What the SB3 policy observes, concatenated in this order: the frozen encoder's feature, then proprioception.
 OBSERVATION_KEYS: tuple[str, ...] = ("vt_feature", "proprio")
-#: ``kind`` of the policy checkpoint (config.json) and ``policy`` of its run.json.
+#: ``kind`` of the policy checkpoint (config.json).
 CHECKPOINT_KIND = "sb3-ppo"
 EPISODES_FILE, POLICY_FOLDER = "episodes.csv", "policy"
 #: Columns of ``episodes.csv``: one row per finished episode.
@@ -270,13 +270,6 @@ class EpisodeLog(BaseCallback):
         self.file.flush()
 
 
-def _write_json(path: Path, document: dict[str, Any]) -> None:
-    """Write ``document`` to ``path`` atomically."""
-    tmp = path.with_name(f".{path.name}.partial")
-    tmp.write_text(json.dumps(document, indent=1))
-    os.replace(tmp, path)
-
-
 def learn_sb3_ppo(vec_env: TorchRLVecEnv, out: str | Path, frames: int, seed: int = 0,
                   ppo_kwargs: Mapping[str, Any] | None = None) -> PPO:
     """SB3 ``PPO("MlpPolicy")`` (``ppo_settings``) trained from scratch in ``vec_env`` for ``frames`` env steps,
@@ -304,31 +297,32 @@ def train_sb3_ppo(task: str, encoder: str | Path, out: str | Path, frames: int, 
                   env_kwargs: dict | None = None, seed: int = 0, ppo_kwargs: dict | None = None,
                   reward_type: str = "sparse", parallel: bool = True) -> Path:
     """Train SB3 PPO from scratch on ``task`` (``learn_sb3_ppo``) in ``make_rl_env(task, encoder, num_envs,
-    env_kwargs + reward_type, parallel=parallel)``, the env stack of residual PPO without its base policy.
+    env_kwargs + reward_type, parallel=parallel)``, the env stack of residual PPO without its base policy
+    (``encoder``: a VT-MUSE checkpoint, or the pretraining run folder that holds it).
 
     Writes under ``out``: ``episodes.csv``, ``progress.csv`` (see ``learn_sb3_ppo``) and ``policy/``
-    (config.json + model.safetensors + run.json, loadable by ``SB3Policy.from_pretrained`` and evaluation).
-    ``ppo_kwargs`` override ``DEFAULT_PPO_KWARGS`` (``policy_kwargs``: ``DEFAULT_POLICY_KWARGS``). run.json's
-    ``env`` holds ``env_kwargs`` without the reward type (recorded as ``reward_type``), so that evaluation
-    scores every method with the tasks' default (sparse) return. Returns the policy folder.
+    (a checkpoint folder with its run.json, loadable by ``SB3Policy.from_pretrained`` and evaluation) and the
+    same ``run.json`` (``RunInfo``, stage "sb3"). ``ppo_kwargs`` override ``DEFAULT_PPO_KWARGS``
+    (``policy_kwargs``: ``DEFAULT_POLICY_KWARGS``). run.json's ``env`` holds ``env_kwargs`` without the reward
+    type (in ``settings``), so that evaluation scores every method with the tasks' default (sparse) return.
+    Returns the policy folder.
     """
     env_kwargs = dict(env_kwargs or {})
     if "reward_type" in env_kwargs:
         raise ValueError(f"env_kwargs: pass reward_type as train_sb3_ppo's own argument, found "
                          f"env_kwargs['reward_type'] = {env_kwargs['reward_type']!r}")
     settings = ppo_settings(num_envs, ppo_kwargs)  # validated before the env's workers start
+    encoder = find_checkpoint(encoder, ENCODER_KINDS).resolve()
     vec_env = TorchRLVecEnv(make_rl_env(task, str(encoder), num_envs, {**env_kwargs, "reward_type": reward_type},
                                         parallel=parallel))
     try:
         model = learn_sb3_ppo(vec_env, out, frames, seed, ppo_kwargs)
     finally:
         vec_env.close()
-    folder = SB3Policy.from_model(model).save_pretrained(Path(out) / POLICY_FOLDER)
-    run = {"task": task, "policy": CHECKPOINT_KIND, "encoder": str(Path(encoder).resolve()), "env": env_kwargs,
-           "reward_type": reward_type, "num_envs": num_envs, "seed": seed, "frames": int(model.num_timesteps),
-           "ppo": {k: v for k, v in settings.items() if k != "policy_kwargs"}}
-    _write_json(folder / RUN_FILE, run)
-    return folder
+    run = RunInfo(stage="sb3", seed=seed, settings={**settings, "num_envs": num_envs, "reward_type": reward_type},
+                  task=task, encoder=str(encoder), env=env_kwargs, frames=int(model.num_timesteps))
+    run.write(out)
+    return SB3Policy.from_model(model).save_pretrained(Path(out) / POLICY_FOLDER, beside=[run.write])
 
 
 def _constant_schedule(progress_remaining: float) -> float:
@@ -414,26 +408,28 @@ class SB3Policy(nn.Module):
             "policy_kwargs": self.policy_kwargs,
         }
 
-    def save_pretrained(self, folder: str | Path) -> Path:
-        """Write ``config.json`` + ``model.safetensors`` (the ``ActorCriticPolicy``'s state dict) under ``folder``."""
-        return write_checkpoint(folder, CHECKPOINT_KIND, self.checkpoint_config(), self.policy.state_dict())
+    def save_pretrained(self, folder: str | Path, beside: Sequence[Callable[[Path], object]] = ()) -> Path:
+        """Publish the checkpoint folder (``encoders.checkpoint``) of the ``ActorCriticPolicy``'s state dict, with
+        what ``beside`` writes (a run.json)."""
+        return write_checkpoint(folder, CHECKPOINT_KIND, self.checkpoint_config(), self.policy.state_dict(),
+                                beside=beside)
 
     @classmethod
     def from_pretrained(cls, folder: str | Path) -> SB3Policy:
         """The policy saved in ``folder`` (by ``train_sb3_ppo``/``save_pretrained``), in ``eval()`` mode; raises,
         naming the missing, unexpected and mis-shaped tensors, when the weights do not fit config.json."""
-        config, tensors = read_checkpoint(folder, CHECKPOINT_KIND)
+        ckpt = read_checkpoint(folder, CHECKPOINT_KIND)
+        config = ckpt.config
         required = ("observation_keys", "observation_dims", "action_low", "action_high", "policy_kwargs")
         missing = [k for k in required if k not in config]
         if missing:
-            raise ValueError(f"{folder}/config.json lacks {missing} (expected {list(required)}); it was not written "
+            raise ValueError(f"{ckpt.path}/config.json lacks {missing} (expected {list(required)}); it was not written "
                              f"by SB3Policy.save_pretrained: train the policy again")
         observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(sum(config["observation_dims"]),), dtype=np.float32)
         action_space = gym.spaces.Box(np.asarray(config["action_low"], dtype=np.float32),
                                       np.asarray(config["action_high"], dtype=np.float32), dtype=np.float32)
         sb3_policy = ActorCriticPolicy(observation_space, action_space, _constant_schedule,
                                        **_policy_kwargs_to_sb3(config["policy_kwargs"]))
-        check_weights_fit(sb3_policy.state_dict(), tensors, str(folder), "the policy its config.json describes")
-        sb3_policy.load_state_dict(tensors, strict=True)
+        load_weights(sb3_policy, ckpt.tensors, str(ckpt.path))
         return cls(sb3_policy, config["observation_keys"], config["observation_dims"],
                    config["policy_kwargs"]).eval()

@@ -30,7 +30,7 @@ from torchrl.data.tensor_specs import Composite, TensorSpec, Unbounded
 from torchrl.envs.transforms import Transform
 from torchrl.envs.transforms.utils import _get_reset
 
-from encoders import load_encoder, read_checkpoint
+from encoders import load_encoder, read_model
 
 OUT_KEY = "vt_feature"
 
@@ -67,10 +67,10 @@ class FrameEncodingCounter:
 
 def encoder_task_id(path: str | Path, task: str) -> int:
     """Index of the task named ``task`` in the task list that pretraining stored with the encoder
-    checkpoint at ``path`` (``extra["tasks"]`` of its config.json): the ``task_id`` it conditions on."""
-    tasks = read_checkpoint(path).extra.get("tasks")
+    checkpoint at ``path`` (``tasks`` of its config, ``encoders.build``): the ``task_id`` it conditions on."""
+    tasks = read_model(path)[1].config["tasks"]
     if tasks is None:
-        raise ValueError(f"checkpoint {path} stores no task list (extra['tasks']); it was not written by "
+        raise ValueError(f"checkpoint {path} stores no task list (its config's 'tasks'); it was not written by "
                          f"recipes/pretrain.py: build VTMuseTransform(load_encoder(path), task_id=...) with the "
                          f"task index it was trained with")
     if task not in tasks:
@@ -128,7 +128,7 @@ class VTMuseTransform(Transform):
     @classmethod
     def from_checkpoint(cls, path: str | Path, task: str, **kwargs) -> VTMuseTransform:
         """The transform of the encoder checkpoint at ``path`` for the task named ``task``, whose id is its
-        index in the task list that pretraining stored (``extra["tasks"]`` of the checkpoint's config.json)."""
+        index in the task list that pretraining stored with the checkpoint (``encoder_task_id``)."""
         return cls(load_encoder(path), task_id=encoder_task_id(path, task), **kwargs)
 
     @property
