@@ -29,6 +29,7 @@ import torch.nn.functional as F
 from safetensors.torch import load_file
 from torch import nn
 
+from encoders.checkpoint import check_weights_fit
 from encoders.transformer import LAYER_NORM_EPS, Block, init_weights
 
 _DROPPED_PREFIXES = ("head.", "head_dist.", "fc_norm.")
@@ -109,16 +110,9 @@ def map_timm_state_dict(state: dict[str, torch.Tensor], vit: ViT,
     if "pos_embed" in state:
         state["pos_embed"] = _resize_pos_embed(state["pos_embed"], vit.grid)
     expected = vit.state_dict()
-    missing, unknown = sorted(set(expected) - set(state)), sorted(set(state) - set(expected))
-    wrong = [f"{k}: expected {tuple(expected[k].shape)}, found {tuple(state[k].shape)}"
-             for k in sorted(set(expected) & set(state)) if expected[k].shape != state[k].shape]
-    if missing or unknown or wrong:
-        raise ValueError(
-            f"{source} does not fit the configured ViT (depth {len(vit.blocks)}, width {vit.norm.normalized_shape[0]}, "
-            f"patch {vit.patch_embed.proj.kernel_size[0]}): missing {missing[:6]}{'...' if len(missing) > 6 else ''}, "
-            f"unexpected {unknown[:6]}{'...' if len(unknown) > 6 else ''}, shape mismatches {wrong[:6]}. "
-            f"Set vit_dim, vit_depth, vit_heads, patch_size and mlp_ratio to the checkpoint's architecture"
-        )
+    check_weights_fit(expected, state, source, f"the configured ViT (depth {len(vit.blocks)}, width "
+                      f"{vit.norm.normalized_shape[0]}, patch {vit.patch_embed.proj.kernel_size[0]})",
+                      "Set vit_dim, vit_depth, vit_heads, patch_size and mlp_ratio to the checkpoint's architecture")
     return {k: v.to(expected[k].dtype) for k, v in state.items()}
 
 

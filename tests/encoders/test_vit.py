@@ -49,7 +49,8 @@ def test_pretrained_architecture_mismatch_is_explained(tmp_path):
     source = ViT(16, 8, 32, 2, 2, 4.0, "cls")
     path = tmp_path / "small.safetensors"
     save_file(source.state_dict(), str(path))
-    with pytest.raises(ValueError, match=r"missing \['blocks.2.attn.proj.bias'"):
+    with pytest.raises(ValueError, match=r"not fit the configured ViT \(depth 4.*missing \['blocks.2.attn.proj.bias'.*"
+                                         r"Set vit_dim, vit_depth"):
         _vit(16).load_pretrained(path)
     save_file({**source.state_dict(), "dist_token": torch.zeros(1, 1, 32)}, str(path))
     with pytest.raises(ValueError, match="distilled"):
