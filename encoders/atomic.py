@@ -24,11 +24,16 @@ _UNFINISHED = ".tmp-"  # publish_folder's working folder: .<name>.tmp-<pid>
 
 def write_atomic(path: str | Path, content: str | bytes | Callable[[Path], object]) -> Path:
     """Write ``content`` to ``path`` (parent folders created): text, bytes, or ``content(tmp)`` writing the
-    temporary file ``tmp`` beside it, which keeps ``path``'s suffix for writers that choose their format by
-    it (OpenCV, NumPy). The file is flushed to disk, then renamed onto ``path`` in one step."""
+    temporary file ``tmp``. The file is flushed to disk, then renamed onto ``path`` in one step.
+
+    ``tmp`` has ``path``'s name, for writers that choose their format by the suffix (OpenCV, NumPy), inside
+    the hidden folder ``.<name>.partial-<pid>`` beside ``path``: what a kill leaves there matches no glob
+    of the final names (``*.npz``)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.partial-{os.getpid()}{path.suffix}")
+    work = path.with_name(f".{path.name}.partial-{os.getpid()}")
+    shutil.rmtree(work, ignore_errors=True)
+    work.mkdir(parents=True)
+    tmp = work / path.name
     try:
         if callable(content):
             content(tmp)
@@ -36,9 +41,8 @@ def write_atomic(path: str | Path, content: str | bytes | Callable[[Path], objec
             tmp.write_bytes(content.encode("utf-8") if isinstance(content, str) else content)
         _fsync(tmp)
         os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
     return path
 
 

@@ -177,13 +177,14 @@ def test_write_atomic(tmp_path):
     seen = []
 
     def failing(tmp):
-        seen.append(tmp)
         tmp.write_text("partial")
+        seen.append((tmp, sorted(path.parent.glob("*.json"))))  # what a kill here would leave: unseen by globs
         raise ValueError("writer failed")
 
     with pytest.raises(ValueError, match="writer failed"):
         write_atomic(path, failing)
-    assert seen[0].suffix == ".json" and seen[0].parent == path.parent  # beside it, with its suffix
+    tmp, globbed = seen[0]
+    assert tmp.name == "a.json" and tmp.parent.parent == path.parent and globbed == [path]  # its name, hidden
     assert path.read_bytes() == b"\x00\x01" and sorted(p.name for p in path.parent.iterdir()) == ["a.json"]
     write_atomic(path, lambda tmp: tmp.write_text("by a writer"))
     assert path.read_text() == "by a writer"
