@@ -171,8 +171,8 @@ def _scan(folder: Path) -> dict[int, tuple[bool, int]]:
             outcomes[int(path.stem)] = (bool(success[-1]), len(success))
         except (OSError, ValueError, KeyError, EpisodeFileError):
             path.unlink()  # unreadable: run it again
-    for partial in folder.glob(".*.partial"):
-        partial.unlink()
+    for partial in folder.glob(".*.partial-*"):  # what a kill left mid-write (encoders.atomic.write_atomic)
+        shutil.rmtree(partial, ignore_errors=True)
     return outcomes
 
 

@@ -10,8 +10,8 @@ Rows carry the observation keys (``rgb``, ``tactile_left``, ``tactile_right``,
 ``tactile_depth_left``, ``tactile_depth_right``, ``proprio``), ``action``, ``success`` and the
 bookkeeping keys ``task_id``, ``episode``, ``step``, ``is_first``, ``is_last``.
 
-A dataset is assembled aside (``<name>.partial-<pid>``) and renamed into place when complete, so a
-folder under its final name is always whole. ``open_dataset`` refuses a folder whose files or
+A dataset is assembled aside (``encoders.atomic.publish_folder``) and renamed into place when complete, so
+a folder under its final name is always whole. ``open_dataset`` refuses a folder whose files or
 metadata disagree, naming the problem.
 """
 
