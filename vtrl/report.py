@@ -10,13 +10,14 @@ must share their seed list, or the comparison is refused.
 from __future__ import annotations
 
 import json
-import os
 from collections import defaultdict
 from pathlib import Path
 
 import torch
 from matplotlib.figure import Figure
 from torchrl.collectors import bootstrap_estimate, paired_comparison
+
+from encoders.atomic import write_atomic
 
 RESAMPLES, CONFIDENCE, STAT_SEED = 2000, 0.95, 0
 
@@ -126,8 +127,8 @@ def write_report(summary: dict, out: str | Path, title: str = "Success rate (%)"
         lines += ["", notes]
     lines += ["", "![success rates](success.png)", ""]
     _plot(summary, out / "success.png")
-    _atomic_write(out / "results.json", json.dumps(summary, indent=1))
-    return _atomic_write(out / "report.md", "\n".join(lines))
+    write_atomic(out / "results.json", json.dumps(summary, indent=1))
+    return write_atomic(out / "report.md", "\n".join(lines))
 
 
 def _plot(summary: dict, path: Path) -> None:
@@ -149,10 +150,3 @@ def _plot(summary: dict, path: Path) -> None:
     ax.legend(fontsize=7, ncol=min(3, len(methods)))
     fig.tight_layout()
     fig.savefig(path)
-
-
-def _atomic_write(path: Path, text: str) -> Path:
-    tmp = path.with_name(f".{path.name}.partial")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-    return path

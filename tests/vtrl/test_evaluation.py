@@ -10,6 +10,7 @@ from torchrl.envs import GymEnv
 import envs
 from vtrl.bc import save_training_state
 from vtrl.evaluation import EVAL_SEED_BASE, PolicyActor, evaluate, initial_conditions
+from vtrl.run_info import RunInfo
 
 from ..policies.tiny_act import tiny_policy
 
@@ -18,7 +19,7 @@ from ..policies.tiny_act import tiny_policy
 def policy_dir(tmp_path):
     policy = tiny_policy("act-vision").eval()
     optimizer = policy.make_optimizer()
-    run = {"task": "InsertHDMI", "policy": "act-vision", "encoder": None}
+    run = RunInfo(stage="bc", seed=0, settings={}, task="InsertHDMI", variant="act-vision")
     return save_training_state(tmp_path / "checkpoint", policy, optimizer, run, {"step": 0})
 
 
@@ -57,16 +58,16 @@ def test_videos_need_a_folder(policy_dir):
 
 
 def test_vt_muse_policies_read_the_transform_feature(tmp_path):
-    from encoders import Stage2Model, save_checkpoint
+    from encoders import Stage2Model, save_model
 
     from ..encoders.conftest import tiny_config as tiny_encoder_config
 
     cfg = tiny_encoder_config()  # 16 px camera, 8x8 tactile, 16-d features
     torch.manual_seed(0)
-    encoder = save_checkpoint(tmp_path / "encoder", Stage2Model(cfg), cfg, 2, extra={"tasks": list(envs.TASKS)})
+    encoder = save_model(tmp_path / "encoder", Stage2Model(cfg), cfg, 2, tasks=list(envs.TASKS))
     policy = tiny_policy("act-vt-muse", vt_feature_dim=cfg.latent_dim).eval()
-    run = {"task": "InsertHDMI", "policy": "act-vt-muse", "encoder": str(encoder),
-           "env": {"image_size": cfg.image_size, "tactile_shape": list(cfg.tactile_size)}}
+    run = RunInfo(stage="bc", seed=0, settings={}, task="InsertHDMI", variant="act-vt-muse", encoder=str(encoder),
+                  env={"image_size": cfg.image_size, "tactile_shape": list(cfg.tactile_size)})
     ckpt = save_training_state(tmp_path / "policy", policy, policy.make_optimizer(), run, {"step": 0})
     first = evaluate(ckpt, episodes=1, workers=1)
     assert first["policy"] == "act-vt-muse" and first["episodes"][0]["length"] >= 1
@@ -77,7 +78,7 @@ def test_the_actor_observes_what_the_torchrl_env_stack_gives(tmp_path):
     """A residual policy reads ``vt_feature`` and ``base_action`` from env transforms. Outside a TorchRL env
     (``PolicyActor``, on ``envs.make_env``) they equal, bit for bit and step by step, those of the
     ``TransformedEnv`` that RL trains in, through two re-plans of the base policy's chunks."""
-    from encoders import Stage2Model, save_checkpoint
+    from encoders import Stage2Model, save_model
     from torchrl.envs import Compose, TransformedEnv
     from torchrl.envs.utils import step_mdp
 
@@ -88,7 +89,7 @@ def test_the_actor_observes_what_the_torchrl_env_stack_gives(tmp_path):
 
     cfg = tiny_encoder_config()
     torch.manual_seed(0)
-    encoder = str(save_checkpoint(tmp_path / "encoder", Stage2Model(cfg), cfg, 2, extra={"tasks": list(envs.TASKS)}))
+    encoder = str(save_model(tmp_path / "encoder", Stage2Model(cfg), cfg, 2, tasks=list(envs.TASKS)))
     base = tiny_policy("act-vt-muse", vt_feature_dim=cfg.latent_dim).eval()
     agent = ResidualAgent.for_base(base, vt_feature_dim=cfg.latent_dim)
     torch.nn.init.normal_(agent.actor_net.mlp[-1].weight)  # a residual that moves the action off the base
