@@ -5,19 +5,20 @@ Three ways to shade a GelSight image, side by side:
 | | TACTO (Wang et al., RA-L 2022) | Taxim (Si & Yuan, RA-L 2022) | ours |
 |---|---|---|---|
 | input | depth map from a pyrender camera in the gel | height map of the pressed gel | Winkler indentation ``d`` (``envs.tactile``) |
-| geometry -> light | depth -> surface normals -> Phong with three coloured point lights | gradients (gx, gy) binned -> per-pixel polynomial look-up table (RGB from gx, gy and the pixel's position), calibrated from presses of a ~4 mm ball on the real sensor | normals from ``d`` -> Phong, three coloured lights at a low angle (ManiSkill-ViTac's constants) |
+| geometry -> light | depth -> surface normals -> Phong with three coloured point lights | gradients (gx, gy) binned -> per-pixel polynomial look-up table (RGB from gx, gy and the pixel's position), calibrated from presses of a ~4 mm ball on the real sensor | normals from ``d`` blurred -> Phong, three coloured lights at a low angle (ManiSkill-ViTac's constants) |
 | flat regions | background image; a uniform press shows nothing | the table's constant term; also nothing | a depth-dependent tint (below) |
-| blur, noise | difference from the flat render blurred, added to a real background; noise sigma 7 | the look-up is itself smooth; real background | difference blurred by a Gaussian of ``BLUR_MM``; synthetic background; noise sigma ``noise_std`` |
+| blur, noise | difference from the flat render blurred, added to a real background; noise sigma 7 | the look-up is itself smooth; real background | the indentation blurred by a Gaussian of ``BLUR_MM`` before its normals; synthetic background; noise sigma ``noise_std`` |
 | markers | none | FEM-superposed marker motion | 9 x 7 dots displaced by the shear field (``envs.shear``; FOTS's model) |
 
-Ours, per pixel. With ``d`` the indentation (mm) and pixel pitches ``(p_r, p_c)`` (mm), the gel
-surface's normal is ``n = normalise(dd/dx, dd/dy, 1)`` (derivatives by central differences, in mm
-per mm). Each light ``L`` in ``(1, 0, 0.344)`` green, ``(0, -1, 0.344)`` blue, ``(0, 1, 0.344)`` red
-(normalised) contributes ``155 * (0.6 max(n.L, 0) + 0.1 max(R.V, 0)^5)`` with ``R = 2 (n.L) n - L`` and
-``V = (0, 0, 1)``. The difference from a flat gel's shading is blurred by a Gaussian of ``BLUR_MM``
-(0.5 mm, the elastomer's smoothing) and added to the background. Then
+Ours, per pixel. With ``d`` the indentation (mm) and pixel pitches ``(p_r, p_c)`` (mm), the gel's
+surface is ``s = G * d``, the indentation blurred by a Gaussian ``G`` of ``BLUR_MM`` (0.5 mm, the
+elastomer's smoothing: its surface cannot follow a sharp edge), and its normal is
+``n = normalise(ds/dx, ds/dy, 1)`` (derivatives by central differences, in mm per mm). Each light
+``L`` in ``(1, 0, 0.344)`` green, ``(0, -1, 0.344)`` blue, ``(0, 1, 0.344)`` red (normalised)
+contributes ``Phong(n) = 155 * (0.6 max(n.L, 0) + 0.1 max(R.V, 0)^5)`` with ``R = 2 (n.L) n - L``
+and ``V = (0, 0, 1)``. Its difference from a flat gel's shading is added to the background. Then
 
-    I = (background + blurred Phong difference - tint(d)) * (1 - MARKER_ALPHA * markers) + noise,
+    I = (background + Phong(n) - Phong(flat) - tint(d)) * (1 - MARKER_ALPHA * markers) + noise,
     tint(d) = TINT_CONTACT * (1 - exp(-d / TINT_DEPTH_MM)) + TINT_PER_MM * d,
 
 ``TINT_CONTACT`` = (22, 27, 32) grey levels (R, G, B) reached within ``TINT_DEPTH_MM`` = 0.25 mm, and
@@ -44,7 +45,7 @@ import numpy as np
 
 #: The GelSight Mini's active area (mm): along the finger (rows) x across (cols).
 PAD_MM = (18.6, 14.3)
-#: Gaussian blur of the shading difference (mm, sigma).
+#: Gaussian blur of the indentation before its normals are taken (mm, sigma): the gel surface's smoothing.
 BLUR_MM = 0.5
 #: Darkening of the pressed gel (grey levels, R, G, B): saturating with the contact, and per mm.
 TINT_CONTACT = np.array([22.0, 27.0, 32.0], np.float32)
@@ -131,28 +132,33 @@ class GelMarkers:
         mask = np.minimum((np.exp(-0.5 * er * er)[:, :, None] * np.exp(-0.5 * ec * ec)[:, None, :]).sum(axis=0), 1.0)
         mask[mask < 1e-12] = 0.0  # no subnormal float32 (they would slow every product 50x)
         self.rest_mask = mask.astype(np.float32)
-        #: What the markers leave of the light, (h, w): 1 - MARKER_ALPHA * mask.
+        #: What the markers leave of the light, (h, w): 1 - MARKER_ALPHA * mask; and the same in each
+        #: of the three channels, (h, w, 3).
         self.rest_factor = (1.0 - MARKER_ALPHA * self.rest_mask).astype(np.float32)
+        self.rest_factor3 = np.ascontiguousarray(np.repeat(self.rest_factor[..., None], 3, axis=-1))
+        # Flat (h w 2,) per pixel (col, row): its own position, and the pixels per mm of a field's
+        # (x, z) (flat, so that the arithmetic runs one long loop).
         gr, gc = np.meshgrid(np.arange(h, dtype=np.float32), np.arange(w, dtype=np.float32), indexing="ij")
-        self._grid = np.stack([gc, gr], axis=-1)  # (h, w, 2): (col, row) of each pixel
-        self._inv_pitch = np.array([1.0 / self.mm_per_pixel[1], 1.0 / self.mm_per_pixel[0]], np.float32)  # (x, z)
-        self._neg_inv_pitch = -self._inv_pitch
+        self._grid = np.stack([gc, gr], axis=-1).reshape(-1)
+        self._neg_inv_pitch = np.tile(np.array([-1.0 / self.mm_per_pixel[1], -1.0 / self.mm_per_pixel[0]], np.float32), h * w)
 
     def _warp(self, image: np.ndarray, shear_mm: np.ndarray, border: float) -> np.ndarray:
-        """``image`` (h, w) sampled at ``x - u(x)`` for each of the fields (P, h, w, 2): (P, h, w)."""
+        """``image`` (h, w) or (h, w, 3) sampled at ``x - u(x)`` for each of the fields (P, h, w, 2):
+        (P, h, w) or (P, h, w, 3)."""
         n, h, w = shear_mm.shape[0], *self.shape
-        maps = shear_mm * self._neg_inv_pitch  # (P, h, w, 2): (col, row) offsets in pixels
-        maps += self._grid  # (h, w, 2): each pixel's own (col, row)
-        out = cv2.remap(image, maps.reshape(n * h, w, 2), None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=border)
-        return out.reshape(n, h, w)
+        maps = shear_mm.reshape(n, -1) * self._neg_inv_pitch  # (P, h w 2): (col, row) offsets in pixels
+        maps += self._grid  # each pixel's own (col, row)
+        out = cv2.remap(image, maps.reshape(n * h, w, 2), None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=(border,) * 4)
+        return out.reshape(n, *image.shape)
 
     def mask(self, shear_mm: np.ndarray | None) -> np.ndarray:
         """(h, w) float32 in [0, 1], 1 at a dot's centre, under the field (h, w, 2) (at rest if None)."""
         return self.rest_mask if shear_mm is None else self._warp(self.rest_mask, shear_mm[None], 0.0)[0]
 
     def factor(self, shear_mm: np.ndarray) -> np.ndarray:
-        """(P, h, w) float32: ``1 - MARKER_ALPHA * mask`` under each of the fields (P, h, w, 2)."""
-        return self._warp(self.rest_factor, shear_mm, 1.0)
+        """(P, h, w, 3) float32: ``1 - MARKER_ALPHA * mask`` under each of the fields (P, h, w, 2),
+        in each of the three channels."""
+        return self._warp(self.rest_factor3, shear_mm, 1.0)
 
 
 def no_contact_image(shape: tuple[int, int], mm_per_pixel=None) -> np.ndarray:
@@ -166,6 +172,8 @@ def no_contact_image(shape: tuple[int, int], mm_per_pixel=None) -> np.ndarray:
 #: The look-up tables' ranges: surface slopes (mm/mm) in [-SLOPE_MAX, SLOPE_MAX], depths in [0, 4] mm.
 SLOPE_MAX, SLOPE_BINS = 3.0, 121
 DEPTH_MAX_MM, DEPTH_BINS = 4.0, 401
+#: The pixel noise's bank holds this many images' worth of normal samples (``GelShader``).
+NOISE_BANK_IMAGES = 16
 
 
 def _phong_table() -> np.ndarray:
@@ -177,23 +185,41 @@ def _phong_table() -> np.ndarray:
 
 
 def _tint_table() -> np.ndarray:
-    """(1, DEPTH_BINS, 3) float32: ``tint(d)`` for d on a regular grid over [0, DEPTH_MAX_MM]."""
+    """(2, DEPTH_BINS, 3) float32: ``tint(d)`` for d on a regular grid over [0, DEPTH_MAX_MM], twice
+    (row 1 repeats row 0: reading row 0, the bilinear look-up stays inside the table, which is
+    OpenCV's fast path)."""
     d = np.linspace(0.0, DEPTH_MAX_MM, DEPTH_BINS, dtype=np.float32)[None, :]
-    return np.ascontiguousarray(tint(d), dtype=np.float32)
+    return np.ascontiguousarray(np.repeat(tint(d), 2, axis=0), dtype=np.float32)
 
 
 _PHONG_TABLE = _phong_table()
 _TINT_TABLE = _tint_table()
 
 
+def _blur_kernels(sigma_px: float, bins_per_px: float) -> tuple[np.ndarray, np.ndarray]:
+    """Correlation kernels along one image axis, (k, 1) float32 each: the Gaussian blur of
+    ``sigma_px`` (``2 ceil(2 sigma) + 1`` taps, summing to 1), and the central difference of the
+    blurred map, ``(B[i + 1] - B[i - 1]) / 2``, times ``bins_per_px`` (two taps longer)."""
+    taps = 2 * int(np.ceil(2.0 * sigma_px)) + 1
+    smooth = cv2.getGaussianKernel(taps, sigma_px)[:, 0]  # (taps,) float64
+    slope = np.convolve(smooth, [-0.5 * bins_per_px, 0.0, 0.5 * bins_per_px])  # (taps + 2,)
+    return smooth.astype(np.float32)[:, None], slope.astype(np.float32)[:, None]
+
+
 class GelShader:
     """Renders indentation maps (and shear fields) of one size into tactile RGB images.
 
-    The Phong term and the tint are evaluated through look-up tables (``_PHONG_TABLE`` over the two
-    slopes, 0.05 per bin, slopes beyond +-3 clamped; ``_TINT_TABLE`` over the depth, 0.01 mm per bin),
-    interpolated bilinearly by ``cv2.remap``: the documented formulas, tabulated, as Taxim tabulates its
-    calibrated polynomial (and cheaper than evaluating them per pixel). Several pads render in one
-    pass, stacked along the rows with replicated border rows between them.
+    The Phong term and the tint are evaluated through look-up tables, by ``cv2.remap``: the
+    documented formulas, tabulated, as Taxim tabulates its calibrated polynomial (and cheaper than
+    evaluating them per pixel), interpolated bilinearly: ``_PHONG_TABLE`` over the two slopes, 0.05
+    per bin, slopes beyond +-3 clamped; ``_TINT_TABLE`` over the depth, 0.01 mm per bin. Each pad's blur and slopes are one
+    separable filter per slope (the Gaussian, and the central difference of the blurred map); the
+    look-ups and the rest run on all pads at once.
+
+    The pixel noise is read from a bank of ``NOISE_BANK_IMAGES`` images' worth of normal samples,
+    drawn once (fixed seed): the pads' images take the window that starts at an offset drawn from
+    ``rng``, so the images are deterministic given the env's seed, and a step draws one integer
+    instead of the images' worth of normal samples.
 
     Args:
         shape: (h, w) of the maps.
@@ -208,24 +234,19 @@ class GelShader:
         self.markers = GelMarkers(self.shape, self.mm_per_pixel)
         self.background = gel_background(self.shape)  # without markers
         self.rest_image = self.background * self.markers.rest_factor[..., None]  # float32
-        self._rest_u8 = _to_uint8(self.rest_image.copy())
-        self._rest_factor3 = np.repeat(self.markers.rest_factor[..., None], 3, axis=-1)  # (h, w, 3)
-        sr, sc = (BLUR_MM / p for p in self.mm_per_pixel)
-        ksize = (2 * int(np.ceil(2 * sc)) + 1, 2 * int(np.ceil(2 * sr)) + 1)  # (w, h)
-        self._blur = (ksize, sc, sr)
-        self._border = ksize[1] // 2  # replicated rows above and below each pad in the stack
-        b, (h, w) = self._border, self.shape
-        self._padded_background = np.concatenate([self.background[:1]] * b + [self.background] + [self.background[-1:]] * b)
-        # Sobel's [-1, 0, 1] over 2 pixels -> slope per mm -> a bin of the Phong table.
-        per_bin = (SLOPE_BINS - 1) / (2.0 * SLOPE_MAX)
-        self._sobel_scale = (0.5 * per_bin / self.mm_per_pixel[1], 0.5 * per_bin / self.mm_per_pixel[0])  # (x, y)
-        self._sobel_delta = 0.5 * (SLOPE_BINS - 1)
+        self._rest_u8 = _to_uint8(self.rest_image)
+        # The blur's sigma in pixels, and the slope per mm -> a bin of the Phong table.
+        sigma_r, sigma_c = (BLUR_MM / p for p in self.mm_per_pixel)
+        per_slope = (SLOPE_BINS - 1) / (2.0 * SLOPE_MAX)
+        smooth_c, slope_c = _blur_kernels(sigma_c, per_slope / self.mm_per_pixel[1])
+        smooth_r, slope_r = _blur_kernels(sigma_r, per_slope / self.mm_per_pixel[0])
+        self._kernels_x = (slope_c, smooth_r)  # (along the columns, along the rows): the slope along x
+        self._kernels_y = (smooth_c, slope_r)  # the slope along y
+        self._slope_delta = 0.5 * (SLOPE_BINS - 1)  # the table's bin of slope 0
         self._tint_scale = np.float32((DEPTH_BINS - 1) / DEPTH_MAX_MM)
-        # The padded stack's rows as indices into a pad's rows: b copies of row 0, the rows, b copies
-        # of the last row (one ``np.take`` builds the replicated border rows).
-        self._stack_rows = np.concatenate([np.zeros(b, np.intp), np.arange(h), np.full(b, h - 1, np.intp)])
+        h, w = self.shape
+        self._noise = self.noise_std * np.random.default_rng(0).standard_normal(NOISE_BANK_IMAGES * h * w * 3, dtype=np.float32)
         self._work = {}  # n -> _Work buffers for n pads
-        self._noise = {}  # n -> (n h, 3 w) float32 buffer for the pixel noise
 
     def render(self, depth_mm: np.ndarray, rng: np.random.Generator | None = None, shear_mm: np.ndarray | None = None) -> np.ndarray:
         """Indentation in mm, (h, w) or (P, h, w) for P pads (and optionally the shear fields in mm,
@@ -238,65 +259,57 @@ class GelShader:
             shear = shear_mm[None] if single else shear_mm
             if shear.shape != (*depth.shape, 2):
                 raise ValueError(f"shear field of shape {(*depth.shape, 2)} expected, got {shear_mm.shape}")
-        n, (h, w), b = depth.shape[0], self.shape, self._border
-        pressed = depth.any(axis=(1, 2))
-        if not pressed.any():
+        if self.noise_std > 0 and rng is None:
+            raise ValueError("noise_std > 0 needs a random generator: pass the env's np_random")
+        if self.noise_std > 0 and depth.shape[0] >= NOISE_BANK_IMAGES:
+            raise ValueError(
+                f"at most {NOISE_BANK_IMAGES - 1} noisy maps render at once (the noise bank's size), got "
+                f"{depth.shape[0]}: render them in groups"
+            )
+        n, (h, w) = depth.shape[0], self.shape
+        if not depth.any():
             # No contact, so no shear either (the field is zero without contact).
             if self.noise_std == 0:
                 return (self._rest_u8 if single else np.broadcast_to(self._rest_u8, (n, h, w, 3))).copy()
-            image = np.broadcast_to(self.rest_image, (n, h, w, 3)).copy()
+            image = np.broadcast_to(self.rest_image, (n, h, w, 3))
         else:
-            rows = h + 2 * b
             work = self._work.get(n)
             if work is None:
-                work = self._work[n] = _Work(n * rows, w)
-            # (Every intermediate goes into the same preallocated buffers at every step: no
-            # allocation per step; the values are those of freshly allocated outputs.)
-            flat = np.take(depth, self._stack_rows, axis=1, out=work.flat.reshape(n, rows, w)).reshape(n * rows, w)
-            ksize, sigma_x, sigma_y = self._blur
-            bx = cv2.Sobel(flat, cv2.CV_32F, 1, 0, dst=work.bx, ksize=1, scale=self._sobel_scale[0], delta=self._sobel_delta, borderType=cv2.BORDER_REPLICATE)
-            by = cv2.Sobel(flat, cv2.CV_32F, 0, 1, dst=work.by, ksize=1, scale=self._sobel_scale[1], delta=self._sobel_delta, borderType=cv2.BORDER_REPLICATE)
-            diff = cv2.remap(_PHONG_TABLE, bx, by, cv2.INTER_LINEAR, dst=work.diff, borderMode=cv2.BORDER_REPLICATE)
-            blurred = cv2.GaussianBlur(diff, ksize, sigma_x, dst=work.blurred, sigmaY=sigma_y, borderType=cv2.BORDER_REPLICATE)
-            index = np.multiply(flat, self._tint_scale, out=work.bx)  # (bx is no longer needed)
-            blurred -= cv2.remap(_TINT_TABLE, index, work.zeros, cv2.INTER_LINEAR, dst=work.diff, borderMode=cv2.BORDER_REPLICATE)
-            # The pads' rows without the border rows, plus the background: a new contiguous array.
-            image = np.add(blurred.reshape(n, rows, w, 3)[:, b : b + h], self.background)  # (n, h, w, 3)
-            # The markers (factor broadcast over the three channels).
-            if shear_mm is not None and shear.any():
-                image *= self.markers.factor(shear)[..., None]
-            else:
-                image *= self._rest_factor3
-        if self.noise_std > 0:
-            if rng is None:
-                raise ValueError("noise_std > 0 needs a random generator: pass the env's np_random")
-            # OpenCV's generator, seeded from ``rng`` for each image: deterministic given the env's
-            # seed, and 2.5x cheaper than NumPy's normal draws at this size.
-            noise = self._noise.get(n)
-            if noise is None:
-                noise = self._noise[n] = np.empty((n * h, w * 3), np.float32)
-            cv2.setRNGSeed(int(rng.integers(2**31)))
-            cv2.randn(noise, 0.0, self.noise_std)
-            image += noise.reshape(n, h, w, 3)
-        out = _to_uint8(image)
+                work = self._work[n] = _Work(n, h, w)
+            # (Every intermediate goes into the same preallocated buffers at every step.)
+            for p in range(n):  # the blurred indentation's slopes, as bins of the Phong table
+                cv2.sepFilter2D(depth[p], cv2.CV_32F, *self._kernels_x, dst=work.bx[p], delta=self._slope_delta, borderType=cv2.BORDER_REPLICATE)
+                cv2.sepFilter2D(depth[p], cv2.CV_32F, *self._kernels_y, dst=work.by[p], delta=self._slope_delta, borderType=cv2.BORDER_REPLICATE)
+            image = cv2.remap(_PHONG_TABLE, work.bx.reshape(n * h, w), work.by.reshape(n * h, w), cv2.INTER_LINEAR, dst=work.image, borderMode=cv2.BORDER_REPLICATE)
+            index = np.multiply(depth.reshape(n * h, w), self._tint_scale, out=work.index)
+            image -= cv2.remap(_TINT_TABLE, index, work.zeros, cv2.INTER_LINEAR, dst=work.tint, borderMode=cv2.BORDER_REPLICATE)
+            image = image.reshape(n, h, w, 3)
+            image += self.background
+            # The markers.
+            image *= self.markers.factor(shear) if shear_mm is not None and shear.any() else self.markers.rest_factor3
+        if self.noise_std == 0:
+            out = _to_uint8(image)
+        else:
+            size = n * h * w * 3
+            start = int(rng.integers(self._noise.size - size + 1))
+            out = _to_uint8(image, self._noise[start : start + size])
         return out[0] if single else out
 
 
 class _Work:
-    """``GelShader.render``'s intermediate buffers for a stack of ``rows`` x ``w`` pixels."""
+    """``GelShader.render``'s intermediate buffers for ``n`` pads of ``h`` x ``w`` pixels."""
 
-    def __init__(self, rows: int, w: int):
-        self.flat = np.empty((rows, w), np.float32)  # the depths with border rows
-        self.bx = np.empty((rows, w), np.float32)  # Phong table coordinates, then the tint's
-        self.by = np.empty((rows, w), np.float32)
-        self.zeros = np.zeros((rows, w), np.float32)  # the tint table's row coordinate
-        self.diff = np.empty((rows, w, 3), np.float32)  # Phong difference, then the tint
-        self.blurred = np.empty((rows, w, 3), np.float32)
+    def __init__(self, n: int, h: int, w: int):
+        self.bx = np.empty((n, h, w), np.float32)  # Phong table coordinates: the slope along x
+        self.by = np.empty((n, h, w), np.float32)  # and along y
+        self.index = np.empty((n * h, w), np.float32)  # the tint table's column
+        self.zeros = np.zeros((n * h, w), np.float32)  # and its row
+        self.image = np.empty((n * h, w, 3), np.float32)  # the Phong difference, then the image
+        self.tint = np.empty((n * h, w, 3), np.float32)
 
 
-def _to_uint8(image: np.ndarray) -> np.ndarray:
-    """Round to the nearest integer and saturate to [0, 255] (in place on ``image``)."""
-    image += 0.5
-    np.maximum(image, 0.0, out=image)  # np.clip's values, without its Python wrapper (~2 us)
-    np.minimum(image, 255.0, out=image)
-    return image.astype(np.uint8)
+def _to_uint8(image: np.ndarray, noise: np.ndarray | None = None) -> np.ndarray:
+    """``image`` (float32, any shape) plus ``noise`` (as many values) rounded to the nearest integer
+    (half to even) and saturated to [0, 255], uint8 of ``image``'s shape, in one pass."""
+    flat = image.reshape(1, -1)  # one channel: OpenCV adds a scalar to the first channel only
+    return cv2.add(flat, 0.0 if noise is None else noise.reshape(1, -1), dtype=cv2.CV_8U).reshape(image.shape)
