@@ -99,7 +99,7 @@ MAX_TRACKING_ROTATION = 0.05
 MIN_HALF_GAP = 0.0005  # m, each finger's closest approach to the centre line
 PROPRIO_DIM = 15
 _DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC)
-_DIVERGENCE_INDEX = np.array([int(w) for w in _DIVERGENCE_WARNINGS])
+_DIVERGENCE_INDEX = tuple(int(w) for w in _DIVERGENCE_WARNINGS)
 
 
 class VisuoTactileEnv(gym.Env):
@@ -140,6 +140,7 @@ class VisuoTactileEnv(gym.Env):
         self._finger_qpos = self.model.jnt_qposadr[fingers]
         self._finger_qvel = self.model.jnt_dofadr[fingers]
         self._finger_act = [self._id(mujoco.mjtObj.mjOBJ_ACTUATOR, f"finger_{s}") for s in ("left", "right")]
+        self._proprio_index = (int(self._hand_qpos), int(self._hand_qvel), *self._finger_qpos.tolist(), *self._finger_qvel.tolist())
 
         self.ranges = self._resolve_ranges(self.config.extra)
         self.hidden_space = spaces.Dict(
@@ -148,7 +149,6 @@ class VisuoTactileEnv(gym.Env):
         self.sample: dict[str, float] = {}
         self._target_pos = np.zeros(3)
         self._target_quat = np.array([1.0, 0.0, 0.0, 0.0])
-        self._proprio_buffer = np.zeros(PROPRIO_DIM)
 
         cfg = self.config
         #: The two gel pads' sensors (``envs.tactile.GelPadSensor``), for their geometry: ``geom_id``,
@@ -333,8 +333,8 @@ class VisuoTactileEnv(gym.Env):
         mujoco.mj_resetData(self.model, self.data)
         self._reset_task()
         mujoco.mj_forward(self.model, self.data)
-        for _ in range(self.settle_steps):
-            mujoco.mj_step(self.model, self.data)
+        if self.settle_steps:
+            mujoco.mj_step(self.model, self.data, nstep=self.settle_steps)
         self._capture_touch(reset=True)
         self._divergences = self._divergence_count()
         self._needs_reset = False
@@ -347,10 +347,10 @@ class VisuoTactileEnv(gym.Env):
             raise RuntimeError("step() called before reset() or after the simulation diverged: call reset()")
         action = self._check_action(action)
         self._apply_action(action)
-        for _ in range(self.n_substeps):
-            mujoco.mj_step(self.model, self.data)
+        mujoco.mj_step(self.model, self.data, nstep=self.n_substeps)
         self._capture_touch()
-        unstable = self._divergence_count() > self._divergences or not np.isfinite(self.data.qpos).all()
+        # (A NaN or an infinity makes the sum non-finite; MuJoCo flags positions beyond 1e10 itself.)
+        unstable = self._divergence_count() > self._divergences or not math.isfinite(self.data.qpos.sum())
         if unstable:
             self._needs_reset = True
             info = {"is_success": False, "sim_unstable": True}
@@ -382,13 +382,15 @@ class VisuoTactileEnv(gym.Env):
             raise ValueError(
                 f"action must have shape (7,) (translation 3, rotation 3, gripper 1); got shape {a.shape}"
             )
-        if not np.isfinite(a).all():
-            raise ValueError(f"action must be finite; got {a.tolist()} (NaN or infinity): the step was not taken")
-        return np.minimum(np.maximum(a, -1.0), 1.0)  # np.clip's values, without its Python wrapper
+        values = a.tolist()  # seven Python floats: cheaper to check and clip than NumPy calls
+        if not all(map(math.isfinite, values)):
+            raise ValueError(f"action must be finite; got {values} (NaN or infinity): the step was not taken")
+        return np.array([min(max(v, -1.0), 1.0) for v in values])  # (7,) float64, clipped to [-1, 1]
 
     def _apply_action(self, a: np.ndarray) -> None:
         cfg = self.config
-        hand_pos, hand_quat = self.hand_pos, self.hand_quat
+        q = self._hand_qpos
+        hand_pos, hand_quat = self.data.qpos[q : q + 3], self.data.qpos[q + 3 : q + 7]  # views, read only
         # Anti-windup first: the target is kept within the controller's error limit of the measured
         # pose (a blocked hand's target does not run away); then the commanded increment.
         # (Norms as math.sqrt(x . x): what np.linalg.norm computes for a vector, without its overhead.)
@@ -406,8 +408,10 @@ class VisuoTactileEnv(gym.Env):
         self._target_quat = canonical(quat / math.sqrt(quat.dot(quat)))
         self.data.mocap_pos[self._mocap] = self._target_pos
         self.data.mocap_quat[self._mocap] = self._target_quat
-        half = MIN_HALF_GAP + (MAX_GAP / 2.0 - MIN_HALF_GAP) * (1.0 - a[6]) / 2.0
-        self.data.ctrl[self._finger_act] = half
+        half = MIN_HALF_GAP + (MAX_GAP / 2.0 - MIN_HALF_GAP) * (1.0 - float(a[6])) / 2.0
+        ctrl = self.data.ctrl
+        for actuator in self._finger_act:
+            ctrl[actuator] = half
 
     def _sync_geometry(self) -> None:
         """Poses and contacts of the state after the last sub-step (mj_step leaves those of the
@@ -427,7 +431,8 @@ class VisuoTactileEnv(gym.Env):
     def _divergence_count(self) -> int:
         """How often MuJoCo found NaN, infinite or huge positions, velocities or accelerations (it
         then resets the state by itself, so the count is the only trace)."""
-        return int(self.data.warning.number[_DIVERGENCE_INDEX].sum())
+        number = self.data.warning.number.tolist()
+        return sum(number[i] for i in _DIVERGENCE_INDEX)
 
     def _get_obs(self) -> dict:
         cfg = self.config
@@ -451,15 +456,13 @@ class VisuoTactileEnv(gym.Env):
         return obs
 
     def _proprio(self) -> np.ndarray:
-        q, v = self._hand_qpos, self._hand_qvel
-        qpos, qvel, out = self.data.qpos, self.data.qvel, self._proprio_buffer  # out: (15,) float64
-        out[0:7] = qpos[q : q + 7]
-        if out[3] < 0:  # canonical(): w >= 0
-            np.negative(out[3:7], out=out[3:7])
-        out[7] = qpos[self._finger_qpos].sum()
-        out[8:14] = qvel[v : v + 6]
-        out[14] = qvel[self._finger_qvel].sum()
-        return out.astype(np.float32)
+        # Python floats (the same doubles; a few list operations are cheaper than NumPy calls).
+        q, v, left, right, left_v, right_v = self._proprio_index
+        qpos, qvel = self.data.qpos.tolist(), self.data.qvel.tolist()
+        pose = qpos[q : q + 7]
+        if pose[3] < 0:  # canonical(): w >= 0
+            pose[3:7] = [-x for x in pose[3:7]]
+        return np.array([*pose, qpos[left] + qpos[right], *qvel[v : v + 6], qvel[left_v] + qvel[right_v]], np.float32)  # (15,)
 
 
 def compose_frame(obs: dict) -> np.ndarray:

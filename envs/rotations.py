@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 
@@ -9,7 +11,7 @@ import numpy as np
 def rotvec_to_quat(rotvec: np.ndarray) -> np.ndarray:
     """Axis-angle vector (3,) -> unit quaternion (4,)."""
     quat = np.empty(4)
-    angle = float(np.linalg.norm(rotvec))
+    angle = math.sqrt(rotvec.dot(rotvec))  # np.linalg.norm's value, without its overhead
     if angle < 1e-12:
         return np.array([1.0, 0.0, 0.0, 0.0])
     mujoco.mju_axisAngle2Quat(quat, rotvec / angle, angle)

@@ -189,11 +189,10 @@ class ShearFields:
                 cv2.distanceTransform((~contact[p]).view(np.uint8), cv2.DIST_L2, 5, dst=dist[p])
         if decay:
             # From a table at 1/16 pixel (SIMD exp loops round some elements differently from call
-            # to call; the observation must not change).
-            index = (dist.reshape(n_pads, 1, -1) * np.float32(_STEPS)).astype(np.intp)
-            np.minimum(index, self._weights.size - 1, out=index)
-            planes *= self._weights[index]  # (P, 2, N) x (P, 1, N)
-        u = np.ascontiguousarray(planes.transpose(0, 2, 1)).reshape(n_pads, rows, cols, 2)  # (P, rows, cols, 2)
-        np.maximum(u, -MAX_SHEAR_MM, out=u)  # np.clip's values, without its Python wrapper
-        np.minimum(u, MAX_SHEAR_MM, out=u)
-        return u
+            # to call; the observation must not change); ``take`` clips the index to the table.
+            index = (dist.reshape(n_pads, 1, -1) * np.float32(_STEPS)).astype(np.int32)
+            planes *= np.take(self._weights, index, mode="clip")  # (P, 2, N) x (P, 1, N)
+        np.maximum(planes, -MAX_SHEAR_MM, out=planes)  # np.clip's values, without its Python wrapper
+        np.minimum(planes, MAX_SHEAR_MM, out=planes)
+        # The x and z planes interleaved (OpenCV's merge: a transposing copy in NumPy is 6x slower).
+        return cv2.merge([planes[:, 0], planes[:, 1]]).reshape(n_pads, rows, cols, 2)  # (P, rows, cols, 2)
