@@ -43,6 +43,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from envs.tactile import MAX_SHEAR_MM
+
 #: The GelSight Mini's active area (mm): along the finger (rows) x across (cols).
 PAD_MM = (18.6, 14.3)
 #: Gaussian blur of the indentation before its normals are taken (mm, sigma): the gel surface's smoothing.
@@ -133,32 +135,39 @@ class GelMarkers:
         mask[mask < 1e-12] = 0.0  # no subnormal float32 (they would slow every product 50x)
         self.rest_mask = mask.astype(np.float32)
         #: What the markers leave of the light, (h, w): 1 - MARKER_ALPHA * mask; and the same in each
-        #: of the three channels, (h, w, 3).
+        #: of the four channels ``GelShader`` renders in (RGB and padding), (h, w, 4).
         self.rest_factor = (1.0 - MARKER_ALPHA * self.rest_mask).astype(np.float32)
-        self.rest_factor3 = np.ascontiguousarray(np.repeat(self.rest_factor[..., None], 3, axis=-1))
-        # Flat (h w 2,) per pixel (col, row): its own position, and the pixels per mm of a field's
-        # (x, z) (flat, so that the arithmetic runs one long loop).
+        self.rest_factor4 = np.ascontiguousarray(np.repeat(self.rest_factor[..., None], 4, axis=-1))
+        # The warps sample copies of the mask and the factor with a margin of their border value (0
+        # and 1) as wide as the largest field (``MAX_SHEAR_MM``) moves a sample, so that every
+        # sample's neighbourhood lies inside the copy (OpenCV's fast path; a larger field still
+        # reads the constant border).
+        m = int(np.ceil(MAX_SHEAR_MM / min(self.mm_per_pixel))) + 2
+        self._padded_mask = np.pad(self.rest_mask, m, constant_values=0.0)
+        self._padded_factor4 = np.pad(self.rest_factor4, ((m, m), (m, m), (0, 0)), constant_values=1.0)
+        # Flat (h w 2,) per pixel (col, row): its own position in the copies, and the pixels per mm
+        # of a field's (x, z) (flat, so that the arithmetic runs one long loop).
         gr, gc = np.meshgrid(np.arange(h, dtype=np.float32), np.arange(w, dtype=np.float32), indexing="ij")
-        self._grid = np.stack([gc, gr], axis=-1).reshape(-1)
+        self._grid = np.stack([gc, gr], axis=-1).reshape(-1) + np.float32(m)
         self._neg_inv_pitch = np.tile(np.array([-1.0 / self.mm_per_pixel[1], -1.0 / self.mm_per_pixel[0]], np.float32), h * w)
 
-    def _warp(self, image: np.ndarray, shear_mm: np.ndarray, border: float) -> np.ndarray:
-        """``image`` (h, w) or (h, w, 3) sampled at ``x - u(x)`` for each of the fields (P, h, w, 2):
-        (P, h, w) or (P, h, w, 3)."""
+    def _warp(self, padded: np.ndarray, shear_mm: np.ndarray, border: float) -> np.ndarray:
+        """An image (its padded copy, (H, W) or (H, W, 4)) sampled at ``x - u(x)`` for each of the
+        fields (P, h, w, 2): (P, h, w) or (P, h, w, 4)."""
         n, h, w = shear_mm.shape[0], *self.shape
         maps = shear_mm.reshape(n, -1) * self._neg_inv_pitch  # (P, h w 2): (col, row) offsets in pixels
         maps += self._grid  # each pixel's own (col, row)
-        out = cv2.remap(image, maps.reshape(n * h, w, 2), None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=(border,) * 4)
-        return out.reshape(n, *image.shape)
+        out = cv2.remap(padded, maps.reshape(n * h, w, 2), None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=(border,) * 4)
+        return out.reshape(n, h, w, *padded.shape[2:])
 
     def mask(self, shear_mm: np.ndarray | None) -> np.ndarray:
         """(h, w) float32 in [0, 1], 1 at a dot's centre, under the field (h, w, 2) (at rest if None)."""
-        return self.rest_mask if shear_mm is None else self._warp(self.rest_mask, shear_mm[None], 0.0)[0]
+        return self.rest_mask if shear_mm is None else self._warp(self._padded_mask, shear_mm[None], 0.0)[0]
 
     def factor(self, shear_mm: np.ndarray) -> np.ndarray:
-        """(P, h, w, 3) float32: ``1 - MARKER_ALPHA * mask`` under each of the fields (P, h, w, 2),
-        in each of the three channels."""
-        return self._warp(self.rest_factor3, shear_mm, 1.0)
+        """(P, h, w, 4) float32: ``1 - MARKER_ALPHA * mask`` under each of the fields (P, h, w, 2),
+        in each of the four channels ``GelShader`` renders in."""
+        return self._warp(self._padded_factor4, shear_mm, 1.0)
 
 
 def no_contact_image(shape: tuple[int, int], mm_per_pixel=None) -> np.ndarray:
@@ -166,7 +175,7 @@ def no_contact_image(shape: tuple[int, int], mm_per_pixel=None) -> np.ndarray:
     background with the markers at rest (GelSight Mini pitch unless ``mm_per_pixel`` is given)."""
     shape = tuple(shape)
     markers = GelMarkers(shape, _pitch(shape, mm_per_pixel))
-    return _to_uint8(gel_background(shape) * markers.rest_factor[..., None])
+    return _to_uint8(_rgba(gel_background(shape) * markers.rest_factor[..., None]))
 
 
 #: The look-up tables' ranges: surface slopes (mm/mm) in [-SLOPE_MAX, SLOPE_MAX], depths in [0, 4] mm.
@@ -176,20 +185,28 @@ DEPTH_MAX_MM, DEPTH_BINS = 4.0, 401
 NOISE_BANK_IMAGES = 16
 
 
+def _rgba(rgb: np.ndarray) -> np.ndarray:
+    """(..., 3) -> (..., 4) float32 with a zero fourth channel: OpenCV's remap has SIMD paths for
+    four channels, not three (a 4-channel look-up is about 2x faster), so the shader works in RGB
+    plus padding."""
+    return np.ascontiguousarray(np.concatenate([rgb, np.zeros((*rgb.shape[:-1], 1), rgb.dtype)], axis=-1), dtype=np.float32)
+
+
 def _phong_table() -> np.ndarray:
-    """(SLOPE_BINS, SLOPE_BINS, 3) float32: the Phong difference from flat, indexed [dy bin, dx bin]."""
+    """(SLOPE_BINS, SLOPE_BINS, 4) float32: the Phong difference from flat (RGB, padding), indexed
+    [dy bin, dx bin]."""
     slopes = np.linspace(-SLOPE_MAX, SLOPE_MAX, SLOPE_BINS, dtype=np.float32)
     dy, dx = np.meshgrid(slopes, slopes, indexing="ij")
     nz = 1.0 / np.sqrt(dx * dx + dy * dy + 1.0)
-    return np.ascontiguousarray(_shade(dx * nz, dy * nz, nz) - _FLAT, dtype=np.float32)
+    return _rgba(_shade(dx * nz, dy * nz, nz) - _FLAT)
 
 
 def _tint_table() -> np.ndarray:
-    """(2, DEPTH_BINS, 3) float32: ``tint(d)`` for d on a regular grid over [0, DEPTH_MAX_MM], twice
-    (row 1 repeats row 0: reading row 0, the bilinear look-up stays inside the table, which is
-    OpenCV's fast path)."""
+    """(3, DEPTH_BINS, 4) float32: ``tint(d)`` (RGB, padding) for d on a regular grid over [0,
+    DEPTH_MAX_MM], three times (read at row 0: the rows below keep the bilinear look-up clear of
+    the table's border, OpenCV's fast path, 2x faster)."""
     d = np.linspace(0.0, DEPTH_MAX_MM, DEPTH_BINS, dtype=np.float32)[None, :]
-    return np.ascontiguousarray(np.repeat(tint(d), 2, axis=0), dtype=np.float32)
+    return np.repeat(_rgba(tint(d)), 3, axis=0)
 
 
 _PHONG_TABLE = _phong_table()
@@ -234,7 +251,8 @@ class GelShader:
         self.markers = GelMarkers(self.shape, self.mm_per_pixel)
         self.background = gel_background(self.shape)  # without markers
         self.rest_image = self.background * self.markers.rest_factor[..., None]  # float32
-        self._rest_u8 = _to_uint8(self.rest_image)
+        self._background4, self._rest_image4 = _rgba(self.background), _rgba(self.rest_image)  # (h, w, 4)
+        self._rest_u8 = _to_uint8(self._rest_image4)
         # The blur's sigma in pixels, and the slope per mm -> a bin of the Phong table.
         sigma_r, sigma_c = (BLUR_MM / p for p in self.mm_per_pixel)
         per_slope = (SLOPE_BINS - 1) / (2.0 * SLOPE_MAX)
@@ -245,7 +263,8 @@ class GelShader:
         self._slope_delta = 0.5 * (SLOPE_BINS - 1)  # the table's bin of slope 0
         self._tint_scale = np.float32((DEPTH_BINS - 1) / DEPTH_MAX_MM)
         h, w = self.shape
-        self._noise = self.noise_std * np.random.default_rng(0).standard_normal(NOISE_BANK_IMAGES * h * w * 3, dtype=np.float32)
+        if self.noise_std > 0:  # (4 values a pixel: the padding channel's are dropped)
+            self._noise = self.noise_std * np.random.default_rng(0).standard_normal(NOISE_BANK_IMAGES * h * w * 4, dtype=np.float32)
         self._work = {}  # n -> _Work buffers for n pads
 
     def render(self, depth_mm: np.ndarray, rng: np.random.Generator | None = None, shear_mm: np.ndarray | None = None) -> np.ndarray:
@@ -271,7 +290,7 @@ class GelShader:
             # No contact, so no shear either (the field is zero without contact).
             if self.noise_std == 0:
                 return (self._rest_u8 if single else np.broadcast_to(self._rest_u8, (n, h, w, 3))).copy()
-            image = np.broadcast_to(self.rest_image, (n, h, w, 3))
+            image = np.broadcast_to(self._rest_image4, (n, h, w, 4))
         else:
             work = self._work.get(n)
             if work is None:
@@ -283,15 +302,15 @@ class GelShader:
             image = cv2.remap(_PHONG_TABLE, work.bx.reshape(n * h, w), work.by.reshape(n * h, w), cv2.INTER_LINEAR, dst=work.image, borderMode=cv2.BORDER_REPLICATE)
             index = np.multiply(depth.reshape(n * h, w), self._tint_scale, out=work.index)
             image -= cv2.remap(_TINT_TABLE, index, work.zeros, cv2.INTER_LINEAR, dst=work.tint, borderMode=cv2.BORDER_REPLICATE)
-            image = image.reshape(n, h, w, 3)
-            image += self.background
+            image = image.reshape(n, h, w, 4)
+            image += self._background4
             # The markers.
-            image *= self.markers.factor(shear) if shear_mm is not None and shear.any() else self.markers.rest_factor3
+            image *= self.markers.factor(shear) if shear_mm is not None and shear.any() else self.markers.rest_factor4
         if self.noise_std == 0:
             out = _to_uint8(image)
         else:
-            size = n * h * w * 3
-            start = int(rng.integers(self._noise.size - size + 1))
+            size = n * h * w * 4
+            start = int(rng.random() * (self._noise.size - size + 1))  # (Generator.random: cheaper than integers)
             out = _to_uint8(image, self._noise[start : start + size])
         return out[0] if single else out
 
@@ -304,12 +323,13 @@ class _Work:
         self.by = np.empty((n, h, w), np.float32)  # and along y
         self.index = np.empty((n * h, w), np.float32)  # the tint table's column
         self.zeros = np.zeros((n * h, w), np.float32)  # and its row
-        self.image = np.empty((n * h, w, 3), np.float32)  # the Phong difference, then the image
-        self.tint = np.empty((n * h, w, 3), np.float32)
+        self.image = np.empty((n * h, w, 4), np.float32)  # the Phong difference, then the image
+        self.tint = np.empty((n * h, w, 4), np.float32)
 
 
 def _to_uint8(image: np.ndarray, noise: np.ndarray | None = None) -> np.ndarray:
-    """``image`` (float32, any shape) plus ``noise`` (as many values) rounded to the nearest integer
-    (half to even) and saturated to [0, 255], uint8 of ``image``'s shape, in one pass."""
+    """``image`` (float32, (..., w, 4): RGB and padding) plus ``noise`` (as many values) rounded to
+    the nearest integer (half to even) and saturated to [0, 255] -> RGB uint8, (..., w, 3)."""
     flat = image.reshape(1, -1)  # one channel: OpenCV adds a scalar to the first channel only
-    return cv2.add(flat, 0.0 if noise is None else noise.reshape(1, -1), dtype=cv2.CV_8U).reshape(image.shape)
+    rgba = cv2.add(flat, 0.0 if noise is None else noise.reshape(1, -1), dtype=cv2.CV_8U)
+    return cv2.cvtColor(rgba.reshape(-1, image.shape[-2], 4), cv2.COLOR_RGBA2RGB).reshape(*image.shape[:-1], 3)

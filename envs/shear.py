@@ -82,9 +82,10 @@ class ShearFields:
         self.shape = (rows, cols)
         self._surface_y = [1000.0 * p.inward * p.half_size[1] for p in self.pads]  # mm, gel surface, pad frame
         first = self.pads[0]
-        # Pixel positions on the gel surface, mm, pad frame, (1, N) each; the same for all pads.
-        self._x = first.pixel_x.reshape(1, -1).copy()
-        self._z = first.pixel_z.reshape(1, -1).copy()
+        # Pixel positions on the gel surface, mm, pad frame; the same for all pads: x varies along
+        # the columns only, z along the rows only.
+        self._xs = first.pixel_x[0].copy()  # (cols,)
+        self._zs = first.pixel_z[:, 0].copy()  # (rows,)
         pitch = 0.5 * (first.mm_per_pixel[0] + first.mm_per_pixel[1])  # mm per pixel
         # exp(-dist / DECAY_MM) at the lower edges of 1/16-pixel bins (1 inside the contact), out
         # to 12 decay lengths.
@@ -126,12 +127,13 @@ class ShearFields:
         )
 
     def _affine(self, coeffs: np.ndarray) -> np.ndarray:
-        """``x c[0] + z c[1] + c[2]`` per pixel, (k, N) planes, elementwise (a BLAS product's
-        rounding can depend on memory alignment; the observation must not)."""
-        u = coeffs[0][:, None] * self._x
-        u += coeffs[1][:, None] * self._z
-        u += coeffs[2][:, None]
-        return u
+        """``x c[0] + z c[1] + c[2]`` per pixel, (k, rows, cols) planes for the k columns of
+        ``coeffs``: a row term plus a column term, as x varies along the columns and z along the
+        rows (elementwise: a BLAS product's rounding can depend on memory alignment; the
+        observation must not)."""
+        along_cols = coeffs[0][:, None] * self._xs + coeffs[2][:, None]  # (k, cols)
+        along_rows = coeffs[1][:, None] * self._zs  # (k, rows)
+        return along_rows[:, :, None] + along_cols[:, None, :]
 
     def update(self, data: mujoco.MjData, depth: np.ndarray) -> np.ndarray:
         """The fields (P, rows, cols, 2) float32 mm for the current state and indentation maps
@@ -163,7 +165,8 @@ class ShearFields:
         # nearest contact pixel, 0 inside the contact and on the pads without a live field (whose
         # weight, the table's first entry, is exactly 1).
         dist = self._dist
-        decay = False
+        if len(live) < n_pads:
+            dist[:] = 0.0
         for p, rot, pos in live:
             if peaks[p] > STICK_MM:  # slip: move the anchor towards the pose now
                 keep = STICK_MM / peaks[p]  # the fraction of the relative motion that stays
@@ -176,22 +179,17 @@ class ShearFields:
                 self._r0[p] = anchor
                 self._c0[p] = self._c0[p] + (1.0 - keep) * (pos - self._c0[p])
                 self._set_coeffs(p, rot, pos)
-                field = self._affine(self._coeffs[:, 2 * p : 2 * p + 2])  # (2, N)
-                norm = float(np.sqrt(((field * field).sum(axis=0) * contact[p].ravel()).max()))
+                field = self._affine(self._coeffs[:, 2 * p : 2 * p + 2])  # (2, rows, cols)
+                norm = float(np.sqrt(((field * field).sum(axis=0) * contact[p]).max()))
                 if norm > STICK_MM:  # the rotation's lever arm made the step approximate: scale exactly
                     field *= STICK_MM / norm
-                planes[p] = field
-            if not contact[p].all():
-                if not decay:
-                    dist[:] = 0.0
-                    decay = True
-                # 5x5 mask: within 2 % of the Euclidean distance.
-                cv2.distanceTransform((~contact[p]).view(np.uint8), cv2.DIST_L2, 5, dst=dist[p])
-        if decay:
-            # From a table at 1/16 pixel (SIMD exp loops round some elements differently from call
-            # to call; the observation must not change); ``take`` clips the index to the table.
-            index = (dist.reshape(n_pads, 1, -1) * np.float32(_STEPS)).astype(np.int32)
-            planes *= np.take(self._weights, index, mode="clip")  # (P, 2, N) x (P, 1, N)
+                planes[p] = field.reshape(2, -1)
+            # 5x5 mask: within 2 % of the Euclidean distance (0 everywhere for a full-pad contact).
+            cv2.distanceTransform((~contact[p]).view(np.uint8), cv2.DIST_L2, 5, dst=dist[p])
+        # From a table at 1/16 pixel (SIMD exp loops round some elements differently from call to
+        # call; the observation must not change); ``take`` clips the index to the table.
+        index = (dist.reshape(n_pads, 1, -1) * np.float32(_STEPS)).astype(np.int32)
+        planes *= np.take(self._weights, index, mode="clip")  # (P, 2, N) x (P, 1, N)
         np.maximum(planes, -MAX_SHEAR_MM, out=planes)  # np.clip's values, without its Python wrapper
         np.minimum(planes, MAX_SHEAR_MM, out=planes)
         # The x and z planes interleaved (OpenCV's merge: a transposing copy in NumPy is 6x slower).

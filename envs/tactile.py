@@ -190,11 +190,10 @@ class GelPads:
             raise ValueError("all pads of a GelPads must share their shape and ray grid")
         n_pads, (rr, rc), (rows, cols) = len(self.pads), first.ray_shape, first.shape
         self.shape = first.shape
-        self._ids = np.array([p.geom_id for p in self.pads])
-        self._ids_column = self._ids[:, None]  # (P, 1)
+        self._pad_of = {pad.geom_id: p for p, pad in enumerate(self.pads)}  # geom id -> pad index
         self._elliptic = model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
-        self._geom_body = model.geom_bodyid.copy()
-        self._geom_static = model.body_weldid[model.geom_bodyid] == 0  # geoms welded to the world
+        self._geom_body = model.geom_bodyid.tolist()
+        self._static_geoms = frozenset(np.flatnonzero(model.body_weldid[model.geom_bodyid] == 0).tolist())  # welded to the world
         self._force6 = np.zeros(6)
         self.normal_force = np.zeros(n_pads)
         self._geomid = np.empty((n_pads, rr * rc), np.int32)
@@ -206,82 +205,51 @@ class GelPads:
         self._inv_surface_mm = first._inv_surface_mm
         # Remap coordinates (col x, row y) into the pads' ray grids stacked along the rows, flat
         # (P rows cols,): offsets from each grid's centre, the centres, each pad's row bounds.
+        # Stacked (2 = x, y, P rows cols) float32, so that both coordinates take one operation.
         pads_index = np.repeat(np.arange(n_pads), rows * cols).astype(np.float32)
-        self._offset_x = np.tile(first._offsets[..., 0].ravel(), n_pads)
-        self._offset_y = np.tile(first._offsets[..., 1].ravel(), n_pads)
-        self._centre_x = np.float32((rc - 1) / 2.0)
-        self._centre_y = (rr - 1) / 2.0 + rr * pads_index
-        self._low_y = rr * pads_index
-        self._high_y = rr * pads_index + (rr - 1.0)
-        # The same, stacked (2 = x, y, P rows cols) float32, so that both coordinates take one operation.
         m = n_pads * rows * cols
-        self._offsets_xy = np.stack([self._offset_x, self._offset_y])
-        self._centres_xy = np.stack([np.full(m, self._centre_x, np.float32), self._centre_y])
-        self._low_xy = np.stack([np.zeros(m, np.float32), self._low_y])
-        self._high_xy = np.stack([np.full(m, rc - 1.0, np.float32), self._high_y])
+        self._offsets_xy = np.stack([np.tile(first._offsets[..., 0].ravel(), n_pads), np.tile(first._offsets[..., 1].ravel(), n_pads)])
+        self._centres_xy = np.stack([np.full(m, (rc - 1) / 2.0, np.float32), (rr - 1) / 2.0 + rr * pads_index])
+        self._low_xy = np.stack([np.zeros(m, np.float32), rr * pads_index])
+        self._high_xy = np.stack([np.full(m, rc - 1.0, np.float32), rr * pads_index + (rr - 1.0)])
         self._thickness_mm = first._thickness_mm
         self._volume_scale = np.array([1.0 / (p.stiffness * p.pixel_area) for p in self.pads])  # mm per N
         self._counts = np.arange(1, rows * cols + 1, dtype=np.float64)
-
-    def reset(self) -> None:
-        self.normal_force[:] = 0.0
-        for p in self.pads:
-            p.normal_force, p.partner_body = 0.0, -1
 
     def capture(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Record each pad's total normal contact force (N) and its main partner body (the one
         carrying most of that force). Call right after the physics sub-steps, where
         ``data.contact`` and ``data.efc_force`` belong to the same state."""
         n = data.ncon
-        if n == 0:
-            self.reset()
-            return
-        contact = data.contact
-        geom = contact.geom[:n]  # (n, 2)
-        address = contact.efc_address[:n]
-        if self._elliptic:  # the normal force is the first row of each contact's constraint
-            fn = data.efc_force[address]
-            fn[address < 0] = 0.0
-        else:
-            fn = np.zeros(n)
-            for i in np.flatnonzero(address >= 0).tolist():
-                mujoco.mj_contactForce(model, data, i, self._force6)
-                fn[i] = self._force6[0]
-        # All pads at once, (P, n): each pad's row holds the forces of its contacts, 0 elsewhere (a
-        # row's sum is the same pairwise sum as the 1-D sum of that row).
-        ids = self._ids_column  # (P, 1)
-        force = (geom[:, 0] == ids) | (geom[:, 1] == ids)
-        force = force * fn
-        totals = force.sum(axis=1).tolist()
-        best = force.argmax(axis=1).tolist()
+        totals, best, partner = [0.0] * len(self.pads), [0.0] * len(self.pads), [-1] * len(self.pads)
+        if n:
+            contact = data.contact
+            # A few contacts: a Python loop over them is cheaper than NumPy's calls.
+            for i, ((g1, g2), address) in enumerate(zip(contact.geom[:n].tolist(), contact.efc_address[:n].tolist())):
+                p1, p2 = self._pad_of.get(g1), self._pad_of.get(g2)
+                if (p1 is None and p2 is None) or address < 0:
+                    continue
+                if self._elliptic:  # the normal force is the first row of the contact's constraint
+                    fn = float(data.efc_force[address])
+                else:
+                    mujoco.mj_contactForce(model, data, i, self._force6)
+                    fn = float(self._force6[0])
+                for p, other in ((p1, g2), (p2, g1)):
+                    if p is not None:
+                        totals[p] += fn
+                        if fn > best[p]:
+                            best[p], partner[p] = fn, self._geom_body[other]
         for p, pad in enumerate(self.pads):
             pad.normal_force = self.normal_force[p] = totals[p]
-            if force[p, best[p]] > 0.0:
-                g1, g2 = geom[best[p]].tolist()
-                pad.partner_body = int(self._geom_body[g2 if g1 == pad.geom_id else g1])
-            else:
-                pad.partner_body = -1
+            pad.partner_body = partner[p]
 
-    def _on_pads(self, pairs: np.ndarray) -> np.ndarray:
-        """(ncon,) bool: the contacts that involve one of the pads."""
-        first, second = pairs[:, 0], pairs[:, 1]
-        on = (first == self._ids[0]) | (second == self._ids[0])
-        for geom_id in self._ids[1:].tolist():
-            on |= (first == geom_id) | (second == geom_id)
-        return on
-
-    def gap(self, model: mujoco.MjModel, data: mujoco.MjData, touching: np.ndarray | None = None) -> np.ndarray:
+    def _gap(self, model: mujoco.MjModel, data: mujoco.MjData, touching: list[bool], static: bool) -> np.ndarray:
         """Gap (mm) between each pad's undeformed gel surface and the nearest object, (P, rows,
         cols) float32: negative inside the gel, ``1000`` where nothing is near (and for the pads
-        that ``touching`` marks False, whose rays are not cast)."""
-        pairs = data.contact.geom[: data.ncon]  # (ncon, 2)
-        static = bool((self._geom_static[pairs].any(axis=1) & self._on_pads(pairs)).any())
-        return self._gap(model, data, touching, static)
-
-    def _gap(self, model: mujoco.MjModel, data: mujoco.MjData, touching: np.ndarray | None, static: bool) -> np.ndarray:
-        """``gap``, given whether a static geom touches a pad (``static``: then the rays test them)."""
+        that ``touching`` marks False, whose rays are not cast). ``static``: whether a static geom
+        touches a pad (then the rays test them)."""
         for p, pad in enumerate(self.pads):
-            if touching is None or touching[p]:
+            if touching[p]:
                 pad.cast(model, data, static, self._geomid[p], self._dist[p])
             else:
                 self._geomid[p] = -1
@@ -323,35 +291,41 @@ class GelPads:
     def read(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
         """Indentation maps in millimetres, (P, rows, cols) float32, 0 = no contact."""
         n_pads, (rows, cols) = len(self.pads), self.shape
-        pairs = data.contact.geom[: data.ncon]  # (ncon, 2)
-        on_pad = (pairs[:, 0] == self._ids_column) | (pairs[:, 1] == self._ids_column)  # (P, ncon)
-        touching = on_pad.any(axis=1) & (self.normal_force > 0.0)  # (P,)
-        if not touching.any():
+        touching, static = [False] * n_pads, False
+        for pair in data.contact.geom[: data.ncon].tolist():  # a few contacts: Python is cheaper than NumPy here
+            on_pad = False
+            for g in pair:
+                p = self._pad_of.get(g)
+                if p is not None:
+                    touching[p] = on_pad = True
+            static = static or (on_pad and not self._static_geoms.isdisjoint(pair))
+        volume = [f * scale if t and f > 0.0 else 0.0 for t, f, scale in zip(touching, self.normal_force.tolist(), self._volume_scale)]
+        touching = [v > 0.0 for v in volume]
+        if not any(touching):
             return np.zeros((n_pads, rows, cols), np.float32)
-        static = bool((self._geom_static[pairs].any(axis=1) & on_pad.any(axis=0)).any())
         gap = self._gap(model, data, touching, static).reshape(n_pads, -1)
-        return winkler_depths(gap, self.normal_force * touching * self._volume_scale, self._thickness_mm, self._counts).reshape(
-            n_pads, rows, cols
-        )
+        return winkler_depths(gap, np.array(volume), self._thickness_mm, self._counts).reshape(n_pads, rows, cols)
 
 
 def winkler_depths(gap_mm: np.ndarray, volume_mm: np.ndarray, thickness: float, counts: np.ndarray | None = None) -> np.ndarray:
-    """``winkler_depth`` for several pads at once: ``gap_mm`` (P, N), ``volume_mm`` (P,) the sum of
-    the depths each pad must reach (``F / (k A_px)``); returns (P, N) float32."""
+    """``winkler_depth`` for several pads at once: ``gap_mm`` (P, N) float32, ``volume_mm`` (P,) the
+    sum of the depths each pad must reach (``F / (k A_px)``); returns (P, N) float32."""
     n_pads, n = gap_mm.shape
     g = np.sort(gap_mm, axis=1)  # misses (1000 mm) last
     # Running sums along each row (OpenCV's integral image, 4x faster than np.cumsum here).
-    integral = cv2.integral(np.ascontiguousarray(g, dtype=np.float32), sdepth=cv2.CV_64F)  # (P + 1, N + 1)
+    integral = cv2.integral(g, sdepth=cv2.CV_64F)  # (P + 1, N + 1)
     s_all = integral[1:, 1:] - integral[:-1, 1:]
     s_all += volume_mm[:, None]
     s_all /= np.arange(1, n + 1, dtype=np.float64) if counts is None else counts[:n]
     # The offset if exactly the first m pixels carry load, valid while it stays below the next gap
-    # (monotone in m); capped where the deepest point bottoms out.
+    # (monotone in m); capped where the deepest point bottoms out. Per pad on NumPy scalars (the
+    # same float64 and float32 arithmetic as whole-array operations).
     valid = s_all[:, :-1] <= g[:, 1:]
-    k = np.where(valid.any(axis=1), valid.argmax(axis=1), n - 1)
-    s = np.minimum(s_all[np.arange(n_pads), k], g[:, 0] + thickness)
-    s[volume_mm <= 0.0] = -np.inf  # no force: no indentation
-    out = s[:, None].astype(np.float32) - gap_mm
+    offsets = []
+    for p, (k, volume) in enumerate(zip(valid.argmax(axis=1).tolist(), volume_mm.tolist())):
+        k = k if valid[p, k] else n - 1
+        offsets.append(min(s_all[p, k], g[p, 0] + thickness) if volume > 0.0 else -np.inf)
+    out = np.array(offsets, np.float32)[:, None] - gap_mm
     np.maximum(out, 0.0, out=out)  # np.clip's values, without its Python wrapper
     np.minimum(out, thickness, out=out)
     return out
