@@ -304,8 +304,8 @@ class GelShader:
             image -= cv2.remap(_TINT_TABLE, index, work.zeros, cv2.INTER_LINEAR, dst=work.tint, borderMode=cv2.BORDER_REPLICATE)
             image = image.reshape(n, h, w, 4)
             image += self._background4
-            # The markers.
-            image *= self.markers.factor(shear) if shear_mm is not None and shear.any() else self.markers.rest_factor4
+            # The markers (a zero field warps them to exactly their rest).
+            image *= self.markers.rest_factor4 if shear_mm is None else self.markers.factor(shear)
         if self.noise_std == 0:
             out = _to_uint8(image)
         else:

@@ -147,6 +147,7 @@ class GelPadSensor:
         self._origin_local = -n * (half[1] + camera_depth)  # behind the back face
         rays = surface - self._origin_local  # (N, 3)
         self._dirs_local = rays / np.linalg.norm(rays, axis=1, keepdims=True)  # (N, 3) unit
+        self._origin, self._vec = np.empty(3), np.empty_like(self._dirs_local)  # ``cast``'s world frame
         self._cos = self._dirs_local @ n  # (N,) cosine between each ray and the normal
         self._t0 = camera_depth / self._cos  # (N,) distance from the camera to the back face
         self._cutoff = float((camera_depth + 2.0 * self.thickness) / self._cos.min())
@@ -168,9 +169,11 @@ class GelPadSensor:
     def cast(self, model: mujoco.MjModel, data: mujoco.MjData, static: bool, geomid: np.ndarray, dist: np.ndarray) -> None:
         """Cast this pad's rays into ``geomid`` and ``dist`` (each (N,), N = rays)."""
         rot = data.geom_xmat[self.geom_id].reshape(3, 3)  # pad frame -> world
-        origin = data.geom_xpos[self.geom_id] + rot @ self._origin_local  # (3,)
-        vec = (self._dirs_local @ rot.T).reshape(-1)  # (N*3,) world directions
-        mujoco.mj_multiRay(model, data, origin, vec, RAY_GROUPS, static, self.body_id, geomid, dist, None, dist.size, self._cutoff)
+        origin, vec = self._origin, self._vec  # (3,), (N, 3): MuJoCo's plain C products
+        mujoco.mju_mulMatVec(origin, rot, self._origin_local)
+        origin += data.geom_xpos[self.geom_id]
+        mujoco.mju_mulMatMatT(vec, self._dirs_local, rot)  # the world directions
+        mujoco.mj_multiRay(model, data, origin, vec.reshape(-1), RAY_GROUPS, static, self.body_id, geomid, dist, None, dist.size, self._cutoff)
 
 
 class GelPads:
@@ -197,8 +200,9 @@ class GelPads:
         self._force6 = np.zeros(6)
         self.normal_force = np.zeros(n_pads)
         self._geomid = np.empty((n_pads, rr * rc), np.int32)
-        self._dist = np.empty((n_pads, rr * rc), np.float64)
-        self._pair = np.empty((n_pads, rr * rc, 2), np.float32)
+        self._dist = np.full((n_pads, rr * rc), -1.0)  # MuJoCo's miss, finite (a pad never cast must not read NaN)
+        self._pair = np.zeros((n_pads, rr * rc, 4), np.float32)  # see _gap
+        self._scale = np.empty((n_pads, rows, cols), np.float32)
         self._gap_a = np.stack([p._cos * 1000.0 for p in self.pads])  # gap (mm) = dist * a - b
         self._gap_b = np.stack([(p._t0 * p._cos + p.thickness) * 1000.0 for p in self.pads])
         self._gap_floor = np.float32(-0.5 / first._inv_surface_mm)
@@ -258,30 +262,31 @@ class GelPads:
         # face is an object MuJoCo let deeper than the gel (light bodies, hard grips): kept. Rays
         # end about a gel thickness outside the surface.
         # Normalised interpolation: (gap * hit, hit) interpolated together, so that a pixel between
-        # hits and misses takes the hits' gap, and the object's outline lies halfway between them.
-        pair = self._pair
+        # hits and misses takes the hits' gap, and the object's outline lies halfway between them
+        # (two more channels, zero: OpenCV's remap has a SIMD path for four channels, 2x faster).
+        pair = self._pair  # (P, N, 4)
         np.multiply(self._dist * self._gap_a - self._gap_b, hit, out=pair[..., 0], casting="unsafe")
         pair[..., 1] = hit
         # Undo the sensor camera's perspective: a hit at gap g lies laterally at (1 + g / D) times
         # its pixel's surface point (D: camera to surface), so the value that belongs to a pixel is
-        # the one measured 1 / (1 + g / D) as far out (one fixed-point step; misses: 1). The same
-        # remap upsamples each ray grid to the image grid (the grids stacked along the rows; the
-        # coordinates clamped to each pad's own grid).
+        # the one measured 1 / (1 + g / D) as far out (one fixed-point step; misses: 1; the scale
+        # upsampled pad by pad). The same remap upsamples each ray grid to the image grid (the
+        # grids stacked along the rows; the coordinates clamped to each pad's own grid).
         first = self.pads[0]
         (rr, rc), (rows, cols), n_pads = first.ray_shape, first.shape, len(self.pads)
-        scale = np.maximum(pair[..., 0], self._gap_floor)
+        scale = np.maximum(pair[..., 0], self._gap_floor)  # (P, N)
         scale *= self._inv_surface_mm
         scale += 1.0
         np.reciprocal(scale, out=scale)
-        scale = scale.reshape(n_pads * rr, rc)
         if (rr, rc) != (rows, cols):
-            scale = cv2.resize(scale, (cols, n_pads * rows), interpolation=cv2.INTER_LINEAR)
-        scale = scale.reshape(-1)  # (P rows cols,): flat, so that each operation runs one long loop
-        maps = self._offsets_xy * scale  # (2 = x, y, P rows cols): both coordinates in one pass
+            for p in range(n_pads):
+                cv2.resize(scale[p].reshape(rr, rc), (cols, rows), dst=self._scale[p], interpolation=cv2.INTER_LINEAR)
+            scale = self._scale  # (P, rows, cols)
+        maps = self._offsets_xy * scale.reshape(-1)  # (2 = x, y, P rows cols): both coordinates in one pass
         maps += self._centres_xy
         np.maximum(maps, self._low_xy, out=maps)  # np.clip's values, without its Python wrapper
         np.minimum(maps, self._high_xy, out=maps)
-        out = cv2.remap(pair.reshape(n_pads * rr, rc, 2), maps[0].reshape(n_pads * rows, cols), maps[1].reshape(n_pads * rows, cols),
+        out = cv2.remap(pair.reshape(n_pads * rr, rc, 4), maps[0].reshape(n_pads * rows, cols), maps[1].reshape(n_pads * rows, cols),
                         cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         weight = out[..., 1]
         gap = out[..., 0] / np.maximum(weight, np.float32(0.5))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import mujoco
 import numpy as np
 
@@ -164,8 +165,9 @@ class InsertHDMIEnv(VisuoTactileEnv):
         axis = rot[:, 2]
         slot = self.model.body_pos[self._socket]
         depth = SOCKET_TOP - tip[2]
-        xy_err = float(np.linalg.norm(tip[:2] - slot[:2]))
-        tilt = float(np.arccos(np.clip(axis[2], -1.0, 1.0)))
+        xy = tip[:2] - slot[:2]
+        xy_err = math.sqrt(xy.dot(xy))  # np.linalg.norm's value, without its overhead
+        tilt = float(np.arccos(min(max(float(axis[2]), -1.0), 1.0)))  # (np.clip's value)
         return tip, axis, depth, xy_err, tilt
 
     def _is_success(self) -> bool:

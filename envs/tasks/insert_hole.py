@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 
@@ -185,7 +187,8 @@ class InsertHoleEnv(VisuoTactileEnv):
         self._grasp_ref, self._turn_ref, self.jammed = GRASP_FROM_CENTRE, 0.0, False
         obs, info = super().reset(seed=seed, options=options)
         # The grasp after settling is the reference for in-hand slip and turn.
-        self._grasp_ref, self._turn_ref, self.jammed = self._grasp_axial(), self._in_hand_angle(), False
+        peg_axis = self.peg_axis
+        self._grasp_ref, self._turn_ref, self.jammed = self._grasp_axial(peg_axis), self._in_hand_angle(peg_axis), False
         return obs, info
 
     def _is_success(self) -> bool:
@@ -252,14 +255,16 @@ class InsertHoleEnv(VisuoTactileEnv):
     def peg_tip(self) -> np.ndarray:
         return self.data.xpos[self._peg_body] + PEG_HALF_LENGTH * self.peg_axis
 
-    def _grasp_axial(self) -> float:
-        """Distance along the peg axis from the peg's centre up to the tool centre point."""
-        return float(np.dot(self.hand_pos - self.data.xpos[self._peg_body], -self.peg_axis))
+    def _grasp_axial(self, peg_axis: np.ndarray) -> float:
+        """Distance along the peg axis (``peg_axis``) from the peg's centre up to the tool centre point."""
+        q = self._hand_qpos
+        return float(np.dot(self.data.qpos[q : q + 3] - self.data.xpos[self._peg_body], -peg_axis))
 
-    def _in_hand_angle(self) -> float:
-        """Angle (rad) of the peg axis in the hand's x-z plane, about the hand's y (the pads' normal);
-        positive when the tip points towards the hand's -x."""
-        axis = quat_to_mat(self.hand_quat).T @ self.peg_axis
+    def _in_hand_angle(self, peg_axis: np.ndarray) -> float:
+        """Angle (rad) of the peg axis (``peg_axis``) in the hand's x-z plane, about the hand's y (the
+        pads' normal); positive when the tip points towards the hand's -x."""
+        q = self._hand_qpos
+        axis = quat_to_mat(self.data.qpos[q + 3 : q + 7]).T @ peg_axis
         return float(np.arctan2(-axis[0], -axis[2]))
 
     def _touches(self, geoms) -> bool:
@@ -269,16 +274,18 @@ class InsertHoleEnv(VisuoTactileEnv):
         return s["pads"] and not self.jammed
 
     def _measures(self) -> dict:
-        axis = self.bore_axis
-        rel = self.peg_tip - self.entry_pos
+        # (Each quantity once: the values of the properties, with fewer NumPy calls.)
+        axis, peg_axis = self.bore_axis, self.peg_axis
+        rel = self.data.xpos[self._peg_body] + PEG_HALF_LENGTH * peg_axis - self.data.xpos[self._bore_body]  # peg_tip - entry_pos
         depth = float(rel @ axis)
-        lateral = float(np.linalg.norm(rel - depth * axis))
-        signed_turn = self._in_hand_angle() - self._turn_ref
-        signed_slip = self._grasp_axial() - self._grasp_ref
+        off_axis = rel - depth * axis
+        lateral = math.sqrt(off_axis.dot(off_axis))  # np.linalg.norm's value, without its overhead
+        signed_turn = self._in_hand_angle(peg_axis) - self._turn_ref
+        signed_slip = self._grasp_axial(peg_axis) - self._grasp_ref
         return {
             "depth": depth,
             "lateral": lateral,
-            "align": float(self.peg_axis @ axis),
+            "align": float(peg_axis @ axis),
             "pads": all(self.pads_touching({self._peg_geom})),
             "signed_turn": signed_turn,
             "turn": abs(signed_turn),

@@ -180,7 +180,7 @@ class LiftBottleEnv(VisuoTactileEnv):
     def _metrics(self):
         """(tilt of the axis from horizontal, deg; rise of the centre, m; base's distance from the wall, m)."""
         centre, axis = self._bottle_pose()
-        tilt = np.degrees(np.arcsin(np.clip(abs(axis[2]), 0.0, 1.0)))
+        tilt = np.degrees(np.arcsin(min(abs(float(axis[2])), 1.0)))  # (np.clip's value)
         base = centre + axis * HALF_LENGTH
         rise = centre[2] - RADIUS
         return tilt, rise, WALL_X - base[0]
