@@ -119,12 +119,10 @@ class ShearFields:
         mujoco.mju_mulMatMatT(m, self._r0[p], rot)
         mujoco.mju_mulMatVec(mc, m, pos)
         (m0, m1, m2), t = m.tolist(), (self._c0[p] - mc).tolist()  # Python floats: the same doubles, cheaper
-        y = self._surface_y[p]
-        self._coeffs[:, 2 * p : 2 * p + 2] = (
-            (1.0 - m0[0], -m2[0]),
-            (-m0[2], 1.0 - m2[2]),
-            (-m0[1] * y - t[0], -m2[1] * y - t[2]),
-        )
+        y, c, j = self._surface_y[p], self._coeffs, 2 * p
+        c[0, j], c[0, j + 1] = 1.0 - m0[0], -m2[0]  # (scalar writes: cheaper than a nested tuple's conversion)
+        c[1, j], c[1, j + 1] = -m0[2], 1.0 - m2[2]
+        c[2, j], c[2, j + 1] = -m0[1] * y - t[0], -m2[1] * y - t[2]
 
     def _affine(self, coeffs: np.ndarray) -> np.ndarray:
         """``x c[0] + z c[1] + c[2]`` per pixel, (k, rows, cols) planes for the k columns of

@@ -227,14 +227,14 @@ class GelPads:
         n = data.ncon
         totals, best, partner = [0.0] * len(self.pads), [0.0] * len(self.pads), [-1] * len(self.pads)
         if n:
-            contact = data.contact
+            contact, efc_force = data.contact, data.efc_force
             # A few contacts: a Python loop over them is cheaper than NumPy's calls.
             for i, ((g1, g2), address) in enumerate(zip(contact.geom[:n].tolist(), contact.efc_address[:n].tolist())):
                 p1, p2 = self._pad_of.get(g1), self._pad_of.get(g2)
                 if (p1 is None and p2 is None) or address < 0:
                     continue
                 if self._elliptic:  # the normal force is the first row of the contact's constraint
-                    fn = float(data.efc_force[address])
+                    fn = float(efc_force[address])
                 else:
                     mujoco.mj_contactForce(model, data, i, self._force6)
                     fn = float(self._force6[0])
