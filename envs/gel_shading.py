@@ -175,7 +175,7 @@ def no_contact_image(shape: tuple[int, int], mm_per_pixel=None) -> np.ndarray:
     background with the markers at rest (GelSight Mini pitch unless ``mm_per_pixel`` is given)."""
     shape = tuple(shape)
     markers = GelMarkers(shape, _pitch(shape, mm_per_pixel))
-    return _to_uint8(_rgba(gel_background(shape) * markers.rest_factor[..., None]))
+    return _to_uint8(gel_background(shape) * markers.rest_factor[..., None])
 
 
 #: The look-up tables' ranges: surface slopes (mm/mm) in [-SLOPE_MAX, SLOPE_MAX], depths in [0, 4] mm.
@@ -233,10 +233,11 @@ class GelShader:
     separable filter per slope (the Gaussian, and the central difference of the blurred map); the
     look-ups and the rest run on all pads at once.
 
-    The pixel noise is read from a bank of ``NOISE_BANK_IMAGES`` images' worth of normal samples,
-    drawn once (fixed seed): the pads' images take the window that starts at an offset drawn from
-    ``rng``, so the images are deterministic given the env's seed, and a step draws one integer
-    instead of the images' worth of normal samples.
+    The pixel noise is read from a bank of ``NOISE_BANK_IMAGES`` images' worth of normal samples
+    (``noise_std`` times a standard normal, rounded to whole grey levels: the image is rounded
+    anyway), drawn once (fixed seed): the pads' images take the window that starts at an offset
+    drawn from ``rng``, so the images are deterministic given the env's seed, and a step draws one
+    number instead of the images' worth of normal samples.
 
     Args:
         shape: (h, w) of the maps.
@@ -251,8 +252,8 @@ class GelShader:
         self.markers = GelMarkers(self.shape, self.mm_per_pixel)
         self.background = gel_background(self.shape)  # without markers
         self.rest_image = self.background * self.markers.rest_factor[..., None]  # float32
-        self._background4, self._rest_image4 = _rgba(self.background), _rgba(self.rest_image)  # (h, w, 4)
-        self._rest_u8 = _to_uint8(self._rest_image4)
+        self._background4 = _rgba(self.background)  # (h, w, 4)
+        self._rest_u8 = _to_uint8(self.rest_image)
         # The blur's sigma in pixels, and the slope per mm -> a bin of the Phong table.
         sigma_r, sigma_c = (BLUR_MM / p for p in self.mm_per_pixel)
         per_slope = (SLOPE_BINS - 1) / (2.0 * SLOPE_MAX)
@@ -263,8 +264,9 @@ class GelShader:
         self._slope_delta = 0.5 * (SLOPE_BINS - 1)  # the table's bin of slope 0
         self._tint_scale = np.float32((DEPTH_BINS - 1) / DEPTH_MAX_MM)
         h, w = self.shape
-        if self.noise_std > 0:  # (4 values a pixel: the padding channel's are dropped)
-            self._noise = self.noise_std * np.random.default_rng(0).standard_normal(NOISE_BANK_IMAGES * h * w * 4, dtype=np.float32)
+        if self.noise_std > 0:  # whole grey levels (int16: a quarter of float32's memory traffic)
+            normal = np.random.default_rng(0).standard_normal(NOISE_BANK_IMAGES * h * w * 3)
+            self._noise = np.rint(self.noise_std * normal).astype(np.int16)
         self._work = {}  # n -> _Work buffers for n pads
 
     def render(self, depth_mm: np.ndarray, rng: np.random.Generator | None = None, shear_mm: np.ndarray | None = None) -> np.ndarray:
@@ -290,7 +292,7 @@ class GelShader:
             # No contact, so no shear either (the field is zero without contact).
             if self.noise_std == 0:
                 return (self._rest_u8 if single else np.broadcast_to(self._rest_u8, (n, h, w, 3))).copy()
-            image = np.broadcast_to(self._rest_image4, (n, h, w, 4))
+            rgb = np.broadcast_to(self.rest_image, (n, h, w, 3))
         else:
             work = self._work.get(n)
             if work is None:
@@ -306,12 +308,13 @@ class GelShader:
             image += self._background4
             # The markers (a zero field warps them to exactly their rest).
             image *= self.markers.rest_factor4 if shear_mm is None else self.markers.factor(shear)
+            rgb = cv2.cvtColor(image.reshape(n * h, w, 4), cv2.COLOR_RGBA2RGB).reshape(n, h, w, 3)  # the padding dropped
         if self.noise_std == 0:
-            out = _to_uint8(image)
+            out = _to_uint8(rgb)
         else:
-            size = n * h * w * 4
+            size = n * h * w * 3
             start = int(rng.random() * (self._noise.size - size + 1))  # (Generator.random: cheaper than integers)
-            out = _to_uint8(image, self._noise[start : start + size])
+            out = _to_uint8(rgb, self._noise[start : start + size])
         return out[0] if single else out
 
 
@@ -328,8 +331,7 @@ class _Work:
 
 
 def _to_uint8(image: np.ndarray, noise: np.ndarray | None = None) -> np.ndarray:
-    """``image`` (float32, (..., w, 4): RGB and padding) plus ``noise`` (as many values) rounded to
-    the nearest integer (half to even) and saturated to [0, 255] -> RGB uint8, (..., w, 3)."""
+    """``image`` (float32, any shape) plus ``noise`` (integers, as many values) rounded to the
+    nearest integer (half to even) and saturated to [0, 255], uint8 of ``image``'s shape, in one pass."""
     flat = image.reshape(1, -1)  # one channel: OpenCV adds a scalar to the first channel only
-    rgba = cv2.add(flat, 0.0 if noise is None else noise.reshape(1, -1), dtype=cv2.CV_8U)
-    return cv2.cvtColor(rgba.reshape(-1, image.shape[-2], 4), cv2.COLOR_RGBA2RGB).reshape(*image.shape[:-1], 3)
+    return cv2.add(flat, 0.0 if noise is None else noise.reshape(1, -1), dtype=cv2.CV_8U).reshape(image.shape)

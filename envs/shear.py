@@ -155,10 +155,9 @@ class ShearFields:
         if not live:
             return np.zeros((n_pads, rows, cols, 2), np.float32)
         planes = self._affine(self._coeffs).reshape(n_pads, 2, -1)  # (P, 2 = x, z, N)
-        square = planes * planes
-        norm2 = np.add(square[:, 0], square[:, 1], out=square[:, 0])  # (P, N)
-        norm2 *= contact.reshape(n_pads, -1)
-        peaks = np.sqrt(norm2.max(axis=1)).tolist()
+        norm = cv2.magnitude(planes[:, 0], planes[:, 1])  # (P, N): |u|
+        norm *= contact.reshape(n_pads, -1)
+        peaks = norm.max(axis=1).tolist()
         # exp(-dist / DECAY_MM) outside the contact, for all pads at once: the distance (px) to the
         # nearest contact pixel, 0 inside the contact and on the pads without a live field (whose
         # weight, the table's first entry, is exactly 1).
