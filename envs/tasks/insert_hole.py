@@ -25,6 +25,7 @@ MIN_DEPTH = 0.030  # m, tip depth along the bore axis below the entry centre
 MAX_MISALIGN_DEG = 2.5  # largest angle between the peg axis and the bore axis
 MIN_ALIGN = float(np.cos(np.radians(MAX_MISALIGN_DEG)))  # peg axis . bore axis
 MAX_TURN_DEG = 6.0  # largest in-hand turn of the peg (about the pads' normal) before it counts as jammed
+_MAX_TURN = float(np.radians(MAX_TURN_DEG))  # rad
 MAX_AXIAL_SLIP = 0.005  # m, largest in-hand slip of the peg along its axis before it counts as jammed
 
 
@@ -194,7 +195,7 @@ class InsertHoleEnv(VisuoTactileEnv):
     def _is_success(self) -> bool:
         # Called by the base once per step, on the state after the physics: the jam latches here.
         s = self._measures()
-        self.jammed = self.jammed or s["turn"] > np.radians(MAX_TURN_DEG) or s["slip"] > MAX_AXIAL_SLIP
+        self.jammed = self.jammed or s["turn"] > _MAX_TURN or s["slip"] > MAX_AXIAL_SLIP
         return bool(
             self._held(s) and s["lateral"] < MAX_LATERAL and s["depth"] > MIN_DEPTH and s["align"] > MIN_ALIGN
         )
