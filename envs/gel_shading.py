@@ -32,9 +32,9 @@ the marker mask (``GelMarkers``), displaced by the shear field. Without contact 
 the background with the markers at rest (plus noise): ``no_contact_image``.
 
 Calibration targets (tests/envs/test_gel.py): a 4 mm-radius sphere pressed 1 mm changes a 32 x 32
-image by >= 20 grey levels on average inside the contact (measured: 28, noise sigma 3; 28 at 48 x
+image by >= 20 grey levels on average inside the contact (measured: 29, noise sigma 3; 29 at 48 x
 36); an edge across the pad and a flat face over the whole pad are visible (a box edge: a step of
-about 25 levels within 2 rows; a flat face over the pad at 2, 10, 30 N: 6, 21, 34 levels). Departure from TACTO/Taxim: synthetic background, no calibration against a
+about 35 levels within 2 rows; a flat face over the pad at 2, 10, 30 N: 6, 21, 34 levels). Departure from TACTO/Taxim: synthetic background, no calibration against a
 real sensor (the gradients' look-up would need one), a few-pixel-wide gel (48 x 36 by default).
 """
 
@@ -186,9 +186,9 @@ NOISE_BANK_IMAGES = 16
 
 
 def _rgba(rgb: np.ndarray) -> np.ndarray:
-    """(..., 3) -> (..., 4) float32 with a zero fourth channel: OpenCV's remap has SIMD paths for
-    four channels, not three (a 4-channel look-up is about 2x faster), so the shader works in RGB
-    plus padding."""
+    """(..., 3) -> (..., 4) float32 with a zero fourth channel: OpenCV's remap has a SIMD path (with
+    exact bilinear weights) for four float channels, not for three, so the shader's look-ups work
+    in RGB plus padding (BENCHMARKS.md, suite v1)."""
     return np.ascontiguousarray(np.concatenate([rgb, np.zeros((*rgb.shape[:-1], 1), rgb.dtype)], axis=-1), dtype=np.float32)
 
 
@@ -204,7 +204,7 @@ def _phong_table() -> np.ndarray:
 def _tint_table() -> np.ndarray:
     """(3, DEPTH_BINS, 4) float32: ``tint(d)`` (RGB, padding) for d on a regular grid over [0,
     DEPTH_MAX_MM], three times (read at row 0: the rows below keep the bilinear look-up clear of
-    the table's border, OpenCV's fast path, 2x faster)."""
+    the table's border, which keeps OpenCV on its fast path)."""
     d = np.linspace(0.0, DEPTH_MAX_MM, DEPTH_BINS, dtype=np.float32)[None, :]
     return np.repeat(_rgba(tint(d)), 3, axis=0)
 
@@ -229,9 +229,10 @@ class GelShader:
     The Phong term and the tint are evaluated through look-up tables, by ``cv2.remap``: the
     documented formulas, tabulated, as Taxim tabulates its calibrated polynomial (and cheaper than
     evaluating them per pixel), interpolated bilinearly: ``_PHONG_TABLE`` over the two slopes, 0.05
-    per bin, slopes beyond +-3 clamped; ``_TINT_TABLE`` over the depth, 0.01 mm per bin. Each pad's blur and slopes are one
-    separable filter per slope (the Gaussian, and the central difference of the blurred map); the
-    look-ups and the rest run on all pads at once.
+    per bin, slopes beyond +-3 clamped; ``_TINT_TABLE`` over the depth, 0.01 mm per bin. The image
+    is built in four channels (RGB and padding, ``_rgba``) and the padding dropped at the end. Each
+    pad's blur and slopes are one separable filter per slope (the Gaussian, and the central
+    difference of the blurred map); the look-ups and the rest run on all pads at once.
 
     The pixel noise is read from a bank of ``NOISE_BANK_IMAGES`` images' worth of normal samples
     (``noise_std`` times a standard normal, rounded to whole grey levels: the image is rounded
@@ -313,7 +314,7 @@ class GelShader:
             out = _to_uint8(rgb)
         else:
             size = n * h * w * 3
-            start = int(rng.random() * (self._noise.size - size + 1))  # (Generator.random: cheaper than integers)
+            start = int(rng.random() * (self._noise.size - size + 1))  # the window's offset
             out = _to_uint8(rgb, self._noise[start : start + size])
         return out[0] if single else out
 

@@ -181,7 +181,7 @@ class ShearFields:
                 if norm > STICK_MM:  # the rotation's lever arm made the step approximate: scale exactly
                     field *= STICK_MM / norm
                 planes[p] = field.reshape(2, -1)
-            # 3x3 mask: within 5 % of the Euclidean distance, 1.7x faster than the 5x5 one (0
+            # 3x3 mask: within 5 % of the Euclidean distance, cheaper than the 5x5 one (0
             # everywhere for a full-pad contact).
             cv2.distanceTransform((~contact[p]).view(np.uint8), cv2.DIST_L2, 3, dst=dist[p])
         # From a table at 1/16 pixel (SIMD exp loops round some elements differently from call to
@@ -190,5 +190,5 @@ class ShearFields:
         planes *= np.take(self._weights, index, mode="clip")  # (P, 2, N) x (P, 1, N)
         np.maximum(planes, -MAX_SHEAR_MM, out=planes)  # np.clip's values, without its Python wrapper
         np.minimum(planes, MAX_SHEAR_MM, out=planes)
-        # The x and z planes interleaved (OpenCV's merge: a transposing copy in NumPy is 6x slower).
+        # The x and z planes interleaved (OpenCV's merge: NumPy's transposing copy is much slower).
         return cv2.merge([planes[:, 0], planes[:, 1]]).reshape(n_pads, rows, cols, 2)  # (P, rows, cols, 2)

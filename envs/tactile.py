@@ -263,7 +263,8 @@ class GelPads:
         # end about a gel thickness outside the surface.
         # Normalised interpolation: (gap * hit, hit) interpolated together, so that a pixel between
         # hits and misses takes the hits' gap, and the object's outline lies halfway between them
-        # (two more channels, zero: OpenCV's remap has a SIMD path for four channels, 2x faster).
+        # (two more channels, zero: OpenCV's remap has a SIMD path, with exact bilinear weights,
+        # for four float channels).
         pair = self._pair  # (P, N, 4)
         np.multiply(self._dist * self._gap_a - self._gap_b, hit, out=pair[..., 0], casting="unsafe")
         pair[..., 1] = hit
