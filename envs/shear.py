@@ -20,9 +20,9 @@ Ours, per pad and per control step:
   gives ``u = 0``.
 * **Outside the contact** ``u`` (the same rigid motion, extrapolated) decays as
   ``exp(-dist / lambda)``, ``dist`` the distance (mm) to the nearest contact pixel (OpenCV's
-  3x3 chamfer distance, within 5 % of the Euclidean one), ``lambda = DECAY_MM`` = 2 mm (about half the gel's thickness, the depth over which a surface
-  traction spreads in an elastic layer); tabulated at 1/16 pixel, so that the field is bit-for-bit
-  the same for the same seed.
+  3x3 chamfer distance, within 5 % of the Euclidean one), ``lambda = DECAY_MM`` = 2 mm (about
+  half the gel's thickness, the depth over which a surface traction spreads in an elastic layer);
+  tabulated at 1/16 pixel, so that the field is bit-for-bit the same for the same seed.
 * **Stick limit and slip.** The gel holds at most ``STICK_MM`` = 1.5 mm of displacement inside the
   contact. Beyond it the contact slips: the anchor is moved towards the current pose until the
   largest displacement inside the contact is back at the limit (so a steady slide shows markers
@@ -155,9 +155,9 @@ class ShearFields:
         if not live:
             return np.zeros((n_pads, rows, cols, 2), np.float32)
         planes = self._affine(self._coeffs).reshape(n_pads, 2, -1)  # (P, 2 = x, z, N)
-        norm = cv2.magnitude(planes[:, 0], planes[:, 1])  # (P, N): |u|
-        norm *= contact.reshape(n_pads, -1)
-        peaks = norm.max(axis=1).tolist()
+        magnitude = cv2.magnitude(planes[:, 0], planes[:, 1])  # (P, N): |u|
+        magnitude *= contact.reshape(n_pads, -1)
+        peaks = magnitude.max(axis=1).tolist()
         # exp(-dist / DECAY_MM) outside the contact, for all pads at once: the distance (px) to the
         # nearest contact pixel, 0 inside the contact and on the pads without a live field (whose
         # weight, the table's first entry, is exactly 1).
