@@ -91,11 +91,10 @@ class LiftBottleEnv(VisuoTactileEnv):
     bottle is lifted they are caused by the hidden centre of mass, and no expert may read them.
     The hidden variables themselves are in ``env.hidden`` / ``info["hidden"]`` only.
 
-    ## Measured (seeds 0-99, default config, expert noise 0.1; ``/work/notes/lift_bottle/sweep.py``)
+    ## Measured (seeds 0-99, default config, expert noise 0.1; ``python -m recipes.blind_ceiling`` at ``89f4370``)
     Touch-blind expert (``make_expert(env, touch=False)``: grasp the visible centre, lift at once
-    and hold): 19 %, the blind ceiling (it succeeds only when ``mass * |com_offset|`` is below
-    about 1.1 kg·cm). Full expert: 100 % (89 episodes with one regrasp or none, 11 with two; at
-    most 116 steps). The full expert fed ``envs.blank_touch``: 19 %, the same episodes as the
+    and hold): 21 %, the blind ceiling (it succeeds only when ``mass * |com_offset|`` is below
+    about 1.1 kg·cm). Full expert: 100 %. The full expert fed ``envs.blank_touch``: 21 %, the same episodes as the
     touch-blind one.
 
     ## Version history

@@ -140,8 +140,8 @@ class PullOutKeyEnv(VisuoTactileEnv):
     resistance then release; the key comes out only within about 4° of it, and forcing it (pulling
     off the notch, over-twisting against the end stop) jams it. The bow becomes a 10 x 8 x 12 mm
     head, smaller than the pad, floating 2 mm on the blade. v0's blind strategy (turn 92° past the
-    keyway and pull, 20/20 in v0) now jams. Measured over seeds 0-99 (noise 0.1): touch-blind
-    expert 16 %, full expert 100 %, full expert fed ``blank_touch`` 17 %
+    keyway and pull, 20/20 in v0) now jams. Measured over seeds 0-99 (noise 0.1, at ``89f4370``): touch-blind
+    expert 15 %, full expert 100 %, full expert fed ``blank_touch`` 16 %
     (the expert's detent estimate is off by 0.4° rms, 2.5° at most).
     """
 
