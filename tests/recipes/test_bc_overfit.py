@@ -36,24 +36,11 @@ log_every = 50
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason=(
-    "suite v1 regression, measured 2026-12-15: on every v1 demonstration tried (LiftBottle seeds 0 and 24, "
-    "PullOutKey seed 0; act-vision and act-visuotactile) the L1 loss plateaus at 0.07-0.12 (1,500 and 4,000 "
-    "steps) and the replay fails. Ruled out: the commanded target is now in proprio, and the experts' grip "
-    "waits end on an observed event (the fingers stop), not a step count. Measured on LiftBottle seed 0 "
-    "(eval-mode L1 over all 75 chunks, this test's ACT): 0.133 at 800 steps; use_vae=false 0.112 (the KL "
-    "collapses below 1e-3 within 30 steps); lr 3e-4 and v0's unstandardised [0, 1] images track the "
-    "baseline; blank images (proprio only) 0.178 vs 0.164 at 320 steps; 2 decoder layers 0.12 vs 0.15 at "
-    "720; train and eval modes agree at 4,000 steps (0.0705 both); chunks are rows t..t+19, padded past "
-    "the last row. A 2x256 MLP on proprio alone reaches 0.047 at 1,500 and 0.025 at 4,000 batch-32 steps, "
-    "so the inputs carry the chunks; the ACT fits about 3x slower. Every variant predicts 'hold still' for "
-    "the minority motion segments (first-action error 1.8 on the lifts, rows 19-20, 43-44, 52-57; 4.1 on "
-    "the x shift, rows 32-36): the L1's median rounds a short segment to the majority around it. The 4,000-"
-    "step replay descends correctly (z 0.025 m at t=16, the demo 0.026) but the chunk planned at t=10 "
-    "drops the probe lift (t=19-20), so the hand never lifts. Also found: the probe holds end on a step "
-    "count (PROBE_STEPS, EARLY_STEPS) on a static observation (rows 49-52 differ by <0.007 std in proprio, "
-    "0.0004 std in rgb, while the chunks shift): an exact ambiguity, though excluding those rows barely "
-    "speeds the MLP (0.040 vs 0.042 at 1,500). strict: this test fails as soon as the replay works again, "
-    "so that the marker is removed."))
+    "suite v1 regression (2026-12-15): ACT's L1 on one LiftBottle demonstration plateaus at 0.07 (4,000 steps; "
+    "a 2x256 MLP on proprio alone reaches 0.025), rounding the short motion segments (the probe lift) to the "
+    "holds around them, so the replay never lifts. Not the cause: the commanded pose (now in proprio), the "
+    "grip waits (now end when the fingers stop), the CVAE, the learning rate, image standardisation, the "
+    "chunk sampler, train/eval mode. strict: fails as soon as the replay works, so the marker goes."))
 def test_bc_replays_its_demonstration(tmp_path):
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
 
