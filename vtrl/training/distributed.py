@@ -20,13 +20,14 @@ class World:
         return self.rank == 0
 
 
-def init_world() -> World:
-    """Join the process group ``torchrun`` describes (gloo on CPU, NCCL on GPUs); else a world of one."""
+def init_world(device: torch.device) -> World:
+    """Join the process group ``torchrun`` describes (gloo on CPU, NCCL on GPUs: one per process); else a
+    world of one on ``device``."""
     size = int(os.environ.get("WORLD_SIZE", "1"))
     if size == 1:
-        return World(0, 1, torch.device("cuda" if torch.cuda.is_available() else "cpu"))
+        return World(0, 1, device)
     rank = int(os.environ["RANK"])
-    if torch.cuda.is_available():
+    if device.type == "cuda":
         local = int(os.environ.get("LOCAL_RANK", "0"))
         torch.cuda.set_device(local)
         dist.init_process_group("nccl")
