@@ -5,7 +5,7 @@ Each episode is a pure function of (task, seed, settings), run in a worker proce
 a staging folder ``<out>.staging/<task>/<seed>.npz`` as soon as it comes back. A killed collection
 therefore loses only the episodes in flight, and rerunning the same command skips the episodes
 already on disk. Which episodes make the dataset depends only on per-seed outcomes: per task, the
-first ``episodes`` seeds from ``seed_start`` whose episode succeeded (or all seeds, with
+first ``episodes`` seeds from ``seed`` whose episode succeeded (or all seeds, with
 ``keep_failures``), so a resumed run yields exactly the dataset of an uninterrupted one. When all
 tasks are done the dataset is assembled and published atomically at ``out``, and the staging
 folder is removed.
@@ -28,17 +28,18 @@ from envs.episode import record_expert_episode
 from vtrl.data.episode_file import EpisodeFileError, write_episode
 
 
-@dataclass
+@dataclass(kw_only=True)
 class CollectConfig:
-    """What to collect; everything that changes the episodes is part of the staging identity."""
+    """What to collect; everything that changes the episodes is part of the staging identity (the
+    collection recipe's ``Args``)."""
 
-    tasks: list[str]
-    """Task names (``envs.TASKS`` keys), e.g. ["LiftBottle", "InsertHole"]."""
     episodes: int
     """Episodes per task in the dataset (successful ones unless ``keep_failures``)."""
     out: str
     """Dataset folder to publish."""
-    seed_start: int = 0
+    tasks: list[str] = field(default_factory=lambda: list(envs.TASKS))
+    """Task names (``envs.TASKS`` keys), e.g. LiftBottle InsertHole."""
+    seed: int = 0
     """First reset seed; seeds are tried in increasing order."""
     max_seeds: int | None = None
     """Seeds tried per task at most (default 2 x episodes + 20) before giving up."""
@@ -95,7 +96,7 @@ def collect(cfg: CollectConfig, progress: bool = True) -> Path:
     outcomes = {task: _scan(staging / task) for task in cfg.tasks}  # seed -> (success, length)
 
     bar = tqdm(total=cfg.episodes * len(cfg.tasks), disable=not progress, desc="collect", unit="ep")
-    next_seed = {task: cfg.seed_start for task in cfg.tasks}
+    next_seed = {task: cfg.seed for task in cfg.tasks}
     in_flight: dict = {}
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=cfg.workers, mp_context=ctx) as pool:
@@ -179,7 +180,7 @@ def _scan(folder: Path) -> dict[int, tuple[bool, int]]:
 def _chosen(cfg: CollectConfig, outcomes: dict) -> tuple[list[int], list[int]]:
     """Seeds of the usable episodes in the completed prefix of seeds, and of the failures there."""
     chosen, failed = [], []
-    seed = cfg.seed_start
+    seed = cfg.seed
     while seed in outcomes:
         success = outcomes[seed][0]
         if success or cfg.keep_failures:
@@ -192,7 +193,7 @@ def _chosen(cfg: CollectConfig, outcomes: dict) -> tuple[list[int], list[int]]:
 
 def _needs_more(cfg, task, outcomes, next_seed, in_flight) -> bool:
     """Whether to start another seed of ``task``: the usable episodes done or running fall short."""
-    if next_seed >= cfg.seed_start + cfg.max_seeds:
+    if next_seed >= cfg.seed + cfg.max_seeds:
         return False
     usable = sum(1 for seed, (success, _) in outcomes.items() if seed < next_seed and (success or cfg.keep_failures))
     pending = sum(1 for t, _ in in_flight.values() if t == task)
