@@ -1,7 +1,7 @@
 """Behaviour-clone an ACT policy on a task's demonstration split.
 
-    python -m recipes.bc --policy act-vision --task InsertHole --data data/demos --out runs/bc_vision
-    python -m recipes.bc --policy act-vt-muse --task InsertHole --data data/demos \\
+    python -m recipes.bc --variant act-vision --task InsertHole --data data/demos --out runs/bc_vision
+    python -m recipes.bc --variant act-vt-muse --task InsertHole --data data/demos \\
         --encoder runs/enc2/checkpoint --out runs/bc_vtmuse
 
 Trains on the task's ``bc`` split (the first ``bc_per_task`` successful episodes, 50 by default).
@@ -15,62 +15,65 @@ checkpoint or its pretraining run folder.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Literal
 
 import torch
 from tqdm import tqdm
 
 from encoders import ENCODER_KINDS, find_checkpoint, load_encoder
+from encoders.presets import load_preset
 from vtrl.bc import load_training_state, normalization_stats, save_training_state, vt_features
 from vtrl.data import ChunkLoader, open_dataset
 from vtrl.policies import VARIANTS, ACTConfig, ACTPolicy
 from vtrl.run_info import RunInfo
+from vtrl.training.cli import TorchArgs, parse_args, torch_device
 from vtrl.training.logging import make_logger
 from vtrl.transforms import encoder_task_id
-from encoders.presets import load_preset
 
 
 @dataclass
-class BCConfig:
-    """Training settings (the network's own settings live in the ACT preset)."""
+class Args(TorchArgs):
+    """Behaviour cloning of one ACT variant on one task (the network's own settings live in the ACT preset)."""
 
-    policy: str = "act_cpu_quick"
+    variant: Literal[VARIANTS]
+    """The ACT variant."""
+    task: str
+    """The task whose ``bc`` split is cloned."""
+    data: str
+    """Dataset folder (recipes/collect.py)."""
+    out: str
+    """Run folder."""
+    encoder: str | None = None
+    """VT-MUSE encoder checkpoint or pretraining run folder (act-vt-muse only)."""
+    preset: str = "bc_cpu_quick"
+    """Training preset (``recipes/configs/<name>.toml``) or path; the flags override it."""
+    act_preset: str = "act_cpu_quick"
     """ACT preset (``recipes/configs/<name>.toml``) or path."""
     steps: int = 1200
+    """Optimiser steps (resumes count)."""
     batch_size: int = 32
+    """Action chunks per step."""
     grad_clip: float = 10.0
+    """Gradient-norm clip (ACT's)."""
     ckpt_every: int = 200
     """Checkpoint period in steps: a kill loses at most this many."""
     log_every: int = 20
+    """Logging period in steps."""
+    seed: int = 0
+    """Seed of the initial weights, the sampler and dropout."""
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--policy", required=True, choices=VARIANTS)
-    parser.add_argument("--task", required=True)
-    parser.add_argument("--data", required=True, help="dataset folder (recipes/collect.py)")
-    parser.add_argument("--encoder", default=None, help="VT-MUSE encoder checkpoint or run folder (act-vt-muse only)")
-    parser.add_argument("--out", required=True)
-    parser.add_argument("--preset", default="bc_cpu_quick")
-    parser.add_argument("--steps", type=int, default=None)
-    parser.add_argument("--batch-size", type=int, default=None)
-    parser.add_argument("--ckpt-every", type=int, default=None)
-    parser.add_argument("--logger", default="csv", choices=("csv", "tensorboard"))
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
-    args = parser.parse_args(argv)
-
+def main(args: Args) -> Path:
     # ---------------------------------------------------------------- config
-    train = load_preset(BCConfig, args.preset, steps=args.steps, batch_size=args.batch_size, ckpt_every=args.ckpt_every)
-    if args.threads:
-        torch.set_num_threads(args.threads)
-    cfg = load_preset(ACTConfig, train.policy, variant=args.policy)
+    device = torch_device(args)
+    cfg = load_preset(ACTConfig, args.act_preset, variant=args.variant)
     if cfg.uses_vt_memory != (args.encoder is not None):
-        parser.error(f"--encoder is {'required' if cfg.uses_vt_memory else 'only for act-vt-muse'} with --policy {args.policy}")
+        raise SystemExit(f"--encoder is {'required' if cfg.uses_vt_memory else 'only for act-vt-muse'} with "
+                         f"--variant {args.variant}: {'pass the encoder folder' if cfg.uses_vt_memory else 'drop it'}")
     out, ckpt_dir = Path(args.out), Path(args.out) / "checkpoint"
     encoder_dir = str(find_checkpoint(args.encoder, ENCODER_KINDS).resolve()) if args.encoder else None
 
@@ -89,9 +92,9 @@ def main(argv=None):
         position = torch.full((len(ds),), -1, dtype=torch.int64)
         position[rows] = torch.arange(len(rows))
     stats = normalization_stats(ds, rows, tuple(cfg.normalized_keys), vt_feature=features)
-    loader = ChunkLoader(ds, rows, cfg.chunk_size, train.batch_size, seed=args.seed,
+    loader = ChunkLoader(ds, rows, cfg.chunk_size, args.batch_size, seed=args.seed,
                          keys=tuple(k for k in cfg.observation_keys if k != "vt_feature"))
-    run = RunInfo(stage="bc", seed=args.seed, settings=asdict(train), task=args.task, variant=args.policy,
+    run = RunInfo(stage="bc", seed=args.seed, settings=asdict(args), task=args.task, variant=args.variant,
                   data=str(Path(args.data).resolve()), encoder=encoder_dir,
                   # The observation sizes the policy is trained on: evaluation builds its envs with them.
                   env={"image_size": ds.meta["keys"]["rgb"]["shape"][0],
@@ -102,41 +105,42 @@ def main(argv=None):
     torch.manual_seed(args.seed)
     start = 0
     if ckpt_dir.exists():
-        policy = ACTPolicy.from_pretrained(ckpt_dir, expected_config=cfg).train()
+        policy = ACTPolicy.from_pretrained(ckpt_dir, expected_config=cfg).to(device).train()
         optimizer = policy.make_optimizer()
         trainer = load_training_state(ckpt_dir, optimizer)
         start = trainer["step"]
         loader.sampler.load_state_dict({"generator": torch.tensor(trainer["sampler"], dtype=torch.uint8)})
         torch.set_rng_state(torch.tensor(trainer["torch_rng"], dtype=torch.uint8))
     else:
-        policy = ACTPolicy(cfg, stats).train()
+        policy = ACTPolicy(cfg, stats).to(device).train()
         optimizer = policy.make_optimizer()
-    logger = make_logger(args.logger, out / "logs", f"bc_{args.policy}")
+    logger = make_logger(args.logger, out / "logs", f"bc_{args.variant}")
     run = dataclasses.replace(run, resumed_at=start)
     run.write(out)
-    print(f"{args.policy} on {args.task}: {run.derived['bc_episodes']} episodes, {run.derived['bc_rows']} steps; "
-          f"from step {start} of {train.steps}")
+    print(f"{args.variant} on {args.task}: {run.derived['bc_episodes']} episodes, {run.derived['bc_rows']} steps; "
+          f"from step {start} of {args.steps}")
 
     # ---------------------------------------------------------------- loop
-    bar = tqdm(range(start, train.steps), initial=start, total=train.steps, desc=f"bc {args.policy}")
+    bar = tqdm(range(start, args.steps), initial=start, total=args.steps, desc=f"bc {args.variant}")
     tic = time.perf_counter()
     for step in bar:
         batch = next(loader)
         if features is not None:
             batch["vt_feature"] = features[position[batch["index"]]]  # (B, D)
+        batch = batch.to(device)
         loss, logs = policy(batch)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
-        grad_norm = torch.nn.utils.clip_grad_norm_(policy.parameters(), train.grad_clip)
+        grad_norm = torch.nn.utils.clip_grad_norm_(policy.parameters(), args.grad_clip)
         optimizer.step()
-        if (step + 1) % train.log_every == 0:
+        if (step + 1) % args.log_every == 0:
             for key, value in logs.items():
                 logger.log_scalar(f"train/{key}", value, step=step + 1)
             logger.log_scalar("train/grad_norm", float(grad_norm), step=step + 1)
-            logger.log_scalar("perf/samples_per_second", train.log_every * train.batch_size / (time.perf_counter() - tic), step=step + 1)
+            logger.log_scalar("perf/samples_per_second", args.log_every * args.batch_size / (time.perf_counter() - tic), step=step + 1)
             tic = time.perf_counter()
             bar.set_postfix(loss=f"{logs['loss']:.3f}")
-        if (step + 1) % train.ckpt_every == 0 or step + 1 == train.steps:
+        if (step + 1) % args.ckpt_every == 0 or step + 1 == args.steps:
             trainer = {"step": step + 1, "sampler": loader.sampler.generator.get_state().tolist(),
                        "torch_rng": torch.get_rng_state().tolist()}
             save_training_state(ckpt_dir, policy.eval(), optimizer, run, trainer)
@@ -146,4 +150,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    main(parse_args(Args, description=__doc__))

@@ -18,9 +18,10 @@ own per-episode evaluation files. Writes ``report.md``, ``results.json``, ``succ
 
 from __future__ import annotations
 
-import argparse
 import json
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import envs
 from encoders import find_checkpoint
@@ -28,6 +29,7 @@ from vtrl.comparison import evaluation_curve, plot_curves, training_curve, verdi
 from vtrl.evaluation import POLICY_KINDS, evaluate, initial_conditions, write_result
 from vtrl.report import load_results, summarize, write_report
 from vtrl.run_info import RunInfo
+from vtrl.training.cli import parse_args
 
 OURS, TUNED, SB3 = "act-vt-muse (BC)", "act-vt-muse + residual PPO", "SB3 PPO from scratch"
 #: method -> its run folder under <root>/<task>/
@@ -40,15 +42,25 @@ METHODS = {
 }
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--root", required=True, help="the main job's run folder")
-    parser.add_argument("--tasks", nargs="+", required=True, choices=list(envs.TASKS))
-    parser.add_argument("--episodes", type=int, default=100, help="initial conditions per task (the paper: 100)")
-    parser.add_argument("--videos", type=int, default=2, help="rollout videos per task of BC-only and RL-tuned ours")
-    parser.add_argument("--workers", type=int, default=2, help="evaluation processes (1: in this process)")
-    parser.add_argument("--out", required=True)
-    args = parser.parse_args(argv)
+@dataclass
+class Args:
+    """Which runs to compare, on how many initial conditions."""
+
+    root: str
+    """The main job's run folder (recipes/pipeline.py)."""
+    tasks: list[Literal[tuple(envs.TASKS)]]
+    """Tasks to compare on."""
+    out: str
+    """Report folder."""
+    episodes: int = 100
+    """Initial conditions per task (the paper: 100)."""
+    videos: int = 2
+    """Rollout videos per task of BC-only and RL-tuned ours."""
+    workers: int = 2
+    """Evaluation processes (1: in this process)."""
+
+
+def main(args: Args) -> Path:
     root, out = Path(args.root), Path(args.out)
 
     # ---------------------------------------------------------------- evaluate every method on the same seeds
@@ -123,4 +135,4 @@ def _is_current(path: Path, episodes: int) -> bool:
 
 
 if __name__ == "__main__":
-    main()
+    main(parse_args(Args, description=__doc__))

@@ -10,28 +10,32 @@ the key moments of the first episode (``vtrl.touch_figure``; the README's pictur
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import envs
 from vtrl.touch_figure import key_moments, touch_grid
+from vtrl.training.cli import ExpertArgs, parse_args
 from vtrl.video import write_video
 
 
-def main(argv=None) -> Path:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--tasks", nargs="+", default=list(envs.TASKS), choices=list(envs.TASKS))
-    parser.add_argument("--episodes", type=int, default=3, help="expert episodes per task")
-    parser.add_argument("--seed", type=int, default=0, help="first seed; episode i uses seed + i")
-    parser.add_argument("--noise", type=float, default=0.1, help="expert action noise")
-    parser.add_argument("--out", type=Path, default=Path("runs/demo"))
-    parser.add_argument("--grids", action="store_true", help="also draw the key moments of touch (PNG per task)")
-    args = parser.parse_args(argv)
+@dataclass
+class Args(ExpertArgs):
+    """Which expert episodes to record."""
 
+    episodes: int = 3
+    """Expert episodes per task."""
+    out: Path = Path("runs/demo")
+    """Output folder."""
+    grids: bool = False
+    """Also draw the key moments of touch (a PNG per task)."""
+
+
+def main(args: Args) -> Path:
     args.out.mkdir(parents=True, exist_ok=True)
-    summary = {"config": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}, "tasks": {}}
+    summary = {"config": {**asdict(args), "out": str(args.out)}, "tasks": {}}
     for task in args.tasks:
         env_id = envs.TASKS[task][0]
         env = envs.make_env(task)
@@ -62,4 +66,4 @@ def main(argv=None) -> Path:
 
 
 if __name__ == "__main__":
-    main()
+    main(parse_args(Args, description=__doc__))

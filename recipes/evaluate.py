@@ -8,26 +8,37 @@ Writes the result file (the seeds and each episode's success, return and length)
 
 from __future__ import annotations
 
-import argparse
+from dataclasses import dataclass
 from pathlib import Path
 
 from vtrl.evaluation import EVAL_SEED_BASE, evaluate, write_result
 from vtrl.report import summarize
+from vtrl.training.cli import parse_args
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--policy", required=True,
-                        help="policy checkpoint or run folder (recipes/bc.py, rl.py, sb3_baseline.py)")
-    parser.add_argument("--task", default=None, help="default: the task the policy was trained on")
-    parser.add_argument("--episodes", type=int, default=100, help="initial conditions (the paper: 100 per task)")
-    parser.add_argument("--seed-base", type=int, default=EVAL_SEED_BASE, help="first seed of the fixed list")
-    parser.add_argument("--out", required=True, help="result JSON file")
-    parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--videos", type=int, default=0, help="record videos of the first N episodes")
-    args = parser.parse_args(argv)
+@dataclass
+class Args:
+    """What to evaluate, on which initial conditions."""
+
+    policy: str
+    """Policy checkpoint or run folder (recipes/bc.py, rl.py, sb3_baseline.py)."""
+    out: str
+    """Result JSON file (videos go to ``videos/`` beside it)."""
+    task: str | None = None
+    """The task (None: the task the policy was trained on)."""
+    episodes: int = 100
+    """Initial conditions (the paper: 100 per task)."""
+    seed: int = EVAL_SEED_BASE
+    """First seed of the fixed list."""
+    workers: int = 2
+    """Evaluation processes (1: in this process)."""
+    videos: int = 0
+    """Record videos of the first N episodes."""
+
+
+def main(args: Args) -> Path:
     out = Path(args.out)
-    result = evaluate(args.policy, args.task, args.episodes, args.workers, args.videos, out.parent / "videos", args.seed_base)
+    result = evaluate(args.policy, args.task, args.episodes, args.workers, args.videos, out.parent / "videos", args.seed)
     write_result(result, out)
     row = summarize([{**result, "file": str(out)}], lambda r: r["policy"])["methods"][result["policy"]]["tasks"][result["task"]]
     print(f"{result['policy']} on {result['task']}: success {100 * row['rate']:.0f}% "
@@ -36,4 +47,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    main(parse_args(Args, description=__doc__))

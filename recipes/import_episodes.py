@@ -5,20 +5,31 @@
 
 from __future__ import annotations
 
-import argparse
+from dataclasses import dataclass
+from pathlib import Path
 
 from vtrl.data import open_dataset
 from vtrl.data.convert import import_episodes
+from vtrl.training.cli import parse_args
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--src", required=True, help="folder of episode files")
-    parser.add_argument("--out", required=True, help="dataset folder to create")
-    parser.add_argument("--tasks", nargs="+", default=None, help="task list (default: as found in the files)")
-    parser.add_argument("--bc-per-task", type=int, default=50)
-    parser.add_argument("--heldout-per-task", type=int, default=10)
-    args = parser.parse_args(argv)
+@dataclass
+class Args:
+    """Which episode files to import, and the splits."""
+
+    src: str
+    """Folder of episode files."""
+    out: str
+    """Dataset folder to create."""
+    tasks: list[str] | None = None
+    """Task list (None: as found in the files)."""
+    bc_per_task: int = 50
+    """Size of the behaviour-cloning split per task."""
+    heldout_per_task: int = 10
+    """Size of the held-out split per task."""
+
+
+def main(args: Args) -> Path:
     out = import_episodes(args.src, args.out, args.tasks, bc_per_task=args.bc_per_task, heldout_per_task=args.heldout_per_task)
     ds = open_dataset(out)
     print(f"dataset: {ds.path} ({len(ds)} steps, {ds.meta['n_episodes']} episodes of {ds.tasks})")
@@ -26,4 +37,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    main(parse_args(Args, description=__doc__))

@@ -19,62 +19,73 @@ residual PPO checkpoint as they go; SB3 restarts its task).
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Literal
 
 import envs
-from recipes import bc, collect, compare, pretrain, rl, sb3_baseline
 from encoders.presets import load_preset
-from vtrl.run_info import RunInfo
+from recipes import bc, collect, compare, pretrain, rl, sb3_baseline
+from vtrl.policies import VARIANTS
+from vtrl.training.cli import TorchArgs, parse_args
 
 
 @dataclass
-class PipelineConfig:
-    """What the main job runs; the stages' own settings live in the presets named here."""
+class Args(TorchArgs):
+    """What the main job runs; the stages' own settings live in the presets named here. ``threads``, ``device``
+    and ``logger`` go to pretraining and BC (residual PPO's learner uses one thread)."""
 
-    tasks: list[str] = field(default_factory=lambda: ["LiftBottle"])
+    preset: str = "pipeline_cpu_quick"
+    """Pipeline preset (``recipes/configs/<name>.toml``) or path; the flags override it."""
+    out: str = "runs/main"
+    """The job's run folder."""
+    tasks: list[Literal[tuple(envs.TASKS)]] = field(default_factory=lambda: ["LiftBottle"])
+    """Tasks, each one end to end."""
     episodes: int = 60
-    """Demonstrations per task: the BC split (``bc_per_task``) plus the held-out split (10)."""
+    """Demonstrations per task: the BC split (``bc_per_task``) plus the held-out split and the rest for pretraining."""
     bc_per_task: int = 50
+    """Size of the behaviour-cloning split per task."""
     heldout_per_task: int = 10
+    """Size of the held-out split per task."""
+    image_size: int = 64
+    """Side of the camera image, in every stage."""
+    tactile_shape: tuple[int, int] = envs.EnvConfig.tactile_shape
+    """(rows, cols) of the tactile images, in every stage (the suite's default)."""
     pretrain_preset: str = "pretrain_cpu_quick"
+    """Preset of both pretraining stages."""
     stage1_steps: int | None = None
-    """Optimiser steps of Stage I (None: the pretraining preset's); likewise ``stage2_steps``, ``bc_steps``."""
+    """Optimiser steps of Stage I (None: the pretraining preset's)."""
     stage2_steps: int | None = None
+    """Optimiser steps of Stage II (None: the pretraining preset's)."""
     bc_preset: str = "bc_cpu_quick"
+    """Preset of behaviour cloning."""
     bc_steps: int | None = None
-    variants: list[str] = field(default_factory=lambda: ["act-vision", "act-visuotactile", "act-vt-muse"])
+    """Optimiser steps of each BC variant (None: the BC preset's)."""
+    variants: list[Literal[VARIANTS]] = field(default_factory=lambda: list(VARIANTS))
+    """ACT variants cloned per task."""
     rl_preset: str = "rl_cpu_quick"
+    """Preset of residual PPO."""
     rl_frames: int = 20480
+    """Environment steps of residual PPO per task."""
     rl_eval_episodes: int | None = None
     """Episodes of each evaluation during residual PPO (None: the RL preset's)."""
     sb3_frames: int = 20480
+    """Environment steps of SB3 PPO per task."""
     eval_episodes: int = 100
+    """Initial conditions of the final evaluations per task."""
     eval_workers: int = 2
     """Processes of the final evaluations (1: in the pipeline's process)."""
     videos: int = 2
-    threads: int = 2
-    """torch threads of the single-process learners (pretraining, BC); residual PPO's learner uses 1."""
+    """Rollout videos per task of BC-only and RL-tuned act-vt-muse."""
 
 
-def main(argv=None) -> Path:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--preset", default="pipeline_cpu_quick")
-    parser.add_argument("--out", default="runs/main")
-    parser.add_argument("--tasks", nargs="+", default=None, choices=list(envs.TASKS), help="default: the preset's")
-    args = parser.parse_args(argv)
-    cfg = load_preset(PipelineConfig, args.preset, tasks=args.tasks)
+def main(args: Args) -> Path:
     out = Path(args.out)
     (out / "stages").mkdir(parents=True, exist_ok=True)
-    (out / "pipeline.json").write_text(json.dumps({"preset": args.preset, **asdict(cfg)}, indent=1))
+    (out / "pipeline.json").write_text(json.dumps(asdict(args), indent=1))
     data, stage1, stage2 = out / "data", out / "encoder" / "stage1", out / "encoder" / "stage2"
-    threads = ["--threads", str(cfg.threads)]
-
-    def steps(n: int | None) -> list[str]:
-        return [] if n is None else ["--steps", str(n)]
     start = time.perf_counter()
 
     def stage(name: str, run) -> None:
@@ -87,41 +98,34 @@ def main(argv=None) -> Path:
         run()
         marker.write_text(json.dumps({"seconds": round(time.perf_counter() - tic, 1)}))
 
-    stage("collect", lambda: collect.main(["--tasks", *cfg.tasks, "--episodes", str(cfg.episodes), "--out", str(data),
-                                           "--bc-per-task", str(cfg.bc_per_task), "--heldout-per-task",
-                                           str(cfg.heldout_per_task)]))
-    stage("stage1", lambda: pretrain.main(["--stage", "1", "--data", str(data), "--out", str(stage1), "--preset",
-                                           cfg.pretrain_preset, *steps(cfg.stage1_steps), *threads]))
-    stage("stage2", lambda: pretrain.main(["--stage", "2", "--data", str(data), "--out", str(stage2), "--init",
-                                           str(stage1), "--preset", cfg.pretrain_preset,
-                                           *steps(cfg.stage2_steps), *threads]))
+    stage("collect", lambda: collect.main(collect.Args(
+        tasks=args.tasks, episodes=args.episodes, out=str(data), image_size=args.image_size,
+        tactile_shape=args.tactile_shape, bc_per_task=args.bc_per_task, heldout_per_task=args.heldout_per_task)))
+    for n, folder, init, steps in ((1, stage1, None, args.stage1_steps), (2, stage2, str(stage1), args.stage2_steps)):
+        stage(f"stage{n}", lambda n=n, f=folder, i=init, s=steps: pretrain.main(load_preset(
+            pretrain.Args, args.pretrain_preset, preset=args.pretrain_preset, stage=n, data=str(data), out=str(f),
+            encoder=i, steps=s, threads=args.threads, device=args.device, logger=args.logger)))
     encoder = str(stage2)
-    for task in cfg.tasks:
-        for variant in cfg.variants:
-            extra = ["--encoder", encoder] if variant == "act-vt-muse" else []
-            stage(f"bc-{task}-{variant}", lambda t=task, v=variant, e=extra: bc.main(
-                ["--policy", v, "--task", t, "--data", str(data), "--out", str(out / t / "bc" / v), "--preset",
-                 cfg.bc_preset, *steps(cfg.bc_steps), *e, *threads]))
+    for task in args.tasks:
+        for variant in args.variants:
+            stage(f"bc-{task}-{variant}", lambda t=task, v=variant: bc.main(load_preset(
+                bc.Args, args.bc_preset, preset=args.bc_preset, variant=v, task=t, data=str(data),
+                out=str(out / t / "bc" / v), encoder=encoder if v == "act-vt-muse" else None, steps=args.bc_steps,
+                threads=args.threads, device=args.device, logger=args.logger)))
         stage(f"rl-{task}", lambda t=task: rl.main(
-            ["--base", str(out / t / "bc" / "act-vt-muse"), "--task", t, "--frames", str(cfg.rl_frames),
-             "--out", str(out / t / "rl"), "--preset", cfg.rl_preset,
-             *([] if cfg.rl_eval_episodes is None else ["--eval-episodes", str(cfg.rl_eval_episodes)])]))
-        stage(f"sb3-{task}", lambda t=task: _sb3(t, encoder, out, cfg))
-    stage("compare", lambda: compare.main(["--root", str(out), "--tasks", *cfg.tasks, "--episodes",
-                                           str(cfg.eval_episodes), "--videos", str(cfg.videos),
-                                           "--workers", str(cfg.eval_workers),
-                                           "--out", str(out / "report")]))
+            ["--base", str(out / t / "bc" / "act-vt-muse"), "--task", t, "--frames", str(args.rl_frames),
+             "--out", str(out / t / "rl"), "--preset", args.rl_preset,
+             *([] if args.rl_eval_episodes is None else ["--eval-episodes", str(args.rl_eval_episodes)])]))
+        stage(f"sb3-{task}", lambda t=task: sb3_baseline.main(
+            ["--task", t, "--encoder", encoder, "--frames", str(args.sb3_frames), "--out", str(out / t / "sb3"),
+             "--image-size", str(args.image_size), "--tactile-size", *map(str, args.tactile_shape)]))
+    stage("compare", lambda: compare.main(compare.Args(
+        root=str(out), tasks=args.tasks, out=str(out / "report"), episodes=args.eval_episodes, videos=args.videos,
+        workers=args.eval_workers)))
     report = out / "report" / "report.md"
     print(f"main job finished in {(time.perf_counter() - start) / 60:.1f} min; report: {report}")
     return report
 
 
-def _sb3(task: str, encoder: str, out: Path, cfg: PipelineConfig) -> None:
-    env = RunInfo.read(out / task / "bc" / "act-vt-muse").env
-    sb3_baseline.main(["--task", task, "--encoder", encoder, "--frames", str(cfg.sb3_frames), "--out",
-                       str(out / task / "sb3"), "--image-size", str(env["image_size"]),
-                       "--tactile-size", *map(str, env["tactile_shape"])])
-
-
 if __name__ == "__main__":
-    main()
+    main(parse_args(Args, description=__doc__))

@@ -1,7 +1,7 @@
 """Pretrain the VT-MUSE encoder, one stage per run (Stage II starts from a Stage I checkpoint).
 
     python -m recipes.pretrain --stage 1 --data data/demos --out runs/enc1
-    python -m recipes.pretrain --stage 2 --data data/demos --init runs/enc1 --out runs/enc2
+    python -m recipes.pretrain --stage 2 --data data/demos --encoder runs/enc1 --out runs/enc2
     torchrun --nproc_per_node 2 -m recipes.pretrain --stage 1 ...    # data parallel, gathered negatives
 
 Writes ``<out>/checkpoint/`` (a checkpoint folder, ``encoders.save_model``, with the dataset's task list,
@@ -18,11 +18,11 @@ the final summary gives them over all ``eval_batches`` held-out batches.
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Literal
 
 import torch
 from tqdm import tqdm
@@ -34,9 +34,10 @@ from encoders import (
 from vtrl.data import WindowLoader, open_dataset
 from vtrl.diagnostics import latent_projection, reconstruction_metrics
 from vtrl.run_info import RunInfo
+from encoders.presets import load_preset
+from vtrl.training.cli import TorchArgs, parse_args, torch_device
 from vtrl.training.distributed import close_world, init_world
 from vtrl.training.logging import make_logger
-from encoders.presets import load_preset
 from vtrl.training.schedule import warmup_cosine
 
 
@@ -55,11 +56,25 @@ LATENT_SCALARS = ("mu_p_std", "mu_p_std_ratio", "mu_q_std", "kl_per_dim", "activ
 
 
 @dataclass
-class PretrainConfig:
-    """Training settings of one stage (the encoder's own settings live in its preset)."""
+class Args(TorchArgs):
+    """One pretraining stage (the encoder's own settings live in its preset)."""
 
-    encoder: str = "encoder_cpu_quick"
-    """Encoder preset (``recipes/configs/<name>.toml``) or path; Stage II reads it from ``--init``."""
+    stage: Literal[1, 2]
+    """1: align the visual and tactile ViTs; 2: the conditional latent, from a Stage I checkpoint."""
+    data: str
+    """Dataset folder (recipes/collect.py)."""
+    out: str
+    """Run folder."""
+    encoder: str | None = None
+    """Stage I checkpoint or run folder that Stage II starts from (required for --stage 2)."""
+    preset: str = "pretrain_cpu_quick"
+    """Training preset (``recipes/configs/<name>.toml``) or path; the flags override it."""
+    encoder_preset: str = "encoder_cpu_quick"
+    """Encoder preset (``recipes/configs/<name>.toml``) or path; Stage II reads it from --encoder."""
+    ablation: Literal[tuple(sorted(ABLATIONS))] = "none"
+    """The paper's ablations (Table 2)."""
+    window_length: int | None = None
+    """L, overriding the encoder preset's (the paper compares 3, 4, 5, 6)."""
     steps: int = 300
     """Optimiser steps."""
     batch_size: int = 32
@@ -67,6 +82,7 @@ class PretrainConfig:
     lr: float = 1e-3
     """Peak learning rate (AdamW)."""
     weight_decay: float = 0.05
+    """AdamW weight decay."""
     warmup_steps: int = 20
     """Linear warm-up, then cosine decay to a tenth of the peak."""
     grad_clip: float = 1.0
@@ -74,6 +90,7 @@ class PretrainConfig:
     ckpt_every: int = 50
     """Checkpoint period in steps: a kill loses at most this many."""
     log_every: int = 10
+    """Logging period in steps."""
     eval_batches: int = 4
     """Held-out window batches for the diagnostics."""
     prior_fit_fraction: float = 0.25
@@ -81,48 +98,31 @@ class PretrainConfig:
     (``encoders.prior_fit_loss``); the others train every Stage II part on L_Stage2. Departure (the paper
     trains all jointly; see prior_fit_loss for the measurement): jointly trained, the prior lagged the
     posterior and deployed a near-constant mu_p. 0 trains jointly throughout."""
+    seed: int = 0
+    """Seed of the initial weights (the same on every rank), the sampler and the masks."""
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--stage", type=int, choices=(1, 2), required=True)
-    parser.add_argument("--data", required=True, help="dataset folder (recipes/collect.py)")
-    parser.add_argument("--out", required=True, help="run folder")
-    parser.add_argument("--init", default=None, help="Stage I checkpoint or run folder (required for --stage 2)")
-    parser.add_argument("--preset", default="pretrain_cpu_quick", help="training preset name or TOML path")
-    parser.add_argument("--steps", type=int, default=None)
-    parser.add_argument("--batch-size", type=int, default=None)
-    parser.add_argument("--lr", type=float, default=None)
-    parser.add_argument("--ckpt-every", type=int, default=None)
-    parser.add_argument("--encoder-config", default=None, help="encoder preset overriding the training preset's")
-    parser.add_argument("--ablation", default="none", choices=sorted(ABLATIONS), help="the paper's ablations")
-    parser.add_argument("--window-length", type=int, default=None, help="L (the paper compares 3, 4, 5, 6)")
-    parser.add_argument("--logger", default="csv", choices=("csv", "tensorboard"))
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--threads", type=int, default=None, help="torch threads per process (default: cores / processes)")
-    args = parser.parse_args(argv)
-
+def main(args: Args) -> Path:
     # ---------------------------------------------------------------- config
-    world = init_world()
-    train = load_preset(PretrainConfig, args.preset, steps=args.steps, batch_size=args.batch_size, lr=args.lr,
-                        ckpt_every=args.ckpt_every, encoder=args.encoder_config)
-    torch.set_num_threads(args.threads or max(1, (torch.get_num_threads()) // world.size))
-    if not 0.0 <= train.prior_fit_fraction < 1.0:
-        raise SystemExit(f"prior_fit_fraction must be in [0, 1), found {train.prior_fit_fraction}: it is the share "
+    world = init_world(torch_device(args))
+    if not args.threads:
+        torch.set_num_threads(max(1, torch.get_num_threads() // world.size))
+    if not 0.0 <= args.prior_fit_fraction < 1.0:
+        raise SystemExit(f"prior_fit_fraction must be in [0, 1), found {args.prior_fit_fraction}: it is the share "
                          "of the Stage II steps that fit only the prior after the joint ones")
     out = Path(args.out)
     ckpt_dir = out / "checkpoint"
-    if args.stage == 2 and args.init is None and not ckpt_dir.exists():
-        parser.error("--stage 2 needs --init, a Stage I checkpoint folder")
+    if args.stage == 2 and args.encoder is None and not ckpt_dir.exists():
+        raise SystemExit("--stage 2 needs --encoder, a Stage I checkpoint or run folder: pass the Stage I run")
     overrides = dict(ABLATIONS[args.ablation])
     if args.window_length is not None:
         overrides["window_length"] = args.window_length
-    init = str(find_checkpoint(args.init, STAGE_KINDS[1]).resolve()) if args.init else None
+    init = str(find_checkpoint(args.encoder, STAGE_KINDS[1]).resolve()) if args.encoder else None
     if args.stage == 2:
         init_cfg = read_model(init, stage=1)[0] if init else read_model(ckpt_dir, stage=2)[0]  # or resuming
         cfg = VTMuseConfig.from_dict({**init_cfg.to_dict(), **overrides})
     else:
-        cfg = load_preset(VTMuseConfig, train.encoder, **overrides)
+        cfg = load_preset(VTMuseConfig, args.encoder_preset, **overrides)
 
     # ---------------------------------------------------------------- data
     ds = open_dataset(args.data)
@@ -130,10 +130,10 @@ def main(argv=None):
     rows = ds.rows(split="pretrain")
     if rows.numel() == 0:
         raise SystemExit(f"{args.data} has no pretraining episodes (all are in the bc/heldout splits)")
-    loader = WindowLoader(ds, rows, cfg.window_length, cfg.stride, train.batch_size, seed=args.seed * 1000 + world.rank)
+    loader = WindowLoader(ds, rows, cfg.window_length, cfg.stride, args.batch_size, seed=args.seed * 1000 + world.rank)
     # Derived values, computed once and logged.
     derived = {"rows": int(rows.numel()), "episodes": len(ds.episodes(split="pretrain")), "world_size": world.size,
-               "windows_per_step": train.batch_size * world.size, "threads": torch.get_num_threads()}
+               "windows_per_step": args.batch_size * world.size, "threads": torch.get_num_threads()}
 
     # ---------------------------------------------------------------- model (or resume)
     torch.manual_seed(args.seed)  # the same initial weights on every rank and every rerun
@@ -153,7 +153,7 @@ def main(argv=None):
         model = build_stage1(cfg) if args.stage == 1 else stage2_from_stage1(init, cfg)
     model = model.to(world.device).train()
     params = [p for p in model.parameters() if p.requires_grad]
-    optimizer = torch.optim.AdamW(params, lr=train.lr, weight_decay=train.weight_decay)
+    optimizer = torch.optim.AdamW(params, lr=args.lr, weight_decay=args.weight_decay)
     if start:
         load_optimizer(ckpt, optimizer)
     net = torch.nn.parallel.DistributedDataParallel(model) if world.size > 1 else model
@@ -163,10 +163,10 @@ def main(argv=None):
     logger = make_logger(args.logger, out / "logs", f"stage{args.stage}") if world.is_main else None
     if world.is_main:
         RunInfo(stage=f"stage{args.stage}", seed=args.seed, data=str(Path(args.data).resolve()), encoder=init,
-                settings={"train": asdict(train), "ablation": args.ablation, "vt_muse": cfg.to_dict()},
+                settings={"train": asdict(args), "vt_muse": cfg.to_dict()},
                 env={"image_size": cfg.image_size, "tactile_shape": list(cfg.tactile_size)}, derived=derived,
                 resumed_at=start).write(out)
-        print(f"stage {args.stage}: {derived}; starting at step {start} of {train.steps}")
+        print(f"stage {args.stage}: {derived}; starting at step {start} of {args.steps}")
 
     # ---------------------------------------------------------------- loop
     def checkpoint(step: int) -> None:
@@ -184,24 +184,24 @@ def main(argv=None):
     diag_rows = held if held.numel() else rows
 
     def diagnostic_batches(n: int) -> list:
-        eval_loader = WindowLoader(ds, diag_rows, cfg.window_length, cfg.stride, train.batch_size, seed=12345)
+        eval_loader = WindowLoader(ds, diag_rows, cfg.window_length, cfg.stride, args.batch_size, seed=12345)
         return [next(eval_loader).to(world.device) for _ in range(n)]
 
     watch = diagnostic_batches(1) if args.stage == 2 and world.is_main else None  # fixed, read every log step
-    prior_fit_start = train.steps - round(train.prior_fit_fraction * train.steps) if args.stage == 2 else train.steps
+    prior_fit_start = args.steps - round(args.prior_fit_fraction * args.steps) if args.stage == 2 else args.steps
     prior_params = list(model.encoder.prior.parameters()) if args.stage == 2 else []
 
-    bar = tqdm(range(start, train.steps), initial=start, total=train.steps, disable=not world.is_main, desc=f"stage {args.stage}")
+    bar = tqdm(range(start, args.steps), initial=start, total=args.steps, disable=not world.is_main, desc=f"stage {args.stage}")
     wait_time = compute_time = 0.0
     for step in bar:
         t0 = time.perf_counter()
         batch = next(loader).to(world.device)
         t1 = time.perf_counter()
         for group in optimizer.param_groups:
-            group["lr"] = train.lr * warmup_cosine(step, train.steps, train.warmup_steps)
+            group["lr"] = args.lr * warmup_cosine(step, args.steps, args.warmup_steps)
         fit_prior = step >= prior_fit_start
         if fit_prior and step == prior_fit_start and world.is_main:
-            bar.write(f"stage 2: steps {prior_fit_start + 1}-{train.steps} fit only the conditional prior (prior_fit_fraction)")
+            bar.write(f"stage 2: steps {prior_fit_start + 1}-{args.steps} fit only the conditional prior (prior_fit_fraction)")
         if fit_prior:  # the unwrapped model: DDP would wait for gradients of the frozen parts
             loss, logs = prior_fit_loss(model, batch)
         else:
@@ -212,16 +212,16 @@ def main(argv=None):
             for p in prior_params:  # what DDP does for the joint steps: the mean over ranks
                 torch.distributed.all_reduce(p.grad)
                 p.grad /= world.size
-        grad_norm = torch.nn.utils.clip_grad_norm_(params, train.grad_clip)
+        grad_norm = torch.nn.utils.clip_grad_norm_(params, args.grad_clip)
         optimizer.step()
         wait_time, compute_time = wait_time + t1 - t0, compute_time + time.perf_counter() - t1
-        if world.is_main and (step + 1) % train.log_every == 0:
+        if world.is_main and (step + 1) % args.log_every == 0:
             for key, value in logs.items():
                 logger.log_scalar(f"train/{key}", value, step=step + 1)
             logger.log_scalar("train/grad_norm", float(grad_norm), step=step + 1)
             logger.log_scalar("train/lr", optimizer.param_groups[0]["lr"], step=step + 1)
             logger.log_scalar("perf/data_wait_fraction", wait_time / (wait_time + compute_time), step=step + 1)
-            logger.log_scalar("perf/windows_per_second", train.log_every * derived["windows_per_step"] / (wait_time + compute_time), step=step + 1)
+            logger.log_scalar("perf/windows_per_second", args.log_every * derived["windows_per_step"] / (wait_time + compute_time), step=step + 1)
             postfix = {"loss": f"{logs['loss']:.3f}"}
             if watch is not None:
                 latent = latent_diagnostics(model, watch)
@@ -231,7 +231,7 @@ def main(argv=None):
                                kl_dim=f"{latent['kl_per_dim']:.3f}", au=latent["active_units"])
             bar.set_postfix(postfix)
             wait_time = compute_time = 0.0
-        if (step + 1) % train.ckpt_every == 0 or step + 1 == train.steps:
+        if (step + 1) % args.ckpt_every == 0 or step + 1 == args.steps:
             checkpoint(step + 1)
 
     del net  # the DDP wrapper holds the process group: release it while every rank is alive
@@ -239,9 +239,9 @@ def main(argv=None):
     # ---------------------------------------------------------------- diagnostics
     if world.is_main and args.stage == 2:
         report = {"split": "heldout", "windows": 0}
-        batches = diagnostic_batches(train.eval_batches)
+        batches = diagnostic_batches(args.eval_batches)
         if held.numel():
-            report.update(reconstruction_metrics(model, batches), windows=train.eval_batches * train.batch_size)
+            report.update(reconstruction_metrics(model, batches), windows=args.eval_batches * args.batch_size)
             encoder = load_encoder(ckpt_dir)
             with torch.no_grad():
                 feats = torch.cat([encoder.encode(b) for b in batches])
@@ -250,9 +250,9 @@ def main(argv=None):
         (out / "diagnostics.json").write_text(json.dumps(report, indent=1))
         for key, value in report.items():
             if isinstance(value, float):
-                logger.log_scalar(f"eval/{key}", value, step=train.steps)
+                logger.log_scalar(f"eval/{key}", value, step=args.steps)
         for key in LATENT_SCALARS:
-            logger.log_scalar(f"eval/{key}", report["latent"][key], step=train.steps)
+            logger.log_scalar(f"eval/{key}", report["latent"][key], step=args.steps)
         summary = {k: v for k, v in report.items() if k != "latent"}
         print(f"diagnostics: {summary}")
         print("latent ({split} windows): ".format(**report["latent"])
@@ -284,4 +284,4 @@ def _gather_states(state: torch.Tensor, world) -> list[list[int]]:
 
 
 if __name__ == "__main__":
-    main()
+    main(parse_args(Args, description=__doc__))

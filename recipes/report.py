@@ -7,19 +7,28 @@ Methods are named by their policy variant unless ``--label FILE=NAME`` renames o
 
 from __future__ import annotations
 
-import argparse
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from vtrl.report import load_results, summarize, write_report
+from vtrl.training.cli import parse_args
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--results", nargs="+", required=True)
-    parser.add_argument("--reference", default=None, help="method the others are compared against, pairwise")
-    parser.add_argument("--label", nargs="*", default=[], help="FILE=NAME: the method name of a result file")
-    parser.add_argument("--out", required=True)
-    args = parser.parse_args(argv)
+@dataclass
+class Args:
+    """Which result files to report on."""
+
+    results: list[str]
+    """Evaluation result files (recipes/evaluate.py)."""
+    out: str
+    """Report folder."""
+    reference: str | None = None
+    """Method the others are compared against, pairwise."""
+    label: list[str] = field(default_factory=list)
+    """FILE=NAME: the method name of a result file."""
+
+
+def main(args: Args) -> Path:
     labels = dict(item.split("=", 1) for item in args.label)
     results = load_results(args.results)
     summary = summarize(results, lambda r: labels.get(r["file"], r["policy"]), args.reference)
@@ -29,4 +38,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    main(parse_args(Args, description=__doc__))

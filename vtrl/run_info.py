@@ -7,8 +7,8 @@ own values, their layout fixed by ``stage``:
 
 | stage | written by | settings | derived |
 |---|---|---|---|
-| ``stage1``, ``stage2`` | recipes/pretrain.py | ``train`` (PretrainConfig), ``ablation``, ``vt_muse`` | rows, ... |
-| ``bc`` | recipes/bc.py | BCConfig | ``bc_episodes``, ``bc_rows`` |
+| ``stage1``, ``stage2`` | recipes/pretrain.py | ``train`` (its ``Args``), ``vt_muse`` | rows, ... |
+| ``bc`` | recipes/bc.py | its ``Args`` | ``bc_episodes``, ``bc_rows`` |
 | ``rl`` | vtrl.rl.ppo | PPOConfig, and ``total_frames`` (the budget) | |
 | ``sb3`` | vtrl.rl.sb3_baseline | SB3 ``PPO`` keyword arguments, ``num_envs``, ``reward_type`` | |
 """
