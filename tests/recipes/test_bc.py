@@ -31,7 +31,7 @@ n_memory_tokens = 2
 vt_feature_dim = 16
 """
 TINY_BC = """
-policy = "{act}"
+act_preset = "{act}"
 steps = {steps}
 batch_size = 4
 ckpt_every = 2
@@ -70,7 +70,7 @@ def bc(*args):
 def test_every_variant_trains_and_stores_its_statistics(setup, tmp_path, variant):
     root, data, encoder = setup
     extra = ["--encoder", str(encoder.parent)] if variant == "act-vt-muse" else []  # the pretraining run folder
-    bc("--policy", variant, "--task", "InsertHole", "--data", str(data), "--out", str(tmp_path), "--preset", str(bc_preset(root, 2)), *extra)
+    bc("--variant", variant, "--task", "InsertHole", "--data", str(data), "--out", str(tmp_path), "--preset", str(bc_preset(root, 2)), *extra)
     policy = ACTPolicy.from_pretrained(tmp_path / "checkpoint")
     assert policy.config.variant == variant and policy.config.chunk_size == 4
     ds = open_dataset(data)
@@ -106,7 +106,7 @@ def test_image_statistics_are_per_channel_in_unit_range(setup):
 def test_a_checkpoint_without_statistics_is_refused_clearly(setup, tmp_path):
     """A policy saved before vt_feature and the images were standardised names what is missing and the fix."""
     root, data, encoder = setup
-    bc("--policy", "act-vt-muse", "--task", "InsertHole", "--data", str(data), "--out", str(tmp_path),
+    bc("--variant", "act-vt-muse", "--task", "InsertHole", "--data", str(data), "--out", str(tmp_path),
        "--preset", str(bc_preset(root, 2)), "--encoder", str(encoder))
     ckpt = read_checkpoint(tmp_path / "checkpoint", "act")
     tensors = {k: v for k, v in ckpt.tensors.items() if not k.startswith(("vt_feature_", "rgb_", "tactile_"))}
@@ -118,15 +118,15 @@ def test_a_checkpoint_without_statistics_is_refused_clearly(setup, tmp_path):
 
 def test_a_rerun_resumes_from_the_checkpoint(setup, tmp_path):
     root, data, _ = setup
-    args = ["--policy", "act-vision", "--task", "LiftBottle", "--data", str(data), "--out", str(tmp_path)]
+    args = ["--variant", "act-vision", "--task", "LiftBottle", "--data", str(data), "--out", str(tmp_path)]
     bc(*args, "--preset", str(bc_preset(root, 2)))
     bc(*args, "--preset", str(bc_preset(root, 4)))
     assert RunInfo.read(tmp_path).resumed_at == 2
     assert json.loads((tmp_path / "checkpoint" / "trainer.json").read_text())["step"] == 4
 
 
-@pytest.mark.parametrize("extra, message", [(["--policy", "act-vt-muse"], "--encoder is required"),
-                                            (["--policy", "act-vision", "--encoder", "x"], "only for act-vt-muse")])
+@pytest.mark.parametrize("extra, message", [(["--variant", "act-vt-muse"], "--encoder is required"),
+                                            (["--variant", "act-vision", "--encoder", "x"], "only for act-vt-muse")])
 def test_encoder_flag_must_match_the_variant(setup, tmp_path, extra, message):
     root, data, _ = setup
     with pytest.raises(subprocess.CalledProcessError) as err:
@@ -141,6 +141,6 @@ def test_an_encoder_of_other_tasks_is_refused(setup, tmp_path):
                        latent_dim=16, decoder_channels=4)
     other = save_model(tmp_path / "enc", Stage2Model(cfg), cfg, 2, tasks=["PullOutKey"])
     with pytest.raises(subprocess.CalledProcessError) as err:
-        bc("--policy", "act-vt-muse", "--task", "LiftBottle", "--data", str(data), "--out", str(tmp_path / "o"),
+        bc("--variant", "act-vt-muse", "--task", "LiftBottle", "--data", str(data), "--out", str(tmp_path / "o"),
            "--preset", str(bc_preset(root, 2)), "--encoder", str(other))
     assert "is not in the task list" in err.value.stderr

@@ -26,7 +26,7 @@ optimizer_lr = 1e-3
 dropout = 0.0
 """
 OVERFIT_BC = """
-policy = "{act}"
+act_preset = "{act}"
 steps = 1500
 batch_size = 32
 ckpt_every = 1500
@@ -52,7 +52,7 @@ def test_bc_replays_its_demonstration(tmp_path):
         "--bc-per-task", "1", "--heldout-per-task", "0", "--workers", "1")
     (tmp_path / "act.toml").write_text(OVERFIT_ACT)
     (tmp_path / "bc.toml").write_text(OVERFIT_BC.format(act=tmp_path / "act.toml"))
-    run("recipes.bc", "--policy", "act-vision", "--task", "LiftBottle", "--data", str(tmp_path / "data"),
+    run("recipes.bc", "--variant", "act-vision", "--task", "LiftBottle", "--data", str(tmp_path / "data"),
         "--out", str(tmp_path / "bc"), "--preset", str(tmp_path / "bc.toml"), "--threads", "1")
     with open(next((tmp_path / "bc" / "logs").rglob("l1_loss.csv"))) as f:
         l1 = [float(row[1]) for row in csv.reader(f)]

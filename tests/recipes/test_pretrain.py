@@ -38,7 +38,7 @@ latent_dim = 16
 decoder_channels = 8
 """
 TINY_TRAIN = """
-encoder = "{encoder}"
+encoder_preset = "{encoder}"
 steps = {steps}
 batch_size = 4
 lr = 1e-3
@@ -76,7 +76,7 @@ def test_both_stages_and_diagnostics(setup):
     root, data = setup
     s1, s2 = root / "s1", root / "s2"
     pretrain("--stage", "1", "--data", str(data), "--out", str(s1), "--preset", str(preset(root, 6, 3)))
-    run = pretrain("--stage", "2", "--data", str(data), "--out", str(s2), "--init", str(s1),  # the run folder
+    run = pretrain("--stage", "2", "--data", str(data), "--out", str(s2), "--encoder", str(s1),  # the run folder
                    "--preset", str(preset(root, 6, 3)))
     assert f"{s1} is a run folder: using its checkpoint {s1 / 'checkpoint'}" in run.stdout
     assert json.loads((s1 / "checkpoint" / "trainer.json").read_text())["step"] == 6
@@ -112,7 +112,7 @@ def test_ablation_reaches_the_encoder_config(setup, tmp_path):
     cfg = read_model(s1)[0]
     assert cfg.temporal_contrast is False and cfg.window_length == 3
     s2 = tmp_path / "s2"
-    pretrain("--stage", "2", "--data", str(data), "--out", str(s2), "--init", str(s1 / "checkpoint"),
+    pretrain("--stage", "2", "--data", str(data), "--out", str(s2), "--encoder", str(s1 / "checkpoint"),
              "--preset", str(preset(root, 2, 2)), "--ablation", "no-depth-prediction")
     cfg = read_model(s2)[0]
     assert cfg.depth_prediction is False and cfg.window_length == 3

@@ -6,7 +6,7 @@ import torch
 
 from encoders import (build_stage1, latent_diagnostics, prior_fit_loss, save_model, stage1_loss,
                       stage2_from_stage1, stage2_loss)
-from recipes.pretrain import PretrainConfig
+from recipes.pretrain import Args
 from vtrl.diagnostics import ridge_r2
 
 from ..encoders.conftest import tiny_config
@@ -61,7 +61,7 @@ def _train(model, loss_fn, windows, steps, generator, prior_fit_steps=0):
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     """The tiny encoder trained as recipes/pretrain does: both stages, Stage II's last quarter fitting
-    only the prior (PretrainConfig.prior_fit_fraction)."""
+    only the prior (Args.prior_fit_fraction)."""
     torch.set_num_threads(1)
     torch.manual_seed(0)
     cfg = tiny_config()
@@ -72,7 +72,7 @@ def trained(tmp_path_factory):
     _train(stage1, stage1_loss, train, 20, g)
     folder = save_model(tmp_path_factory.mktemp("health") / "s1", stage1, cfg, stage=1)
     stage2 = stage2_from_stage1(folder).train()
-    _train(stage2, stage2_loss, train, 200, g, prior_fit_steps=round(PretrainConfig.prior_fit_fraction * 200))
+    _train(stage2, stage2_loss, train, 200, g, prior_fit_steps=round(Args.prior_fit_fraction * 200))
     return stage2.eval(), (train, y_train), (test, y_test)
 
 
