@@ -6,7 +6,7 @@ Both learn on the same task, observation and number of envs, through the same en
 (``make_rl_env``: a 2-worker ``ParallelEnv`` with the VT-MUSE transform on the batched side), for the
 same number of frames, collection and updates together, with one learner thread each:
 
-* residual PPO (``ResidualPPO``: TorchRL ``Collector``, ``GAE``, ``ClipPPOLoss``), which also runs the
+* residual PPO (``recipes/rl.py``: TorchRL ``Collector``, ``GAE``, ``ClipPPOLoss``), which also runs the
   frozen ACT base policy in the env (``BaseActionTransform``, one chunk per 20 steps);
 * SB3 PPO (``train_sb3_ppo``: SB3's ``PPO`` on ``TorchRLVecEnv``), no base policy;
 * residual PPO again with TorchRL's multi-process collectors (``backend="process"``): 2 collector processes
@@ -32,10 +32,10 @@ import vtrl  # noqa: F401  (first: ``envs`` sets MUJOCO_GL before torchrl import
 import torch
 
 import envs
+from recipes import rl
 from encoders import Stage2Model, VTMuseConfig, load_preset, save_model
 from vtrl.bc import save_training_state
 from vtrl.policies import ACTConfig, ACTPolicy
-from vtrl.rl.ppo import PPOConfig, ResidualPPO
 from vtrl.rl.sb3_baseline import train_sb3_ppo
 from vtrl.run_info import RunInfo
 
@@ -59,12 +59,12 @@ def checkpoints(root: Path, task: str) -> tuple[str, str]:
 
 
 def residual_ppo(bc: str, out: Path, frames: int, profile: cProfile.Profile | None = None, **layout) -> float:
-    config = load_preset(PPOConfig, "rl_cpu_quick", eval_at_start=False, eval_every=0, **layout)
-    trainer = ResidualPPO.from_bc(config, bc, out)
-    tic = time.perf_counter()
+    args = load_preset(rl.Args, "rl_cpu_quick", base={"policy": bc, "out": str(out), "frames": frames},
+                       eval_at_start=False, eval_every=0, **layout)
+    tic = time.perf_counter()  # from the recipe's start: its setup (loading the base and encoder) counts too
     if profile:
         profile.enable()
-    trainer.fit(frames)
+    rl.main(args)
     if profile:
         profile.disable()
     return frames / (time.perf_counter() - tic)

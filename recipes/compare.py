@@ -82,7 +82,7 @@ def main(argv=None):
         rl, sb3 = root / task / "rl", root / task / "sb3"
         if not (rl / "evals").exists():
             continue
-        run = RunInfo.read(rl)  # stage "rl": its settings are PPOConfig's
+        run = RunInfo.read(rl)  # stage "rl": its settings are recipes/rl.py's Args
         bin_frames = run.settings["frames_per_batch"] * 2
         curves[task] = {
             f"{TUNED}, evaluation": evaluation_curve(rl),

@@ -102,10 +102,9 @@ def main(argv=None) -> Path:
             stage(f"bc-{task}-{variant}", lambda t=task, v=variant, e=extra: bc.main(
                 ["--policy", v, "--task", t, "--data", str(data), "--out", str(out / t / "bc" / v), "--preset",
                  cfg.bc_preset, *steps(cfg.bc_steps), *e, *threads]))
-        stage(f"rl-{task}", lambda t=task: rl.main(
-            ["--base", str(out / t / "bc" / "act-vt-muse"), "--task", t, "--frames", str(cfg.rl_frames),
-             "--out", str(out / t / "rl"), "--preset", cfg.rl_preset,
-             *([] if cfg.rl_eval_episodes is None else ["--eval-episodes", str(cfg.rl_eval_episodes)])]))
+        stage(f"rl-{task}", lambda t=task: rl.main(load_preset(rl.Args, cfg.rl_preset, base={
+            "policy": str(out / t / "bc" / "act-vt-muse"), "task": t, "frames": cfg.rl_frames,
+            "out": str(out / t / "rl"), "preset": cfg.rl_preset}, episodes=cfg.rl_eval_episodes)))
         stage(f"sb3-{task}", lambda t=task: _sb3(t, encoder, out, cfg))
     stage("compare", lambda: compare.main(["--root", str(out), "--tasks", *cfg.tasks, "--episodes",
                                            str(cfg.eval_episodes), "--videos", str(cfg.videos),

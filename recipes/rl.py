@@ -1,51 +1,309 @@
-"""Refine a BC policy with residual PPO in parallel tactile environments.
+"""Refine a BC policy with residual PPO in parallel tactile environments (ResiP's recipe, sized for a CPU).
 
-    python -m recipes.rl --base runs/bc_vtmuse/checkpoint --task LiftBottle --frames 20000 --out runs/rl
+    python -m recipes.rl --policy runs/bc_vtmuse --frames 20480 --out runs/rl
 
-The frozen BC policy (``--base``, any variant) proposes each action; a residual Gaussian actor reading
-the VT-MUSE feature, proprioception and the base action adds a = a_base + 0.1 r (zero at the start, so the
-first evaluation is the BC policy's). ``--encoder`` gives the feature for bases without one (act-vision,
-act-visuotactile). The same command resumes after a kill (from the last iteration). Writes
-``<out>/policy/`` (the final policy, evaluable with recipes/evaluate.py), ``<out>/evals/frames_<n>.json``
-(evaluations on the fixed initial conditions: the learning curve), ``<out>/episodes.csv`` (training
-episodes), ``<out>/checkpoint/`` and ``<out>/logs/``.
+The frozen BC policy (``--policy``: its checkpoint or run folder, any variant) proposes each action; a
+residual Gaussian actor reading the VT-MUSE feature, proprioception and the base action adds
+a = a_base + 0.1 r (zero at the start, so the first evaluation is the BC policy's). ``--encoder`` gives the
+feature for bases without one (act-vision, act-visuotactile).
+
+Reads top to bottom: config -> envs (``make_rl_env``: ``ParallelEnv`` workers, ``VTMuseTransform`` and
+``BaseActionTransform``) -> models (``ResidualAgent``) -> loss (``GAE``, ``ClipPPOLoss``) -> collector
+(``vtrl.rl.collectors``) -> the loop: collect, scale rewards (``ReturnScaler``), GAE, epochs of shuffled
+minibatches, log (``train/``, ``eval/``, ``perf/``), checkpoint, periodic evaluation.
+
+Writes ``<out>/policy/`` (the final policy, evaluable with recipes/evaluate.py), ``<out>/policies/frames_<n>/``
+and ``<out>/evals/frames_<n>.json`` (evaluations on the fixed initial conditions: the learning curve),
+``<out>/episodes.csv`` (training episodes), ``<out>/checkpoint/`` (after every iteration, atomically) and
+``<out>/logs/``. The same command resumes after a kill, from the last iteration: the envs restart their
+episodes (the partial episodes of the lost iteration are not replayed) on fresh initial conditions.
 """
 
 from __future__ import annotations
 
-import argparse
+import csv
+import dataclasses
+import functools
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
 
+import numpy as np
 import torch
+from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacement
+from torchrl.objectives import ClipPPOLoss
+from torchrl.objectives.value import GAE
+from tqdm import tqdm
 
-from vtrl.rl.ppo import PPOConfig, ResidualPPO
-from encoders.presets import load_preset
+from encoders import ENCODER_KINDS, load_encoder
+from encoders.checkpoint import check_same_config, find_checkpoint, load_optimizer, read_checkpoint, write_checkpoint
+from vtrl.evaluation import evaluate, write_result
+from vtrl.policies import ACTPolicy
+from vtrl.policies.act_policy import CHECKPOINT_KIND as ACT_KIND
+from vtrl.rl.collectors import BACKENDS, make_collector, sync_weights
+from vtrl.rl.env import make_rl_env
+from vtrl.rl.residual import (AGENT_KIND, LOG_PROB_KEY, OBSERVATION_KEYS, RESIDUAL_KEY, ResidualAgent,
+                              ResidualConfig, ResidualPolicy)
+from vtrl.rl.return_scaler import ReturnScaler
+from vtrl.run_info import RunInfo
+from vtrl.training.cli import parse_args
+from vtrl.training.logging import make_logger
+
+#: Training episodes draw their initial conditions from here on (demos use 0, 1, ...; evaluation 100000 on).
+TRAIN_SEED_BASE = 200_000
+#: What PPO's minibatches keep of a collected batch (the images stay out of the replay buffer).
+LOSS_KEYS = [*OBSERVATION_KEYS, RESIDUAL_KEY, LOG_PROB_KEY, "advantage", "value_target", "state_value"]
+#: Args a resumed run may change (they do not change what it learns).
+RESUMABLE = ("frames", "preset", "threads", "logger", "eval_workers")
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--base", required=True, help="BC policy checkpoint or run folder (recipes/bc.py)")
-    parser.add_argument("--task", default=None, help="default: the task the base policy was trained on")
-    parser.add_argument("--frames", type=int, required=True, help="environment steps in all (resumes count)")
-    parser.add_argument("--out", required=True)
-    parser.add_argument("--preset", default="rl_cpu_quick")
-    parser.add_argument("--encoder", default=None, help="VT-MUSE checkpoint or run folder (default: the base's)")
-    parser.add_argument("--reward", default=None, choices=("sparse", "dense"), help="default: the preset's")
-    parser.add_argument("--eval-episodes", type=int, default=None)
-    parser.add_argument("--seed", type=int, default=None)
-    parser.add_argument("--logger", default="csv", choices=("csv", "tensorboard"))
-    parser.add_argument("--threads", type=int, default=1, help="torch threads of the learner (env workers use 1)")
-    args = parser.parse_args(argv)
+@dataclass
+class Args:
+    """Residual PPO. Sources: ResiP (anchors), TorchRL's PPO example; departures noted per field."""
 
+    policy: str
+    """The BC policy to refine: its checkpoint or its run folder (recipes/bc.py, any variant)."""
+    out: str
+    """The run folder; a folder with a checkpoint/ resumes."""
+    frames: int
+    """Environment steps in all (a resumed run counts what it did), rounded up to whole iterations."""
+    task: str | None = None
+    """Default: the task the BC policy was trained on."""
+    encoder: str | None = None
+    """VT-MUSE checkpoint or run folder (default: the BC policy's; required for act-vision/act-visuotactile)."""
+    preset: str = "rl_cpu_quick"
+    """Preset (recipes/configs/<name>.toml) or TOML path: the defaults of the settings below."""
+    seed: int = 0
+    threads: int = 1
+    """Torch threads of the learner (env workers use 1)."""
+    logger: str = "csv"
+    """"csv" or "tensorboard"."""
+
+    # --- envs and collection
+    num_envs: int = 2
+    """Envs per collector (``ParallelEnv`` workers): one per core here. ResiP: 512-2048 GPU envs."""
+    backend: str = "direct"
+    """Collection backend (``vtrl.rl.collectors``): "direct" (one collector in the learner, the envs in a
+    ``ParallelEnv``), "process", "distributed" (torch.distributed; several machines), "ray", "rpc"."""
+    num_collectors: int = 1
+    """Collectors, each with ``num_envs`` envs (1 for "direct")."""
+    frames_per_batch: int = 1024
+    """Frames per iteration, over all envs."""
+    reward_type: str = "sparse"
+    """"sparse": 1 on success (ResiP); "dense": the task's documented shaping (``envs`` docstrings)."""
+
+    # --- PPO
+    epochs: int = 4
+    minibatch_size: int = 256
+    lr: float = 3e-4
+    """Adam. ResiP: 1e-4 over 1e8 frames; a 1e4-1e5 frame CPU budget needs larger steps."""
+    gamma: float = 0.99
+    """ResiP: 0.999 for ~1000-step episodes; ours last at most 120 steps."""
+    gae_lambda: float = 0.95
+    clip_epsilon: float = 0.2
+    clip_value: bool = True
+    """Clip the value loss to clip_epsilon around the old value (ResiP)."""
+    entropy_coeff: float = 0.0
+    critic_coeff: float = 0.5
+    max_grad_norm: float = 0.5
+    normalize_reward: bool = True
+    """Scale rewards by the running std of the discounted return, clipped to +-10 (SB3's VecNormalize)."""
+    normalize_advantage: bool = True
+
+    # --- the residual (vtrl.rl.ResidualConfig; the sizes of its inputs come from the BC policy and the encoder)
+    hidden_sizes: tuple[int, ...] = (256, 256)
+    """MLP widths of the actor and of the critic."""
+    residual_scale: float = 0.1
+    """alpha in a = a_base + alpha * r: ResiP and ResFiT use 0.1."""
+    log_std_init: float = -2.0
+    """Initial log sigma of r. ResiP: -2 to -3.5 over 1e8 GPU frames; the top of that range for 1e4-1e5."""
+
+    # --- evaluation
+    eval_every: int = 4096
+    """Frames between evaluations on the fixed initial conditions (rounded up to whole iterations), and one
+    at the end; 0: none during training (``eval_at_start`` still applies)."""
+    episodes: int = 20
+    """Episodes per evaluation (the paper's count: 100)."""
+    eval_at_start: bool = True
+    """Evaluate before the first update (equal to the BC policy: the learning curve's first point)."""
+    eval_workers: int = 2
+
+    def __post_init__(self):
+        self.hidden_sizes = tuple(self.hidden_sizes)
+        envs_total = self.num_envs * self.num_collectors
+        if self.frames_per_batch % envs_total:
+            raise ValueError(f"frames_per_batch ({self.frames_per_batch}) must be a multiple of num_envs x "
+                             f"num_collectors ({self.num_envs} x {self.num_collectors}): every env steps the same "
+                             "number of times per batch")
+        if self.frames_per_batch % self.minibatch_size:
+            raise ValueError(f"minibatch_size ({self.minibatch_size}) must divide frames_per_batch "
+                             f"({self.frames_per_batch})")
+        if self.reward_type not in ("sparse", "dense"):
+            raise ValueError(f"reward_type must be 'sparse' or 'dense', got {self.reward_type!r}")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"backend: expected one of {BACKENDS}, found {self.backend!r}")
+
+    def settings(self) -> dict:
+        """What run.json records and what a resumed run must share (``RESUMABLE`` aside), JSON-ready."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()
+                if k not in RESUMABLE}
+
+
+def main(args: Args) -> Path:
+    """Train; returns the final policy folder ``<out>/policy``."""
+    # ---------------------------------------------------------------- config
     torch.set_num_threads(args.threads)
-    config = load_preset(PPOConfig, args.preset, reward_type=args.reward, eval_episodes=args.eval_episodes,
-                         seed=args.seed)
-    trainer = ResidualPPO.from_bc(config, args.base, args.out, task=args.task, encoder=args.encoder,
-                                  logger=args.logger)
-    print(f"residual PPO on {trainer.run.task} over {trainer.run.policy}: {trainer.frames} of {args.frames} frames done")
-    policy = trainer.fit(args.frames)
+    out = Path(args.out)
+    policy_dir = find_checkpoint(args.policy, ACT_KIND).resolve()
+    bc_run = RunInfo.read(policy_dir)
+    task = args.task or bc_run.task
+    encoder = str(find_checkpoint(args.encoder, ENCODER_KINDS).resolve()) if args.encoder else bc_run.encoder
+    if encoder is None:
+        raise ValueError(f"the BC policy {policy_dir} ({bc_run.variant}) has no encoder: the residual reads "
+                         "vt_feature, so pass the VT-MUSE encoder checkpoint (--encoder)")
+    envs_total = args.num_envs * args.num_collectors
+    iterations = math.ceil(args.frames / args.frames_per_batch)
+    eval_period = math.ceil(args.eval_every / args.frames_per_batch)  # iterations; 0: none
+    run = RunInfo(stage="rl", seed=args.seed, settings={**args.settings(), "total_frames": args.frames}, task=task,
+                  variant=bc_run.variant, data=bc_run.data, encoder=encoder, policy=str(policy_dir), env=bc_run.env)
+
+    # ---------------------------------------------------------------- envs
+    base = ACTPolicy.from_pretrained(policy_dir)
+    # One env per collector steps in the collector's own process (a ParallelEnv of one only adds a round trip).
+    make_env = functools.partial(make_rl_env, task, encoder, args.num_envs,
+                                 {**bc_run.env, "reward_type": args.reward_type}, base, parallel=args.num_envs > 1)
+
+    # ---------------------------------------------------------------- models
+    torch.manual_seed(args.seed)
+    residual = ResidualConfig(hidden_sizes=args.hidden_sizes, residual_scale=args.residual_scale,
+                              log_std_init=args.log_std_init)
+    agent = ResidualAgent.for_base(base, residual, vt_feature_dim=load_encoder(encoder).feature_dim)
+    deployable = ResidualPolicy(base, agent)
+
+    # ---------------------------------------------------------------- loss
+    gae = GAE(gamma=args.gamma, lmbda=args.gae_lambda, value_network=agent.critic, average_gae=False)
+    loss_module = ClipPPOLoss(agent.actor, agent.critic, clip_epsilon=args.clip_epsilon,
+                              entropy_bonus=args.entropy_coeff > 0, entropy_coeff=args.entropy_coeff,
+                              critic_coeff=args.critic_coeff, normalize_advantage=args.normalize_advantage,
+                              clip_value=args.clip_epsilon if args.clip_value else None)
+    loss_module.set_keys(action=RESIDUAL_KEY, sample_log_prob=LOG_PROB_KEY)
+    optimizer = torch.optim.Adam(agent.parameters(), lr=args.lr)
+    scaler = ReturnScaler(args.gamma, envs_total)
+    buffer = ReplayBuffer(storage=LazyTensorStorage(args.frames_per_batch), sampler=SamplerWithoutReplacement(),
+                          batch_size=args.minibatch_size)
+
+    # ---------------------------------------------------------------- resume
+    frames, iteration = 0, 0
+    if (out / "checkpoint").exists():
+        ckpt = read_checkpoint(out / "checkpoint", AGENT_KIND)
+        check_same_config(agent.config.to_dict(), ckpt.config, f"{ckpt.path} was written with another residual "
+                          "config than this run's (expected)", "Use another --out, or the same preset")
+        check_same_config(args.settings(), ckpt.trainer["args"], f"{ckpt.path} was written with other PPO "
+                          "settings than this run's (expected)", "Use another --out, or the same preset")
+        agent.load_tensors(ckpt.tensors, str(ckpt.path))
+        load_optimizer(ckpt, optimizer)
+        scaler.load(ckpt.trainer["reward_stats"])
+        torch.set_rng_state(torch.tensor(ckpt.trainer["torch_rng"], dtype=torch.uint8))
+        frames, iteration = ckpt.trainer["frames"], ckpt.trainer["iteration"]
+    dataclasses.replace(run, resumed_at=frames).write(out)
+    logger = make_logger(args.logger, out / "logs", "residual_ppo")
+    print(f"residual PPO on {task} over {policy_dir}: {frames} of {args.frames} frames done")
+
+    def save_policy(folder: Path) -> Path:
+        return deployable.save_pretrained(folder, beside=[dataclasses.replace(run, frames=frames).write])
+
+    def evaluate_if_due() -> None:
+        """At 0 frames (``eval_at_start``), every ``eval_period`` iterations and at the end, unless that
+        evaluation's file exists (a resumed run redoes only one that a kill interrupted)."""
+        due = args.eval_at_start if iteration == 0 else bool(eval_period) and (
+            iteration % eval_period == 0 or iteration == iterations)
+        result_file = out / "evals" / f"frames_{frames:08d}.json"
+        if not due or result_file.exists():
+            return
+        folder = save_policy(out / "policies" / result_file.stem)
+        result = {**evaluate(folder, task, args.episodes, args.eval_workers), "frames": frames}
+        write_result(result, result_file)
+        logger.log_scalar("eval/success_rate", float(np.mean([e["success"] for e in result["episodes"]])), step=frames)
+
+    # ---------------------------------------------------------------- collector
+    evaluate_if_due()  # at 0 frames, or one a kill interrupted
+    if iteration < iterations:
+        collector = make_collector(make_env, agent.policy, frames_per_batch=args.frames_per_batch,
+                                   total_frames=(iterations - iteration) * args.frames_per_batch,
+                                   backend=args.backend, num_collectors=args.num_collectors,
+                                   seed=TRAIN_SEED_BASE + 10_000 * args.seed + 100 * iteration)
+        bar = tqdm(total=iterations * args.frames_per_batch, initial=frames, desc="residual ppo", unit="frame")
+
+        # ------------------------------------------------------------ the loop
+        try:
+            for data in collector:
+                tic = time.perf_counter()
+                if data.ndim > 2:  # (collectors, envs, time) from multi-process collectors
+                    data = data.reshape(-1, data.shape[-1])  # (E, T)
+                # The first batch enters the input statistics before its update (the zero-initialised actor's
+                # output did not depend on them); later batches after theirs.
+                if iteration == 0:
+                    agent.update_statistics(data)
+                if args.normalize_reward:
+                    data.set(("next", "reward"), scaler(data.get(("next", "reward")), data.get(("next", "done"))))
+                with torch.no_grad():
+                    gae(data)  # advantage, value_target: (E, T, 1)
+                buffer.empty()
+                buffer.extend(data.select(*LOSS_KEYS).reshape(-1))  # (F,)
+                sums: dict[str, float] = {}
+                steps = args.epochs * (args.frames_per_batch // args.minibatch_size)
+                for _ in range(steps):
+                    losses = loss_module(buffer.sample())
+                    total = losses["loss_objective"] + losses["loss_critic"] + losses.get("loss_entropy", 0.0)
+                    optimizer.zero_grad(set_to_none=True)
+                    total.backward()
+                    grad = torch.nn.utils.clip_grad_norm_(agent.parameters(), args.max_grad_norm)
+                    optimizer.step()
+                    for key in ("loss_objective", "loss_critic", "clip_fraction", "kl_approx", "entropy"):
+                        if key in losses.keys():
+                            sums[key] = sums.get(key, 0.0) + float(losses[key].detach().mean()) / steps
+                    sums["grad_norm"] = sums.get("grad_norm", 0.0) + float(grad) / steps
+                if iteration > 0:
+                    agent.update_statistics(data)
+                frames += data.numel()
+                iteration += 1
+                sync_weights(collector, agent.policy)
+
+                # log: one row per finished episode, then the scalars
+                done = data.get(("next", "done"))[..., 0]  # (E, T)
+                success = data.get(("next", "terminated"))[..., 0][done]
+                returns = data.get(("next", "episode_reward"))[..., 0][done]
+                lengths = data.get(("next", "step_count"))[..., 0][done]
+                episodes_file = out / "episodes.csv"
+                new = not episodes_file.exists()
+                with episodes_file.open("a", newline="") as f:
+                    writer = csv.writer(f)
+                    if new:
+                        writer.writerow(["frames", "success", "return", "length"])
+                    for s, r, n in zip(success.tolist(), returns.tolist(), lengths.tolist()):
+                        writer.writerow([frames, int(s), f"{r:.6g}", n])
+                for key, value in sums.items():
+                    logger.log_scalar(f"train/{key}", value, step=frames)
+                if done.any():
+                    logger.log_scalar("train/success_rate", float(success.float().mean()), step=frames)
+                    logger.log_scalar("train/episode_return", float(returns.mean()), step=frames)
+                logger.log_scalar("perf/update_seconds", time.perf_counter() - tic, step=frames)
+
+                # checkpoint (atomic), then the periodic evaluation
+                state = {"frames": frames, "iteration": iteration, "args": args.settings(),
+                         "reward_stats": scaler.state(), "torch_rng": torch.get_rng_state().tolist()}
+                write_checkpoint(out / "checkpoint", AGENT_KIND, agent.config.to_dict(), agent.tensors(),
+                                 optimizer=optimizer, trainer=state)
+                bar.update(data.numel())
+                evaluate_if_due()
+        finally:
+            collector.shutdown()
+            bar.close()
+    policy = save_policy(out / "policy")
     print(f"policy: {policy}")
     return policy
 
 
 if __name__ == "__main__":
-    main()
+    main(parse_args(Args, description=__doc__))

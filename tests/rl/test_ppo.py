@@ -1,5 +1,5 @@
-"""Residual PPO: it learns a task whose solution needs the feature, it resumes after a kill, and it runs on the
-real stack (ParallelEnv, VT-MUSE transform, base policy, evaluations of saved policies)."""
+"""Residual PPO (recipes/rl.py): it learns a task whose solution needs the feature, it resumes after a kill,
+and it runs on the real stack (ParallelEnv, VT-MUSE transform, base policy, evaluations of saved policies)."""
 
 import csv
 import json
@@ -15,13 +15,16 @@ import pytest
 import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from encoders.checkpoint import read_checkpoint
+from recipes import rl
 from vtrl.evaluation import evaluate, load_policy
-from vtrl.rl.ppo import PPOConfig, ResidualPPO, ReturnScaler
-from vtrl.rl.residual import ResidualPolicy
+from vtrl.rl.residual import AGENT_KIND, ResidualAgent, ResidualConfig, ResidualPolicy
+from vtrl.rl.return_scaler import ReturnScaler
 from vtrl.run_info import RunInfo
+from vtrl.training.cli import parse_args
 
 from .reach import make_reach_env
-from .train_reach import make_trainer
+from .train_reach import reach_args, use_reach
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -37,12 +40,13 @@ def deterministic_success(agent, episodes: int = 100) -> float:
 
 
 @pytest.mark.slow
-def test_ppo_learns_to_use_the_feature(tmp_path):
-    trainer = make_trainer(tmp_path / "run", lr=1e-3)
-    before = deterministic_success(trainer.agent)
-    assert 0.1 < before < 0.5  # the base alone: the goal near its path
-    trainer.fit(16_384)
-    after = deterministic_success(trainer.agent)
+def test_ppo_learns_to_use_the_feature(bc_dir, tmp_path, monkeypatch):
+    use_reach(monkeypatch.setattr)
+    start = ResidualAgent(ResidualConfig(hidden_sizes=(64, 64), vt_feature_dim=2, proprio_dim=2, action_dim=2))
+    before = deterministic_success(start)  # the zero residual: the base alone
+    assert 0.1 < before < 0.5  # the goal near its path
+    policy = rl.main(reach_args(bc_dir, tmp_path / "run", 16_384, lr=1e-3))
+    after = deterministic_success(ResidualPolicy.from_pretrained(policy).agent)
     assert after >= 0.8 and after > before + 0.3, (before, after)
 
 
@@ -66,18 +70,29 @@ def test_return_scaler_matches_a_direct_computation():
 
 
 def test_bad_settings_are_refused():
+    required = {"policy": "p", "out": "o", "frames": 1}
     with pytest.raises(ValueError, match="multiple of num_envs"):
-        PPOConfig(num_envs=3, frames_per_batch=1024)
+        rl.Args(**required, num_envs=3, frames_per_batch=1024)
     with pytest.raises(ValueError, match="minibatch_size"):
-        PPOConfig(frames_per_batch=1000, minibatch_size=256)
+        rl.Args(**required, frames_per_batch=1000, minibatch_size=256)
     with pytest.raises(ValueError, match="reward_type"):
-        PPOConfig(reward_type="shaped")
+        rl.Args(**required, reward_type="shaped")
+    with pytest.raises(ValueError, match="backend: expected one of"):
+        rl.Args(**required, backend="threads")
+
+
+def test_the_presets_load_into_args_and_flags_override_them():
+    for preset in ("rl_cpu_quick", "rl_paper"):
+        args = parse_args(rl.Args, ["--policy", "p", "--out", "o", "--frames", "8", "--preset", preset])
+        assert args.preset == preset and args.gae_lambda == 0.95 and len(args.hidden_sizes) == 2
+    args = parse_args(rl.Args, ["--policy", "p", "--out", "o", "--frames", "8", "--episodes", "3", "--gamma", "0.9"])
+    assert (args.backend, args.num_collectors, args.episodes, args.gamma) == ("process", 2, 3, 0.9)
 
 
 @pytest.mark.timeout(300)
-def test_a_killed_run_resumes_from_its_last_iteration(tmp_path):
+def test_a_killed_run_resumes_from_its_last_iteration(bc_dir, tmp_path, monkeypatch):
     out, total = tmp_path / "run", 8192
-    proc = subprocess.Popen([sys.executable, "-m", "tests.rl.train_reach", str(out), str(total)], cwd=ROOT,
+    proc = subprocess.Popen([sys.executable, "-m", "tests.rl.train_reach", bc_dir, str(out), str(total)], cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     state = out / "checkpoint" / "trainer.json"
     deadline = time.monotonic() + 200
@@ -88,58 +103,54 @@ def test_a_killed_run_resumes_from_its_last_iteration(tmp_path):
     proc.wait()
     done_at_kill = json.loads(state.read_text())["frames"]
     assert 2048 <= done_at_kill < total
+    saved = read_checkpoint(out / "checkpoint", AGENT_KIND).tensors
 
-    trainer = make_trainer(out)  # the same command again
-    assert trainer.frames == done_at_kill and trainer.iteration == done_at_kill // 1024
-    saved = {k: v.clone() for k, v in trainer.agent.tensors().items()}
-    trainer.fit(total)
-    assert trainer.frames == total and trainer.iteration == total // 1024
-    assert any(not torch.equal(saved[k], v) for k, v in trainer.agent.tensors().items())  # it went on learning
+    use_reach(monkeypatch.setattr)
+    rl.main(reach_args(bc_dir, out, total))  # the same command again
+    assert RunInfo.read(out).resumed_at == done_at_kill
+    ckpt = read_checkpoint(out / "checkpoint", AGENT_KIND)
+    assert ckpt.trainer["frames"] == total and ckpt.trainer["iteration"] == total // 1024
+    assert any(not torch.equal(saved[k], v) for k, v in ckpt.tensors.items())  # it went on learning
     rows = list(csv.DictReader((out / "episodes.csv").open()))
     frames = [int(r["frames"]) for r in rows]
     assert frames == sorted(frames) and frames[-1] == total
     assert not list(out.glob(".*tmp*"))  # atomic checkpoints leave nothing behind
 
     with pytest.raises(ValueError, match="other PPO settings"):
-        make_trainer(out, lr=1e-3)
+        rl.main(reach_args(bc_dir, out, total, lr=1e-3))
 
 
 @pytest.mark.timeout(300)
-def test_residual_ppo_over_a_bc_checkpoint_on_the_real_stack(bc_dir, tmp_path):
-    config = PPOConfig(frames_per_batch=256, minibatch_size=128, eval_every=512, eval_episodes=1, eval_workers=1)
+def test_residual_ppo_over_a_bc_checkpoint_on_the_real_stack(bc_dir, tmp_path, capsys):
     bc_run = tmp_path / "bc"  # a BC run folder: its checkpoint/ is the base
     shutil.copytree(bc_dir, bc_run / "checkpoint")
-    trainer = ResidualPPO.from_bc(config, bc_run, tmp_path / "rl")
-    assert trainer.run.policy == str((bc_run / "checkpoint").resolve())
-    policy_dir = trainer.fit(512)
+    args = rl.Args(policy=str(bc_run), out=str(tmp_path / "rl"), frames=512, frames_per_batch=256,
+                   minibatch_size=128, eval_every=512, episodes=1, eval_workers=1)
+    policy_dir = rl.main(args)
+    assert f"using its checkpoint {bc_run / 'checkpoint'}" in capsys.readouterr().out  # it says which one
     evals = sorted(p.name for p in (tmp_path / "rl" / "evals").iterdir())
     assert evals == ["frames_00000000.json", "frames_00000512.json"]
     first = json.loads((tmp_path / "rl" / "evals" / evals[0]).read_text())
     assert first["episodes"] == evaluate(bc_dir, episodes=1, workers=1)["episodes"]  # 0 frames: the BC policy
     run = RunInfo.read(policy_dir)
+    assert run.policy == str((bc_run / "checkpoint").resolve())
     assert run.frames == 512 and run.method == "act-vt-muse+residual-ppo" and run.task == "LiftBottle"
-    assert run.stage == "rl" and run.settings == {**config.to_dict(), "total_frames": 512}
+    assert run.stage == "rl" and run.settings == {**args.settings(), "total_frames": 512}
     assert RunInfo.read(tmp_path / "rl").frames is None and RunInfo.read(tmp_path / "rl").settings == run.settings
     assert isinstance(load_policy(tmp_path / "rl"), ResidualPolicy)  # the run folder: its policy/
     rows = list(csv.DictReader((tmp_path / "rl" / "episodes.csv").open()))
     assert rows and all(int(r["length"]) <= 120 for r in rows)
     logs = tmp_path / "rl" / "logs" / "residual_ppo" / "scalars"
     assert (logs / "train" / "loss_objective.csv").exists() and (logs / "eval" / "success_rate.csv").exists()
+    assert (logs / "perf" / "update_seconds.csv").exists()
 
 
-@pytest.mark.timeout(180)
-def test_ppo_collects_through_torchrl_process_collectors(tmp_path):
-    import functools
-
-    from vtrl.rl import ResidualAgent, ResidualConfig
-
-    torch.manual_seed(0)
-    agent = ResidualAgent(ResidualConfig(hidden_sizes=(16,), vt_feature_dim=2, proprio_dim=2, action_dim=2))
-    config = PPOConfig(num_envs=2, backend="process", num_collectors=2, frames_per_batch=512, minibatch_size=128,
-                       eval_at_start=False)
-    trainer = ResidualPPO(config, agent, functools.partial(make_reach_env, 2), tmp_path / "run")
-    trainer.fit(1024)
-    assert trainer.frames == 1024 and trainer.iteration == 2
-    assert trainer.scaler.returns.shape == (4,)  # 2 collectors x 2 envs
+@pytest.mark.timeout(300)
+def test_ppo_collects_through_torchrl_process_collectors(bc_dir, tmp_path):
+    args = rl.Args(policy=bc_dir, out=str(tmp_path / "run"), frames=512, num_envs=1, backend="process",
+                   num_collectors=2, frames_per_batch=256, minibatch_size=128, eval_at_start=False, eval_every=0)
+    rl.main(args)
+    ckpt = read_checkpoint(tmp_path / "run" / "checkpoint", AGENT_KIND)
+    assert ckpt.trainer["frames"] == 512 and ckpt.trainer["iteration"] == 2
     rows = list(csv.DictReader((tmp_path / "run" / "episodes.csv").open()))
-    assert len(rows) >= 4 * 512 // 40 // 2  # 40-step episodes at most, in all four envs
+    assert len(rows) >= 2  # 128 steps per env and batch: each of the two envs ends a 120-step episode
