@@ -8,7 +8,7 @@ same number of frames, collection and updates together, with one learner thread 
 
 * residual PPO (``recipes/rl.py``: TorchRL ``Collector``, ``GAE``, ``ClipPPOLoss``), which also runs the
   frozen ACT base policy in the env (``BaseActionTransform``, one chunk per 20 steps);
-* SB3 PPO (``train_sb3_ppo``: SB3's ``PPO`` on ``TorchRLVecEnv``), no base policy;
+* SB3 PPO (``recipes/sb3_baseline.py``: SB3's ``PPO`` on ``TorchRLVecEnv``), no base policy;
 * residual PPO again with TorchRL's multi-process collectors (``backend="process"``): 2 collector processes
   of 1 env each, each running its env, the encoder and the base policy; the learner waits for both.
 
@@ -32,11 +32,10 @@ import vtrl  # noqa: F401  (first: ``envs`` sets MUJOCO_GL before torchrl import
 import torch
 
 import envs
-from recipes import rl
+from recipes import rl, sb3_baseline
 from encoders import Stage2Model, VTMuseConfig, load_preset, save_model
 from vtrl.bc import save_training_state
 from vtrl.policies import ACTConfig, ACTPolicy
-from vtrl.rl.sb3_baseline import train_sb3_ppo
 from vtrl.run_info import RunInfo
 
 ENV = {"image_size": 64, "tactile_shape": [32, 32]}
@@ -72,7 +71,8 @@ def residual_ppo(bc: str, out: Path, frames: int, profile: cProfile.Profile | No
 
 def sb3_ppo(task: str, encoder: str, out: Path, frames: int) -> float:
     tic = time.perf_counter()
-    train_sb3_ppo(task, encoder, out, frames, num_envs=2, env_kwargs=ENV)
+    sb3_baseline.main(load_preset(sb3_baseline.Args, "sb3_cpu_quick", base={
+        "task": task, "encoder": encoder, "out": str(out), "frames": frames, **ENV}, num_envs=2))
     return frames / (time.perf_counter() - tic)
 
 

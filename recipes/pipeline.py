@@ -14,7 +14,7 @@ Stages, in order (each one a recipe of its own; ``<out>`` layout in brackets):
 
 A finished stage leaves ``<out>/stages/<name>.json`` (its duration) and is skipped when the command runs
 again; an interrupted stage resumes inside itself where its recipe can (collection, pretraining, BC and
-residual PPO checkpoint as they go; SB3 restarts its task).
+residual PPO and SB3 checkpoint as they go).
 """
 
 from __future__ import annotations
@@ -117,9 +117,9 @@ def main(argv=None) -> Path:
 
 def _sb3(task: str, encoder: str, out: Path, cfg: PipelineConfig) -> None:
     env = RunInfo.read(out / task / "bc" / "act-vt-muse").env
-    sb3_baseline.main(["--task", task, "--encoder", encoder, "--frames", str(cfg.sb3_frames), "--out",
-                       str(out / task / "sb3"), "--image-size", str(env["image_size"]),
-                       "--tactile-size", *map(str, env["tactile_shape"])])
+    sb3_baseline.main(load_preset(sb3_baseline.Args, sb3_baseline.Args.preset, base={
+        "task": task, "encoder": encoder, "frames": cfg.sb3_frames, "out": str(out / task / "sb3"),
+        "image_size": env["image_size"], "tactile_shape": env["tactile_shape"]}))
 
 
 if __name__ == "__main__":

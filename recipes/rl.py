@@ -206,7 +206,8 @@ def main(args: Args) -> Path:
         scaler.load(ckpt.trainer["reward_stats"])
         torch.set_rng_state(torch.tensor(ckpt.trainer["torch_rng"], dtype=torch.uint8))
         frames, iteration = ckpt.trainer["frames"], ckpt.trainer["iteration"]
-    dataclasses.replace(run, resumed_at=frames).write(out)
+    run = dataclasses.replace(run, resumed_at=frames)
+    run.write(out)
     logger = make_logger(args.logger, out / "logs", "residual_ppo")
     print(f"residual PPO on {task} over {policy_dir}: {frames} of {args.frames} frames done")
 

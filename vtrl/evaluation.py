@@ -48,7 +48,7 @@ def initial_conditions(n: int, base: int = EVAL_SEED_BASE) -> list[int]:
 POLICY_KINDS = {
     "act": "vtrl.policies.act_policy:ACTPolicy",
     "residual": "vtrl.rl.residual:ResidualPolicy",
-    "sb3-ppo": "vtrl.rl.sb3_baseline:SB3Policy",
+    "sb3-ppo": "vtrl.rl.sb3_policy:SB3Policy",
 }
 
 

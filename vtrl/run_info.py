@@ -10,7 +10,7 @@ own values, their layout fixed by ``stage``:
 | ``stage1``, ``stage2`` | recipes/pretrain.py | ``train`` (PretrainConfig), ``ablation``, ``vt_muse`` | rows, ... |
 | ``bc`` | recipes/bc.py | BCConfig | ``bc_episodes``, ``bc_rows`` |
 | ``rl`` | recipes/rl.py | its Args (``Args.settings()``), and ``total_frames`` (the budget) | |
-| ``sb3`` | vtrl.rl.sb3_baseline | SB3 ``PPO`` keyword arguments, ``num_envs``, ``reward_type`` | |
+| ``sb3`` | recipes/sb3_baseline.py | its Args (``Args.settings()``) | |
 """
 
 from __future__ import annotations

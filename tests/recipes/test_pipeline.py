@@ -15,7 +15,7 @@ num_envs = 2
 frames_per_batch = 256
 minibatch_size = 128
 eval_every = 256
-eval_episodes = 2
+episodes = 2
 eval_workers = 1
 """
 

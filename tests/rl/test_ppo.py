@@ -4,11 +4,7 @@ and it runs on the real stack (ParallelEnv, VT-MUSE transform, base policy, eval
 import csv
 import json
 import shutil
-import signal
-import subprocess
 import sys
-import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,10 +19,9 @@ from vtrl.rl.return_scaler import ReturnScaler
 from vtrl.run_info import RunInfo
 from vtrl.training.cli import parse_args
 
+from .kill import kill_after
 from .reach import make_reach_env
 from .train_reach import reach_args, use_reach
-
-ROOT = Path(__file__).resolve().parents[2]
 
 
 def deterministic_success(agent, episodes: int = 100) -> float:
@@ -92,16 +87,8 @@ def test_the_presets_load_into_args_and_flags_override_them():
 @pytest.mark.timeout(300)
 def test_a_killed_run_resumes_from_its_last_iteration(bc_dir, tmp_path, monkeypatch):
     out, total = tmp_path / "run", 8192
-    proc = subprocess.Popen([sys.executable, "-m", "tests.rl.train_reach", bc_dir, str(out), str(total)], cwd=ROOT,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    state = out / "checkpoint" / "trainer.json"
-    deadline = time.monotonic() + 200
-    while not (state.exists() and json.loads(state.read_text())["frames"] >= 2048):
-        assert proc.poll() is None and time.monotonic() < deadline, "the run ended or stalled before the kill"
-        time.sleep(0.2)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    done_at_kill = json.loads(state.read_text())["frames"]
+    done_at_kill = kill_after([sys.executable, "-m", "tests.rl.train_reach", bc_dir, str(out), str(total)], out,
+                              2048)["frames"]
     assert 2048 <= done_at_kill < total
     saved = read_checkpoint(out / "checkpoint", AGENT_KIND).tensors
 

@@ -6,6 +6,7 @@ import csv
 import functools
 import json
 import shutil
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,29 +16,32 @@ from torch import nn
 from torchrl.envs import Compose, InitTracker, RewardSum, SerialEnv, StepCounter, TransformedEnv
 
 import envs
-from vtrl.evaluation import evaluate
+from stable_baselines3 import PPO
+
 from encoders.checkpoint import read_checkpoint, write_checkpoint
+from recipes import sb3_baseline
+from recipes.sb3_baseline import EPISODE_COLUMNS, Args
+from vtrl.evaluation import evaluate
 from vtrl.rl.env import make_rl_env, make_task_env
-from vtrl.rl.sb3_baseline import (
-    CHECKPOINT_KIND,
-    EPISODE_COLUMNS,
-    OBSERVATION_KEYS,
-    ROLLOUT_FRAMES,
-    SB3Policy,
-    TorchRLVecEnv,
-    learn_sb3_ppo,
-    ppo_settings,
-    train_sb3_ppo,
-)
+from vtrl.rl.sb3_policy import CHECKPOINT_KIND, SB3Policy, sb3_policy_kwargs
+from vtrl.rl.sb3_vec_env import OBSERVATION_KEYS, TorchRLVecEnv
 from vtrl.run_info import RunInfo
+from vtrl.training.cli import parse_args
 from vtrl.transforms import VTMuseTransform
 
 from ..encoders.conftest import tiny_config
+from .kill import kill_after
 from envs import PROPRIO_DIM
 
 TASK = "LiftBottle"
 HORIZON = envs.TASKS[TASK][2]  # 120 steps, then truncation
-TINY_PPO = {"n_steps": 64, "batch_size": 64}  # 128-frame rollouts: 256 frames = 2 rollouts, 8 gradient epochs
+TINY = {"frames_per_batch": 128, "minibatch_size": 64, "parallel": False}  # 2 envs: 64 steps per rollout
+
+
+def tiny_args(encoder: str, env_kwargs: dict, out, frames: int, **changes) -> Args:
+    """256 frames = 2 rollouts, 8 gradient epochs, in a SerialEnv of 2."""
+    return Args(task=TASK, encoder=encoder, out=str(out), frames=frames, image_size=env_kwargs["image_size"],
+                tactile_shape=tuple(env_kwargs["tactile_shape"]), **{**TINY, **changes})
 
 
 @pytest.fixture(scope="module")
@@ -55,9 +59,8 @@ def vec_env(encoder, env_kwargs):
 
 @pytest.fixture(scope="module")
 def trained(encoder, env_kwargs, tmp_path_factory) -> Path:
-    """The policy folder of a 256-frame ``train_sb3_ppo`` run (two episodes end, at frame 240)."""
-    out = tmp_path_factory.mktemp("sb3") / "run"
-    return train_sb3_ppo(TASK, encoder, out, frames=256, env_kwargs=env_kwargs, ppo_kwargs=TINY_PPO, parallel=False)
+    """The policy folder of a 256-frame recipe run (two episodes end, at frame 240)."""
+    return sb3_baseline.main(tiny_args(encoder, env_kwargs, tmp_path_factory.mktemp("sb3") / "run", 256))
 
 
 def single_env(encoder: str, env_kwargs: dict) -> TransformedEnv:
@@ -169,7 +172,9 @@ class _ActionSpy(TorchRLVecEnv):
 def test_trained_policy_round_trips_to_the_same_deterministic_actions(encoder, env_kwargs, tmp_path):
     z = tiny_config().latent_dim
     vec = _ActionSpy(make_rl_env(TASK, encoder, 2, env_kwargs, parallel=False))
-    model = learn_sb3_ppo(vec, tmp_path, frames=256, ppo_kwargs=TINY_PPO)
+    policy_kwargs = tiny_args(encoder, env_kwargs, tmp_path, 256).policy_kwargs()
+    model = PPO("MlpPolicy", vec, n_steps=64, batch_size=64, policy_kwargs=sb3_policy_kwargs(policy_kwargs))
+    model.learn(256)
     assert model.num_timesteps == 256
     assert vec.seen == {("float32", (2, 7))} and -1 <= vec.extremes[0] <= vec.extremes[1] <= 1  # clipped by SB3
     observations = [vec.reset()]  # (2, D) each
@@ -179,7 +184,7 @@ def test_trained_policy_round_trips_to_the_same_deterministic_actions(encoder, e
     observations.append(np.random.default_rng(1).normal(0.0, 3.0, (16, z + PROPRIO_DIM)).astype(np.float32))
     obs = np.concatenate(observations)  # (24, D)
 
-    folder = SB3Policy.from_model(model).save_pretrained(tmp_path / "policy")
+    folder = SB3Policy.from_model(model, policy_kwargs).save_pretrained(tmp_path / "policy")
     loaded = SB3Policy.from_pretrained(folder)
     expected, _ = model.policy.predict(obs, deterministic=True)  # (24, 7), SB3's own clipped mean
     found = loaded.select_action(_split(obs, z))
@@ -199,8 +204,10 @@ def test_trained_policy_round_trips_to_the_same_deterministic_actions(encoder, e
 def test_train_writes_a_pickle_free_policy_folder_that_evaluation_can_run(trained, encoder, env_kwargs):
     out = trained.parent
     files = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
-    assert files == ["episodes.csv", "policy/config.json", "policy/model.safetensors", "policy/run.json",
-                     "progress.csv", "run.json"]
+    assert files == ["checkpoint/config.json", "checkpoint/model.safetensors", "checkpoint/optimizer.json",
+                     "checkpoint/optimizer.safetensors", "checkpoint/run.json", "checkpoint/trainer.json",
+                     "episodes.csv", "logs/from_00000000/progress.csv", "policy/config.json",
+                     "policy/model.safetensors", "policy/run.json", "run.json"]
     for path in out.rglob("*"):
         if path.is_file():
             head = path.read_bytes()[:2]
@@ -212,14 +219,14 @@ def test_train_writes_a_pickle_free_policy_folder_that_evaluation_can_run(traine
     assert run.stage == "sb3" and run.task == TASK and run.method == "sb3-ppo" and run.frames == 256
     assert run.encoder == str(Path(encoder).resolve()) and Path(run.encoder).is_absolute()
     assert run.env == env_kwargs and run.settings["reward_type"] == "sparse" and run.settings["num_envs"] == 2
-    assert run.settings["n_steps"] == 64 and run.settings["n_epochs"] == 4
+    assert run.settings["frames_per_batch"] == 128 and run.settings["epochs"] == 4
 
     with open(out / "episodes.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     assert tuple(rows[0]) == EPISODE_COLUMNS
     assert [(r["frames"], r["env"], r["success"], float(r["return"]), r["length"]) for r in rows] == [
         ("240", "0", "0", 0.0, str(HORIZON)), ("240", "1", "0", 0.0, str(HORIZON))]
-    with open(out / "progress.csv", newline="") as f:
+    with open(out / "logs" / "from_00000000" / "progress.csv", newline="") as f:
         progress = list(csv.DictReader(f))
     assert [int(r["time/total_timesteps"]) for r in progress] == [128, 256]
     # SB3 writes a row before each rollout's update: the second row holds the first update's 4 epochs.
@@ -227,6 +234,8 @@ def test_train_writes_a_pickle_free_policy_folder_that_evaluation_can_run(traine
 
     policy = SB3Policy.from_pretrained(trained)
     assert policy.eval() is policy and not policy.policy.training
+    stats = policy.policy.features_extractor.stats  # standardised inputs: the statistics of both rollouts
+    assert float(stats.count) == 256 and stats.var[-PROPRIO_DIM:].max() < 1 and stats.mean.abs().max() > 0
     assert policy.observation_keys == OBSERVATION_KEYS and policy.env_transforms() == []
     env = single_env(run.encoder, run.env)  # what evaluation observes, from run.json
     td = env.reset(seed=100_000)
@@ -271,21 +280,47 @@ def test_select_action_rejects_observations_of_another_encoder(trained):
         policy.select_action({"proprio": torch.zeros(PROPRIO_DIM)})
 
 
-def test_ppo_settings_defaults_and_rejections():
-    for num_envs in (1, 2, 4, 8):
-        settings = ppo_settings(num_envs)
-        assert settings["n_steps"] * num_envs == ROLLOUT_FRAMES == 1024
-    assert {k: settings[k] for k in ("batch_size", "n_epochs", "gamma", "device")} == {
-        "batch_size": 256, "n_epochs": 4, "gamma": 0.99, "device": "cpu"}
-    assert settings["policy_kwargs"]["net_arch"] == {"pi": [64, 64], "vf": [64, 64]}
-    assert ppo_settings(2, {"policy_kwargs": {"activation_fn": nn.ReLU}})["policy_kwargs"]["activation_fn"] == "ReLU"
-    with pytest.raises(ValueError, match="'seed' is set by train_sb3_ppo"):
-        ppo_settings(2, {"seed": 1})
-    with pytest.raises(ValueError, match="use_sde"):
-        ppo_settings(2, {"use_sde": True})
-    with pytest.raises(ValueError, match=r"found \['features_extractor_class'\]"):
-        ppo_settings(2, {"policy_kwargs": {"features_extractor_class": nn.Flatten}})
-    with pytest.raises(ValueError, match="activation_fn: expected one of"):
-        ppo_settings(2, {"policy_kwargs": {"activation_fn": "Softsign"}})
-    with pytest.raises(TypeError, match="JSON-ready"):
-        ppo_settings(2, {"learning_rate": lambda progress: 3e-4 * progress})
+def test_the_presets_load_into_args_and_bad_settings_are_refused():
+    required = ["--task", TASK, "--encoder", "e", "--out", "o", "--frames", "8"]
+    quick = parse_args(Args, required)
+    assert (quick.num_envs, quick.frames_per_batch, quick.minibatch_size, quick.epochs) == (2, 1024, 256, 4)
+    assert quick.policy_kwargs() == {"net_arch": {"pi": [64, 64], "vf": [64, 64]}, "activation_fn": "Tanh",
+                                     "log_std_init": 0.0, "ortho_init": True, "standardize": True}
+    paper = parse_args(Args, [*required, "--preset", "sb3_paper", "--lr", "1e-4"])
+    assert (paper.num_envs, paper.frames_per_batch, paper.lr) == (16, 16384, 1e-4)
+    with pytest.raises(ValueError, match="multiple of num_envs"):
+        Args(task=TASK, encoder="e", out="o", frames=8, num_envs=3)
+    with pytest.raises(ValueError, match="activation: expected one of"):
+        Args(task=TASK, encoder="e", out="o", frames=8, activation="Softsign")
+
+
+@pytest.mark.timeout(300)
+def test_a_killed_run_resumes_from_its_last_update(encoder, env_kwargs, tmp_path):
+    out, total = tmp_path / "run", 640
+    command = [sys.executable, "-m", "recipes.sb3_baseline", "--task", TASK, "--encoder", encoder, "--out", str(out),
+               "--frames", str(total), "--frames-per-batch", "128", "--minibatch-size", "64", "--no-parallel",
+               "--image-size", str(env_kwargs["image_size"]), "--tactile-shape", *map(str, env_kwargs["tactile_shape"])]
+    at_kill = kill_after(command, out, 256)
+    assert 256 <= at_kill["frames"] < total and at_kill["updates"] == at_kill["frames"] // 128 * 4
+    saved = read_checkpoint(out / "checkpoint", CHECKPOINT_KIND).tensors
+
+    policy = sb3_baseline.main(tiny_args(encoder, env_kwargs, out, total))  # the same command again
+    run = RunInfo.read(out)
+    assert run.resumed_at == at_kill["frames"] and run.frames == total == RunInfo.read(policy).frames
+    ckpt = read_checkpoint(out / "checkpoint", CHECKPOINT_KIND)
+    assert ckpt.trainer["frames"] == total and ckpt.trainer["updates"] == total // 128 * 4
+    assert any(not torch.equal(saved[k], v) for k, v in ckpt.tensors.items())  # it went on learning
+    for name, tensor in SB3Policy.from_pretrained(policy).policy.state_dict().items():
+        assert torch.equal(ckpt.tensors[name], tensor), name  # the policy is the last checkpoint's
+    with open(out / "episodes.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    frames = [int(r["frames"]) for r in rows]
+    assert frames == sorted(frames) and frames[-1] <= total
+    assert (out / "logs" / f"from_{at_kill['frames']:08d}" / "progress.csv").exists()
+    for path in out.rglob("*"):
+        if path.is_file():
+            assert path.read_bytes()[:1] != b"\x80", f"{path} looks like a pickle"
+    assert not list(out.glob(".*tmp*"))  # atomic checkpoints leave nothing behind
+
+    with pytest.raises(ValueError, match="other SB3 settings"):
+        sb3_baseline.main(tiny_args(encoder, env_kwargs, out, total, lr=1e-3))
