@@ -14,7 +14,7 @@ Stages, in order (each one a recipe of its own; ``<out>`` layout in brackets):
 
 A finished stage leaves ``<out>/stages/<name>.json`` (its duration) and is skipped when the command runs
 again; an interrupted stage resumes inside itself where its recipe can (collection, pretraining, BC and
-residual PPO checkpoint as they go; SB3 restarts its task).
+residual PPO and SB3 checkpoint as they go).
 """
 
 from __future__ import annotations
@@ -112,13 +112,14 @@ def main(args: Args) -> Path:
                 bc.Args, args.bc_preset, preset=args.bc_preset, variant=v, task=t, data=str(data),
                 out=str(out / t / "bc" / v), encoder=encoder if v == "act-vt-muse" else None, steps=args.bc_steps,
                 threads=args.threads, device=args.device, logger=args.logger)))
-        stage(f"rl-{task}", lambda t=task: rl.main(
-            ["--base", str(out / t / "bc" / "act-vt-muse"), "--task", t, "--frames", str(args.rl_frames),
-             "--out", str(out / t / "rl"), "--preset", args.rl_preset,
-             *([] if args.rl_eval_episodes is None else ["--eval-episodes", str(args.rl_eval_episodes)])]))
-        stage(f"sb3-{task}", lambda t=task: sb3_baseline.main(
-            ["--task", t, "--encoder", encoder, "--frames", str(args.sb3_frames), "--out", str(out / t / "sb3"),
-             "--image-size", str(args.image_size), "--tactile-size", *map(str, args.tactile_shape)]))
+        stage(f"rl-{task}", lambda t=task: rl.main(load_preset(rl.Args, args.rl_preset, base={
+            "policy": str(out / t / "bc" / "act-vt-muse"), "task": t, "frames": args.rl_frames,
+            "out": str(out / t / "rl"), "preset": args.rl_preset},
+            episodes=args.rl_eval_episodes, threads=args.threads, logger=args.logger)))
+        stage(f"sb3-{task}", lambda t=task: sb3_baseline.main(load_preset(
+            sb3_baseline.Args, sb3_baseline.Args.preset, base={
+                "task": t, "encoder": encoder, "frames": args.sb3_frames, "out": str(out / t / "sb3"),
+                "image_size": args.image_size, "tactile_shape": args.tactile_shape})))
     stage("compare", lambda: compare.main(compare.Args(
         root=str(out), tasks=args.tasks, out=str(out / "report"), episodes=args.eval_episodes, videos=args.videos,
         workers=args.eval_workers)))

@@ -9,8 +9,8 @@ own values, their layout fixed by ``stage``:
 |---|---|---|---|
 | ``stage1``, ``stage2`` | recipes/pretrain.py | ``train`` (its ``Args``), ``vt_muse`` | rows, ... |
 | ``bc`` | recipes/bc.py | its ``Args`` | ``bc_episodes``, ``bc_rows`` |
-| ``rl`` | vtrl.rl.ppo | PPOConfig, and ``total_frames`` (the budget) | |
-| ``sb3`` | vtrl.rl.sb3_baseline | SB3 ``PPO`` keyword arguments, ``num_envs``, ``reward_type`` | |
+| ``rl`` | recipes/rl.py | its Args (``Args.settings()``), and ``total_frames`` (the budget) | |
+| ``sb3`` | recipes/sb3_baseline.py | its Args (``Args.settings()``) | |
 """
 
 from __future__ import annotations
