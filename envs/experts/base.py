@@ -91,10 +91,11 @@ class ScriptedExpert:
         return action
 
     def fingers_settled(self) -> bool:
-        """Whether the fingers have stopped (``|gap velocity|`` < ``FINGERS_SETTLED``): a closing grasp
-        holds, an opening one is open. Waits end on this observed event rather than on a step count,
-        so that what the expert does next is a function of what a policy sees."""
-        return abs(self.env.gap_velocity) < FINGERS_SETTLED
+        """Whether the fingers, commanded at least two steps ago in this phase, have stopped
+        (``|gap velocity|`` < ``FINGERS_SETTLED``): a closing grasp holds, an opening one is open.
+        Waits end on this observed event rather than on a step count, so that what the expert does
+        next is a function of what a policy sees."""
+        return self.phase_steps >= 2 and abs(self.env.gap_velocity) < FINGERS_SETTLED
 
     def at(self, pos, quat=None, tol: float = 0.004, rot_tol: float = 0.04) -> bool:
         """Whether the hand is within ``tol`` m (and ``rot_tol`` rad) of a pose."""

@@ -202,7 +202,7 @@ class LiftBottleExpert(ScriptedExpert):
             return self.servo(grasp, self.quat, -1.0)
         if self.phase == self.CLOSE:
             # Lift once the fingers have stopped on the bottle (that step gives the reference imprint).
-            if self.phase_steps >= 2 and (self.fingers_settled() or self.phase_steps >= MAX_GRIP_STEPS):
+            if self.fingers_settled() or self.phase_steps >= MAX_GRIP_STEPS:
                 self.reference = self._feel(obs) if self.touch else None
                 self.samples = []
                 self.shear_samples = []
@@ -249,7 +249,7 @@ class LiftBottleExpert(ScriptedExpert):
                 return self.act(obs)
             return self.servo(self._set_down_at, self.quat, 1.0, max_speed=SET_DOWN_SPEED)
         if self.phase == self.RELEASE:
-            if self.phase_steps >= 2 and (self.fingers_settled() or self.phase_steps >= MAX_GRIP_STEPS):
+            if self.fingers_settled() or self.phase_steps >= MAX_GRIP_STEPS:
                 self.next_phase()
                 return self.act(obs)
             return self.servo(self.target_at_release, self.quat, -1.0)

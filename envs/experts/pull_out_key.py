@@ -173,7 +173,7 @@ class PullOutKeyExpert(ScriptedExpert):
                     self.next_phase()
                 return self.servo(grasp, grip_quat, -1.0, max_speed=0.7)
             # close on the head until the fingers stop with a gap that says the pads hold it
-            if self.phase_steps >= 2 and self.fingers_settled() and self.env.gap < CLOSED_GAP:
+            if self.fingers_settled() and self.env.gap < CLOSED_GAP:
                 self._yaw_target = hand_yaw(self.env.target_quat)
                 self._grip_offset = wrap(hand_yaw(self.env.hand_quat) - float(s["key_yaw"][0]))
                 self.next_phase()
