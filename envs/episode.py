@@ -40,7 +40,9 @@ class Episode:
     observations: list = field(default_factory=list, repr=False)
     """With ``keep``: the T + 1 observations, reset's first."""
     actions: list = field(default_factory=list, repr=False)
-    """With ``keep``: the T actions, each chosen from ``observations[t]``."""
+    """With ``keep``: the T actions executed, each chosen from ``observations[t]``."""
+    labels: list = field(default_factory=list, repr=False)
+    """With ``keep``, for a scripted expert (``run_expert``): its T actions before the execution noise."""
     successes: list = field(default_factory=list, repr=False)
     """With ``keep``: ``info["is_success"]`` after each of the T actions."""
 
@@ -74,19 +76,31 @@ def run_episode(env: gym.Env, act: Callable[[dict], np.ndarray], seed: int,
 
 
 def run_expert(env: gym.Env, seed: int, noise: float = 0.1, keep: bool = False) -> Episode:
-    """One episode of the task's scripted expert; the expert's noise is seeded with ``seed`` too."""
+    """One episode of the task's scripted expert; the expert's noise is seeded with ``seed`` too. With
+    ``keep``, ``labels`` holds the expert's actions before the noise (``ScriptedExpert.intended``)."""
     expert = make_expert(env, noise=noise, seed=seed)
-    return run_episode(env, expert, seed, reset=expert.reset, keep=keep)
+    labels = []
+
+    def act(obs):
+        action = expert(obs)
+        labels.append(expert.intended)
+        return action
+
+    episode = run_episode(env, act, seed, reset=expert.reset, keep=keep)
+    episode.labels = labels if keep else []
+    return episode
 
 
 def record_expert_episode(task: str, seed: int, env_kwargs: dict, noise: float) -> tuple[dict[str, np.ndarray], dict]:
     """One episode of the task's expert (``run_expert``) as arrays, what dataset collection stores.
 
     Returns ``(steps, hidden)``: arrays with one row per step (the observation keys, the observation
-    the action was chosen from; ``action`` (T, 7); ``success`` (T,), the task's success after that
-    action), and the episode's hidden variables.
+    the action was chosen from; ``action`` (T, 7), the expert's action before the execution noise,
+    the label behaviour cloning learns (DART; the executed action is that plus the noise drawn from
+    the seed); ``success`` (T,), the task's success after the executed action), and the episode's
+    hidden variables.
     """
     episode = run_expert(process_env(task, env_kwargs), seed, noise, keep=True)
     steps = {k: np.stack([obs[k] for obs in episode.observations[:-1]]) for k in OBS_KEYS}
-    steps.update(action=np.stack(episode.actions), success=np.array(episode.successes))
+    steps.update(action=np.stack(episode.labels), success=np.array(episode.successes))
     return steps, episode.hidden

@@ -12,7 +12,10 @@ What it may read (suite v1):
 prior where the full expert would act on what it feels. Fed ``envs.blank_touch(obs)``, the full
 expert must behave like it (``tests/envs/test_suite_v1.py``): that is how we check that touch
 reaches the expert only through the observation. Gaussian noise of standard deviation ``noise``
-(action units) is added to the six motion dimensions, never to the gripper.
+(action units) is added to the six motion dimensions, never to the gripper; ``intended`` keeps
+the last action before the noise. Demonstrations execute the noisy action and record the intended
+one (DART, Laskey et al. 2017): the noise widens the states a demonstration visits, and the label
+stays the expert's choice in each of them, not a draw of noise no observation can predict.
 """
 
 from __future__ import annotations
@@ -41,6 +44,8 @@ class ScriptedExpert:
         self.rng = np.random.default_rng(seed)
         self.phase = 0
         self.t = 0
+        #: The last call's action before the noise (what demonstrations record: DART's label).
+        self.intended = np.zeros(7, dtype=np.float32)
 
     def reset(self, seed: int | None = None) -> None:
         """Start a new episode (call after ``env.reset``)."""
@@ -53,6 +58,7 @@ class ScriptedExpert:
     def __call__(self, obs) -> np.ndarray:
         action = np.asarray(self.act(obs), dtype=np.float64)
         self.t += 1
+        self.intended = np.clip(action, -1.0, 1.0).astype(np.float32)
         if self.noise > 0:
             action[:6] += self.rng.normal(0.0, self.noise, 6)
         return np.clip(action, -1.0, 1.0).astype(np.float32)

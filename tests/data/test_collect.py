@@ -36,7 +36,7 @@ def test_collected_rows_equal_a_direct_expert_rollout(tmp_path):
             action = expert(obs)
             for key in obs:
                 np.testing.assert_array_equal(ds.td[key][row].numpy(), obs[key], err_msg=key)
-            np.testing.assert_array_equal(ds.td["action"][row].numpy(), action)
+            np.testing.assert_array_equal(ds.td["action"][row].numpy(), expert.intended)  # the label, not the noise
             obs, _, terminated, truncated, info = env.step(action)
             assert bool(ds.td["success"][row]) == info["is_success"]
         assert terminated and episode.success

@@ -42,8 +42,24 @@ def test_the_recorded_expert_episode_is_the_loop_s_trajectory():
     assert hidden == episode.hidden and len(steps["action"]) == episode.length
     for key in OBS_KEYS:
         np.testing.assert_array_equal(steps[key], np.stack([o[key] for o in episode.observations[:-1]]), err_msg=key)
-    np.testing.assert_array_equal(steps["action"], np.stack(episode.actions))
+    np.testing.assert_array_equal(steps["action"], np.stack(episode.labels))
     assert steps["success"].tolist() == episode.successes and steps["success"][-1] == episode.success
+
+
+def test_demonstrations_record_the_expert_s_action_before_its_noise():
+    """DART: the noisy action is executed, the expert's own choice is the label. The two differ by
+    the noise on the six motion dimensions (where no clip cut it) and never on the gripper."""
+    env = envs.make_env("LiftBottle", image_size=32)
+    noisy = envs.run_expert(env, 3, noise=0.1, keep=True)
+    executed, labels = np.stack(noisy.actions), np.stack(noisy.labels)
+    assert labels.shape == executed.shape == (noisy.length, 7)
+    np.testing.assert_array_equal(executed[:, 6], labels[:, 6])
+    free = np.abs(executed[:, :6]) < 1.0  # not clipped
+    residual = (executed[:, :6] - labels[:, :6])[free]
+    assert 0.08 < residual.std() < 0.12 and abs(residual.mean()) < 0.02  # the expert's N(0, 0.1)
+    clean = envs.run_expert(env, 3, noise=0.0, keep=True)
+    np.testing.assert_array_equal(np.stack(clean.actions), np.stack(clean.labels))
+    assert envs.run_expert(env, 3, noise=0.1).labels == []  # kept only with keep
 
 
 def test_make_env_names_the_tasks():

@@ -48,7 +48,8 @@ class CollectConfig:
     tactile_shape: tuple[int, int] = envs.EnvConfig.tactile_shape
     """(rows, cols) of the tactile images and maps (the suite's default, ``envs.EnvConfig``)."""
     noise: float = 0.1
-    """Expert action noise (its generator is seeded with the episode's seed)."""
+    """Expert action noise, executed but not recorded (its generator is seeded with the episode's seed):
+    ``action`` is the expert's choice before it (DART; ``envs.record_expert_episode``)."""
     keep_failures: bool = False
     """Keep failed episodes in the dataset (they are always counted in the metadata)."""
     workers: int = 2

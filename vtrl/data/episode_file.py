@@ -9,7 +9,7 @@ An episode file holds, for T steps (one row per action taken):
 | ``tactile_depth_left``, ``tactile_depth_right`` | (T, h, w) | float32 (mm) |
 | ``tactile_shear_left``, ``tactile_shear_right`` | (T, h, w, 2) | float32 (mm, in-plane gel displacement) |
 | ``proprio`` | (T, d) | float32 |
-| ``action`` | (T, 7) | float32, the action taken after observing row t |
+| ``action`` | (T, 7) | float32, the action chosen after observing row t (a scripted expert's before its execution noise) |
 | ``success`` | (T,) | bool, the task's success after that action |
 | ``task`` | () | str, the task's name (e.g. ``"InsertHole"``) |
 | ``seed`` | () | int64, the reset seed (-1 if unknown, e.g. real-robot data) |
