@@ -8,6 +8,7 @@ Trains on the task's ``bc`` split (the first ``bc_per_task`` successful episodes
 The statistics of that split (per dimension for proprio, actions and the VT-MUSE feature, per channel
 for the images) are stored with the policy, which standardises every input with them. ``act-vt-muse`` reads
 the frozen encoder's feature of the window ending at each sample, computed once before training.
+Every ``val_every`` steps it logs ``val/l1_loss``, the acting policy's loss on the ``heldout`` split.
 Writes ``<out>/checkpoint/`` (the policy; the same command resumes from it after a kill, losing at
 most ``ckpt_every`` steps), ``<out>/run.json`` and ``<out>/logs/``. ``--encoder`` takes the encoder's
 checkpoint or its pretraining run folder.
@@ -26,7 +27,7 @@ from tqdm import tqdm
 
 from encoders import ENCODER_KINDS, find_checkpoint, load_encoder
 from encoders.presets import load_preset
-from vtrl.bc import load_training_state, normalization_stats, save_training_state, vt_features
+from vtrl.bc import load_training_state, normalization_stats, save_training_state, validation_l1, vt_features
 from vtrl.data import ChunkLoader, open_dataset
 from vtrl.policies import VARIANTS, ACTConfig, ACTPolicy
 from vtrl.run_info import RunInfo
@@ -63,6 +64,9 @@ class Args(TorchArgs):
     """Checkpoint period in steps: a kill loses at most this many."""
     log_every: int = 20
     """Logging period in steps."""
+    val_every: int = 200
+    """Validation period in steps: ``val/l1_loss``, the L1 of the acting policy (z = 0, no dropout) on the
+    task's ``heldout`` split (skipped if the dataset has none; 0: never)."""
     seed: int = 0
     """Seed of the initial weights, the sampler and dropout."""
 
@@ -82,13 +86,16 @@ def main(args: Args) -> Path:
     rows = ds.rows(args.task, "bc")
     if rows.numel() == 0:
         raise SystemExit(f"{args.data} has no behaviour-cloning episodes of {args.task}")
-    features = None
+    val_rows = ds.rows(args.task, "heldout") if args.val_every else torch.zeros(0, dtype=torch.int64)
+    features = val_features = None
     if cfg.uses_vt_memory:
         encoder = load_encoder(encoder_dir)
         if encoder.feature_dim != cfg.vt_feature_dim:
             raise SystemExit(f"the encoder gives {encoder.feature_dim}-d features, the ACT preset expects "
                              f"vt_feature_dim={cfg.vt_feature_dim}: set vt_feature_dim in the preset")
-        features = vt_features(ds, rows, encoder, encoder_task_id(encoder_dir, args.task))  # (N_bc, D)
+        task_id = encoder_task_id(encoder_dir, args.task)
+        features = vt_features(ds, rows, encoder, task_id)  # (N_bc, D)
+        val_features = vt_features(ds, val_rows, encoder, task_id) if len(val_rows) else None  # (N_val, D)
         position = torch.full((len(ds),), -1, dtype=torch.int64)
         position[rows] = torch.arange(len(rows))
     stats = normalization_stats(ds, rows, tuple(cfg.normalized_keys), vt_feature=features)
@@ -140,6 +147,8 @@ def main(args: Args) -> Path:
             logger.log_scalar("perf/samples_per_second", args.log_every * args.batch_size / (time.perf_counter() - tic), step=step + 1)
             tic = time.perf_counter()
             bar.set_postfix(loss=f"{logs['loss']:.3f}")
+        if len(val_rows) and ((step + 1) % args.val_every == 0 or step + 1 == args.steps):
+            logger.log_scalar("val/l1_loss", validation_l1(policy, ds, val_rows, val_features), step=step + 1)
         if (step + 1) % args.ckpt_every == 0 or step + 1 == args.steps:
             trainer = {"step": step + 1, "sampler": loader.sampler.generator.get_state().tolist(),
                        "torch_rng": torch.get_rng_state().tolist()}

@@ -1,5 +1,5 @@
 """Behaviour cloning's data-side pieces: normalisation statistics, frozen VT-MUSE features for the
-training samples, and a resumable training-state folder.
+training samples, the validation loss, and a resumable training-state folder.
 
 A BC run folder's ``checkpoint/`` is the policy's checkpoint folder (``encoders.checkpoint``: weights with
 the normalisation statistics, readable by ``ACTPolicy.from_pretrained``) holding, for resuming, the
@@ -17,7 +17,7 @@ import torch
 from encoders import VTMuseEncoder
 from encoders.checkpoint import load_optimizer, read_checkpoint
 from vtrl.data.dataset import Dataset
-from vtrl.data.samplers import window_rows
+from vtrl.data.samplers import ChunkLoader, window_rows
 from vtrl.policies import ACTPolicy
 from vtrl.policies.act_policy import CHECKPOINT_KIND, IMAGE_KEYS
 from vtrl.policies.normalization import RunningMeanStd
@@ -63,6 +63,32 @@ def vt_features(ds: Dataset, rows: torch.Tensor, encoder: VTMuseEncoder, task_id
         window["task_id"] = torch.full((len(chunk),), task_id, dtype=torch.int64)
         out.append(encoder.encode(window))  # (b, D)
     return torch.cat(out)
+
+
+@torch.no_grad()
+def validation_l1(policy: ACTPolicy, ds: Dataset, rows: torch.Tensor, features: torch.Tensor | None = None,
+                  batch_size: int = 256) -> float:
+    """The L1 loss of the acting policy (``eval()``: z = 0, no dropout) on the action chunks that start
+    at ``rows`` (the held-out split), over their non-padded steps: the validation loss BC budgets are
+    chosen by. ``features``: the frozen VT-MUSE features of ``rows`` (``act-vt-muse``, :func:`vt_features`)."""
+    keys = tuple(k for k in policy.observation_keys if k != "vt_feature")
+    chunks = ChunkLoader(ds, rows, policy.config.chunk_size, batch_size, keys=keys)
+    training = policy.training
+    policy.eval()
+    total = steps = 0.0
+    for start in range(0, len(rows), batch_size):
+        targets = rows[start:start + batch_size]  # (b,)
+        action_rows, is_pad = chunks.chunk_indices(targets)  # (b, K) each
+        batch = {k: torch.as_tensor(ds.td[k][targets]) for k in keys}
+        batch["action"] = ds.td["action"][action_rows.reshape(-1)].reshape(*action_rows.shape, -1)  # (b, K, 7)
+        batch["action_is_pad"] = is_pad
+        if features is not None:
+            batch["vt_feature"] = features[start:start + batch_size]  # (b, D)
+        valid = float((~is_pad).sum())
+        total += policy(batch)[1]["l1_loss"] * valid
+        steps += valid
+    policy.train(training)
+    return total / max(steps, 1.0)
 
 
 def save_training_state(folder: str | Path, policy: ACTPolicy, optimizer, run: RunInfo, trainer: dict) -> Path:

@@ -63,7 +63,7 @@ def _loss(policy, batch):
 
 
 def test_padding_mask_honoured_in_loss():
-    policy = tiny_policy().eval()  # no dropout; z is still sampled from the posterior
+    policy = tiny_policy(dropout=0.0).train()  # training mode: z is sampled from the posterior, which sees the chunk
     batch = training_batch(policy.config, batch=4, n_pad=2)
     reference = _loss(policy, batch)
     padded_changed = dict(batch, action=batch["action"].clone())
@@ -83,6 +83,25 @@ def test_l1_is_mean_over_valid_steps():
     expected = (predicted - target)[:, : CHUNK - 3].abs().mean()
     assert logs["kl_loss"] == 0.0
     assert loss.item() == pytest.approx(expected.item(), rel=1e-5)
+
+
+def test_eval_mode_loss_is_the_acting_policy_s_with_z_zero():
+    """In eval() mode the loss is that of the policy that acts (z = 0), whatever the chunk: a
+    validation loss; in training mode the posterior's z, which reads the chunk, changes the prediction."""
+    policy = tiny_policy(dropout=0.0)
+    batch = training_batch(policy.config, batch=3, n_pad=0)
+    other = dict(batch, action=-batch["action"])
+    target = policy.action_normalizer.normalize(other["action"])
+    loss, logs = policy.eval()(other)
+    expected = (policy.action_normalizer.normalize(policy.predict_chunk(batch)) - target).abs().mean()
+    assert logs["kl_loss"] == 0.0 and loss.item() == pytest.approx(expected.item(), rel=1e-5)
+    policy.train()
+    torch.manual_seed(0)
+    inputs, _ = policy._inputs(batch)
+    a = policy.network(inputs, policy.action_normalizer.normalize(batch["action"]), batch["action_is_pad"])[0]
+    torch.manual_seed(0)
+    b = policy.network(inputs, target, batch["action_is_pad"])[0]
+    assert not torch.allclose(a, b)
 
 
 def test_training_batch_errors():

@@ -44,7 +44,7 @@ def setup(tmp_path_factory):
     root = tmp_path_factory.mktemp("bc")
     files = [write_episode(root / f"e{i}.npz", make_steps(10, seed=i, image=16, tactile=8), task, i)
              for i, task in enumerate(["InsertHole", "LiftBottle"] * 3)]
-    data = build_dataset(files, root / "data", ["LiftBottle", "InsertHole"], bc_per_task=2, heldout_per_task=0)
+    data = build_dataset(files, root / "data", ["LiftBottle", "InsertHole"], bc_per_task=2, heldout_per_task=1)
     (root / "act.toml").write_text(TINY_ACT)
     cfg = VTMuseConfig(image_size=16, tactile_size=(8, 8), tactile_image_size=16, patch_size=8, vit_dim=16, vit_depth=2,
                        trainable_blocks=2, vit_heads=2, token_dim=16, num_heads=2, memory_depth=1, latent_depth=1,
@@ -87,7 +87,10 @@ def test_every_variant_trains_and_stores_its_statistics(setup, tmp_path, variant
     assert run.task == "InsertHole" and run.derived["bc_episodes"] == 2 and run.env == {"image_size": 16,
                                                                                        "tactile_shape": [8, 8]}
     assert run.encoder == (str(encoder.resolve()) if variant == "act-vt-muse" else None)
-    assert list((tmp_path / "logs").rglob("l1_loss.csv"))
+    assert list((tmp_path / "logs").rglob("train/l1_loss.csv"))
+    (val,) = (tmp_path / "logs").rglob("val/l1_loss.csv")  # the held-out episode, at the last step
+    step, value = val.read_text().split()[-1].split(",")
+    assert int(step) == 2 and float(value) > 0.0
 
 
 def test_image_statistics_are_per_channel_in_unit_range(setup):

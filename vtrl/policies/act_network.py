@@ -232,12 +232,13 @@ class ACTNetwork(nn.Module):
         action: Tensor | None = None,
         action_is_pad: Tensor | None = None,
     ) -> tuple[Tensor, tuple[Tensor, Tensor] | None]:
-        """Normalised inputs -> normalised action chunk (B, K, A) and, when ``action`` is given and the
-        CVAE is on, the posterior (mu, log sigma^2); without ``action`` z = 0 (ACT's inference)."""
+        """Normalised inputs -> normalised action chunk (B, K, A) and, in training mode with ``action``
+        given and the CVAE on, the posterior (mu, log sigma^2). Otherwise z = 0: ACT's inference, and in
+        ``eval()`` mode a validation loss measures the policy that will act (LeRobot does the same)."""
         proprio = inputs["proprio"]  # (B, P)
         batch = proprio.shape[0]
         posterior = None
-        if self.config.use_vae and action is not None:
+        if self.config.use_vae and action is not None and self.training:
             mu, log_sigma_x2 = self.encode_action_chunk(proprio, action, action_is_pad)
             z = mu + torch.exp(0.5 * log_sigma_x2) * torch.randn_like(mu)  # (B, latent)
             posterior = (mu, log_sigma_x2)
