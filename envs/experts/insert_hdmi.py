@@ -20,7 +20,8 @@ MIN_EDGE_ROWS = 6
 MIN_ANGLE_ROWS = 16
 #: Growth (mm) of the plug's slip into the hand during one probe that means "the tip is stopped".
 STOP_SLIP_MM = 0.9
-#: Growth (mm) of the slip during the push that means the plug is jammed.
+#: Growth (mm) of the slip during the push that means the plug is jammed, while its tip is still in
+#: the slot's mouth (above ``MOUTH_DEPTH``).
 JAM_SLIP_MM = 2.0
 
 # --- motion -------------------------------------------------------------------------------------
@@ -34,6 +35,11 @@ PROBE_PUSH = 0.002
 #: Most steps of a probe's slow descent before it counts as stopped (a tip caught on the chamfer).
 PROBE_STEPS = 6
 INSERT_DEPTH = DEPTH_SUCCESS + 0.006  # m below the top face: the push aims a little past success
+#: Depth (m) of the slot's mouth, its 2 mm x 45 deg chamfer (the task's docstring). A tip below it (by
+#: the estimate) is between the walls: the plug sliding into the hand there is the walls' friction
+#: while the tip goes in (measured: 1.3-3.0 mm of slide in the first push steps of tips that went on
+#: to succeed), not a jam, which holds the tip on the face or the chamfer.
+MOUTH_DEPTH = 0.002
 #: Probe points (m, x, y) relative to the nominal slot axis, in order: the centre, then a ring at
 #: 4.5 mm (the chamfer and the clearance catch a tip within about 2-3 mm of the slot's axis).
 PROBES = np.array(
@@ -216,11 +222,12 @@ class InsertHDMIExpert(ScriptedExpert):
             else:
                 speed = PROBE_SPEED if slow else 0.5
                 return self.servo(*self.hand_target([*point, SOCKET_TOP - PROBE_PUSH]), 1.0, max_speed=speed)
-        # INSERT: push down; a plug that slides into the hand instead (jammed on the chamfer or a
-        # wall) goes back to probing.
+        # INSERT: push down; a plug that slides into the hand while its tip stays in the mouth
+        # (jammed on the face or the chamfer) goes back to probing.
         self.feel(obs)
-        if self.slip - self.probe_slip > JAM_SLIP_MM / 1000.0:
-            return self.next_probe(self.tip_estimate())
+        tip = self.tip_estimate()
+        if self.slip - self.probe_slip > JAM_SLIP_MM / 1000.0 and tip[2] > SOCKET_TOP - MOUTH_DEPTH:
+            return self.next_probe(tip)
         target = np.array([*point, SOCKET_TOP - INSERT_DEPTH])
         return self.servo(*self.hand_target(target), 1.0, max_speed=0.4)
 
