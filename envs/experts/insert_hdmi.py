@@ -40,11 +40,17 @@ INSERT_DEPTH = DEPTH_SUCCESS + 0.006  # m below the top face: the push aims a li
 #: while the tip goes in (measured: 1.3-3.0 mm of slide in the first push steps of tips that went on
 #: to succeed), not a jam, which holds the tip on the face or the chamfer.
 MOUTH_DEPTH = 0.002
-#: Probe points (m, x, y) relative to the nominal slot axis, in order: the centre, then a ring at
-#: 4.5 mm (the chamfer and the clearance catch a tip within about 2-3 mm of the slot's axis).
+#: Probe points (m, x, y) relative to the nominal slot axis, in order. The chamfer and the clearance
+#: catch a tip within about 2.5 mm of the slot's axis along each axis (measured at the probes' start,
+#: seeds 0-399: 82-95 % of the probes within 2.5 mm go in, 40-75 % at 3-3.5 mm). Each blocked probe
+#: slides the plug about 1.5 mm into the hand, and beyond about 12 mm the band leaves the pad and
+#: nothing is read any more, so the order puts the likeliest points first: the centre (the nominal
+#: axis, the blind expert's push), then the four diagonals at 3.5 mm (each covers a quadrant's
+#: [1, 6] x [1, 6] mm of offset), then the axes at 4.5 mm (a slot near an axis). The ring of the
+#: axes first took up to 9 probes for a slot in a corner (a quarter of the offsets).
 PROBES = np.array(
-    [[0.0, 0.0], [0.0045, 0.0], [-0.0045, 0.0], [0.0, 0.0045], [0.0, -0.0045],
-     [0.0045, 0.0045], [-0.0045, 0.0045], [0.0045, -0.0045], [-0.0045, -0.0045]]
+    [[0.0, 0.0], [0.0035, 0.0035], [-0.0035, 0.0035], [0.0035, -0.0035], [-0.0035, -0.0035],
+     [0.0045, 0.0], [-0.0045, 0.0], [0.0, 0.0045], [0.0, -0.0045]]
 )
 
 
@@ -119,9 +125,11 @@ class InsertHDMIExpert(ScriptedExpert):
        the tip is held up by the receptacle's face; the arm is not held up, its error limit pushes
        far harder than the grasp holds), or the slow descent lasts 6 steps (caught on the
        chamfer), lift and go to 1 with the next probe point: the nominal slot axis (0, 0.02) m
-       first (the panel's cutout, which the camera sees), then a ring of 8 points 4.5 mm around it.
+       first (the panel's cutout, which the camera sees), then the four diagonals 3.5 mm from it
+       along each axis, then the four points 4.5 mm from it on the axes (``PROBES``).
     3. INSERT: push towards 21 mm below the top face (4 mm a step at most), upright by the
-       estimate; a plug that slides 2 mm into the hand instead (jammed) goes to the next probe.
+       estimate; a plug that slides 2 mm into the hand while its tip stays in the slot's 2 mm mouth
+       (jammed on the face or the chamfer) goes to the next probe.
 
     Touch-blind (``touch=False``) it never reads a ``tactile_*`` key: the angle stays 0°, no slide
     is ever felt, and the first probe at the nominal axis becomes the push. That is the best blind
