@@ -14,10 +14,15 @@ from envs.tasks.insert_hdmi import DEPTH_SUCCESS, SOCKET_TOP, TIP_LOCAL
 CONTACT_MM = 0.02
 #: Fewest contact pixels (of both pads) for the imprint to count as felt; fewer: the prior.
 MIN_BAND_PIXELS = 40
-#: Fewest interior edge points (rows) for an edge of the band to be fitted.
+#: Fewest interior edge points (rows of a side edge, columns of the end face) for a line to be fitted.
 MIN_EDGE_ROWS = 6
-#: Fewest rows of band for its angle to update the estimate.
-MIN_ANGLE_ROWS = 16
+#: Fewest rows of band for its side edges to give its angle; a shorter band (the plug slid far into
+#: the hand) gives it by its lower end face. Measured on 4283 imprints of free tips (seeds 0-299,
+#: the sensor as merged at b431170): the side edges read the angle to 1.0-1.3 deg rms up to 5 mm of
+#: slide, 2.1 deg at 5-7 mm, 2.9 at 7-9 mm and 3.9 beyond (near the palm their staircase hardly
+#: follows the angle); the end face to 5-18 deg under 5 mm of slide (near the fingertip) but 1.4 deg at
+#: 7-9 mm and 1.3 deg beyond. Switching at 22 rows (about 7 mm of slide): 1.6 deg at 7-9 mm, 1.3 beyond.
+END_FACE_ROWS = 22
 #: Growth (mm) of the plug's slip into the hand during one probe that means "the tip is stopped".
 STOP_SLIP_MM = 0.9
 #: Growth (mm) of the slip during the push that means the plug is jammed, while its tip is still in
@@ -72,11 +77,14 @@ def band_edges(mask: np.ndarray):
 def read_band(depth: np.ndarray, pitch: tuple[float, float]):
     """The housing's imprint on one pad: (angle, end, n_pixels, n_rows), or None when nothing is felt.
 
-    ``angle`` (rad): the band's turn on the pad, the plug's in-hand angle about the pads' normal
-    (positive: the band runs towards higher columns nearer the palm), from straight-line fits of
-    both band edges (rows where an edge meets the pad's border are left out). ``end`` (mm along the
-    rows from the pad's centre, positive towards the palm): where the housing's lower end face
-    crosses the band, the first row with contact, averaged over the middle half of the band.
+    ``angle`` (rad, None where no line could be fitted): the band's turn on the pad, the plug's
+    in-hand angle about the pads' normal (positive: the band runs towards higher columns nearer the
+    palm). A band of at least ``END_FACE_ROWS`` rows gives it by straight-line fits of both side
+    edges (rows where an edge meets the pad's border are left out), a shorter one by a fit of its
+    lower end face (the first row with contact of each column inside the edges), which is turned by
+    the same angle. ``end`` (mm along the rows from the pad's centre, positive towards the palm):
+    where the housing's lower end face crosses the band, the first row with contact, averaged over
+    the middle half of the band.
     """
     mask = depth > CONTACT_MM
     if int(mask.sum()) < MIN_BAND_PIXELS // 2:
@@ -87,6 +95,23 @@ def read_band(depth: np.ndarray, pitch: tuple[float, float]):
         mask = labels == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
     n = int(mask.sum())
     rows, left, right = band_edges(mask)
+    both = np.isfinite(left) & np.isfinite(right)
+    centre = float(np.median(0.5 * (left + right)[both])) if both.any() else mask.shape[1] / 2.0
+    width = float(np.median((right - left)[both])) if both.any() else mask.shape[1] / 2.0
+    cols = np.arange(int(round(centre - width / 4)), int(round(centre + width / 4)) + 1)
+    cols = cols[(cols >= 0) & (cols < mask.shape[1])]
+    firsts = [np.flatnonzero(mask[:, j])[0] for j in cols if mask[:, j].any()]
+    first = float(np.mean(firsts)) if firsts else float(rows.min())
+    end_mm = (first - mask.shape[0] / 2.0) * pitch[0]
+    if rows.size >= END_FACE_ROWS:
+        angle = _side_edges_angle(rows, left, right, pitch)
+    else:
+        angle = _end_face_angle(mask, left[both], right[both], pitch)
+    return angle, end_mm, n, int(rows.size)
+
+
+def _side_edges_angle(rows, left, right, pitch) -> float | None:
+    """The band's angle (rad) from line fits of its side edges (per row: the edges' columns)."""
     body = rows > rows.min() + 2  # rows clear of the slanted end face
     slopes, weights = [], []
     for edge in (left, right):
@@ -97,16 +122,22 @@ def read_band(depth: np.ndarray, pitch: tuple[float, float]):
     if not slopes:
         return None
     slope = float(np.average(slopes, weights=weights))  # columns per row
-    angle = float(np.arctan(slope * pitch[1] / pitch[0]))
-    both = np.isfinite(left) & np.isfinite(right)
-    centre = float(np.median(0.5 * (left + right)[both])) if both.any() else mask.shape[1] / 2.0
-    width = float(np.median((right - left)[both])) if both.any() else mask.shape[1] / 2.0
-    cols = np.arange(int(round(centre - width / 4)), int(round(centre + width / 4)) + 1)
-    cols = cols[(cols >= 0) & (cols < mask.shape[1])]
-    firsts = [np.flatnonzero(mask[:, j])[0] for j in cols if mask[:, j].any()]
-    first = float(np.mean(firsts)) if firsts else float(rows.min())
-    end_mm = (first - mask.shape[0] / 2.0) * pitch[0]
-    return angle, end_mm, n, int(rows.size)
+    return float(np.arctan(slope * pitch[1] / pitch[0]))
+
+
+def _end_face_angle(mask, left, right, pitch) -> float | None:
+    """The band's angle (rad) from a line fit of its lower end face: the first row with contact of
+    each column strictly inside the side edges (``left``, ``right``: the edges of the rows that show
+    both). A positive angle turns the end face towards the fingertip at higher columns."""
+    if left.size == 0:
+        return None
+    inner = np.arange(int(np.ceil(np.median(left))) + 1, int(np.floor(np.median(right))))
+    inner = inner[mask[:, inner].any(axis=0)]
+    if inner.size < MIN_EDGE_ROWS:
+        return None
+    firsts = mask[:, inner].argmax(axis=0)
+    slope = float(np.polyfit(inner, firsts, 1)[0])  # rows per column
+    return float(np.arctan(-slope * pitch[0] / pitch[1]))
 
 
 class InsertHDMIExpert(ScriptedExpert):
@@ -166,9 +197,9 @@ class InsertHDMIExpert(ScriptedExpert):
         reads = [r for r in reads if r is not None]
         if sum(r[2] for r in reads) < MIN_BAND_PIXELS:
             return  # nothing felt: keep the estimate (the prior at first)
-        long_enough = [r[0] for r in reads if r[3] >= MIN_ANGLE_ROWS]
-        if long_enough:  # a band slid far towards the palm is too short for its angle
-            self.angle = float(np.mean(long_enough))
+        angles = [r[0] for r in reads if r[0] is not None]
+        if angles:
+            self.angle = float(np.mean(angles))
         # A sideways load on the tip rolls the housing between the pads and lifts it off one pad
         # near its lower end (and off the other near the palm): the pad nearer the tip that still
         # touches the end shows where it is.

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import envs
-from envs.experts.insert_hdmi import InsertHDMIExpert, read_band
+from envs.experts.insert_hdmi import END_FACE_ROWS, InsertHDMIExpert, read_band
 from envs.rotations import quat_to_mat
 from envs.tasks.insert_hdmi import (
     CUTOUT_HALF,
@@ -112,6 +112,24 @@ def test_imprint_shows_grasp_angle_and_housing_end(env):
             angle, end, *_ = read_band(obs[f"tactile_depth_{side}"], pitch)
             assert abs(angle - info["hidden"]["grasp_angle"]) < 3.0 * DEG, (seed, side)
             assert abs(end - HOUSING_LOWER_END_MM) < 1.0, (seed, side, end)
+
+
+@pytest.mark.parametrize("angle_deg", [-9.0, -3.0, 6.0])
+def test_a_band_slid_far_into_the_hand_reads_the_angle_by_its_end_face(env, angle_deg):
+    """Slid 8-10 mm into the hand, the band is shorter than ``END_FACE_ROWS`` (its side edges near the
+    palm hardly follow the angle) and its lower end face gives the angle instead."""
+    pitch = env.pads["left"].mm_per_pixel
+    for slide in (0.008, 0.010):
+        env.reset(seed=0, options={"hidden": {**LOW, "grasp_angle": angle_deg * DEG}})
+        q = env._plug_qpos
+        env.data.qpos[q : q + 3] += quat_to_mat(env.data.qpos[q + 3 : q + 7])[:, 2] * slide  # along the plug
+        mujoco.mj_forward(env.model, env.data)
+        for _ in range(3):
+            obs, *_ = env.step(np.array([0, 0, 0, 0, 0, 0, 1.0]))
+        for side in ("left", "right"):
+            angle, _, _, rows = read_band(obs[f"tactile_depth_{side}"], pitch)
+            assert rows < END_FACE_ROWS, (slide, side, rows)
+            assert abs(angle - in_hand_angle(env)) < 2.5 * DEG, (slide, side, angle / DEG, in_hand_angle(env) / DEG)
 
 
 def test_blocked_tip_slides_into_the_hand_and_the_imprint_shows_it():
