@@ -94,12 +94,12 @@ class InsertHDMIEnv(VisuoTactileEnv):
     top face (clipped at 0), ``depth_frac`` the depth below the top face over 15 mm, clipped to
     [0, 1]. A success step gives 1.0.
 
-    ## Expert and blind ceiling (seeds 0-99, noise 0.1; ``python -m recipes.blind_ceiling`` at ``89f4370``)
+    ## Expert and blind ceiling (seeds 0-99, noise 0.1; ``python -m recipes.blind_ceiling`` at ``6590f6d``)
     Full expert (``envs.experts.insert_hdmi``: the angle from the imprint, the slot found by probing
-    and feeling the plug slide into the hand): 93 % (95 % before the sensor's speed pass). Touch-blind (upright by the prior 0°, push at
-    the nominal slot axis): 32 %; fed ``blank_touch``, the full expert acts exactly as the blind one
-    (32 %). The blind successes span the whole angle range (the chamfer and walls turn the plug
-    upright in the grasp): what the blind cannot do is find an offset slot, since without touch a
+    and feeling the plug slide into the hand): 96 % (965 of seeds 0-999, ``--episodes 1000``).
+    Touch-blind (upright by the prior 0°, push at the nominal slot axis): 32 %; fed ``blank_touch``,
+    the full expert acts exactly as the blind one (32 %). The blind successes span the whole angle
+    range (the chamfer and walls turn the plug upright in the grasp): what the blind cannot do is find an offset slot, since without touch a
     blocked tip and an inserted one feel alike (the plug slides, the arm is not held up) and a
     blocked full-depth push slides the plug about its grip length into the hand.
 
@@ -110,7 +110,7 @@ class InsertHDMIEnv(VisuoTactileEnv):
     reset does not depend on the hidden variables; housing 8 mm wide (was 16, wider than the
     14.3 mm GelSight Mini pad) and 20 mm thick, its lower end on the pad, so that the band's edges
     and end show (slot, chamfer, tolerances and ranges unchanged); the expert feels instead of
-    reading the true slot. Blind ceiling 32 %, full expert 93 % (seeds 0-99).
+    reading the true slot. Blind ceiling 32 %, full expert 96 % (seeds 0-99).
     """
 
     xml_file = "insert_hdmi.xml"
