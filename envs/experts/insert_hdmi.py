@@ -14,13 +14,19 @@ from envs.tasks.insert_hdmi import DEPTH_SUCCESS, SOCKET_TOP, TIP_LOCAL
 CONTACT_MM = 0.02
 #: Fewest contact pixels (of both pads) for the imprint to count as felt; fewer: the prior.
 MIN_BAND_PIXELS = 40
-#: Fewest interior edge points (rows) for an edge of the band to be fitted.
+#: Fewest interior edge points (rows of a side edge, columns of the end face) for a line to be fitted.
 MIN_EDGE_ROWS = 6
-#: Fewest rows of band for its angle to update the estimate.
-MIN_ANGLE_ROWS = 16
+#: Fewest rows of band for its side edges to give its angle; a shorter band (the plug slid far into
+#: the hand) gives it by its lower end face. Measured on 4283 imprints of free tips (seeds 0-299,
+#: the sensor as merged at b431170): the side edges read the angle to 1.0-1.3 deg rms up to 5 mm of
+#: slide, 2.1 deg at 5-7 mm, 2.9 at 7-9 mm and 3.9 beyond (near the palm their staircase hardly
+#: follows the angle); the end face to 5-18 deg under 5 mm of slide (near the fingertip) but 1.4 deg at
+#: 7-9 mm and 1.3 deg beyond. Switching at 22 rows (about 7 mm of slide): 1.6 deg at 7-9 mm, 1.3 beyond.
+END_FACE_ROWS = 22
 #: Growth (mm) of the plug's slip into the hand during one probe that means "the tip is stopped".
 STOP_SLIP_MM = 0.9
-#: Growth (mm) of the slip during the push that means the plug is jammed.
+#: Growth (mm) of the slip during the push that means the plug is jammed, while its tip is still in
+#: the slot's mouth (above ``MOUTH_DEPTH``).
 JAM_SLIP_MM = 2.0
 
 # --- motion -------------------------------------------------------------------------------------
@@ -34,11 +40,22 @@ PROBE_PUSH = 0.002
 #: Most steps of a probe's slow descent before it counts as stopped (a tip caught on the chamfer).
 PROBE_STEPS = 6
 INSERT_DEPTH = DEPTH_SUCCESS + 0.006  # m below the top face: the push aims a little past success
-#: Probe points (m, x, y) relative to the nominal slot axis, in order: the centre, then a ring at
-#: 4.5 mm (the chamfer and the clearance catch a tip within about 2-3 mm of the slot's axis).
+#: Depth (m) of the slot's mouth, its 2 mm x 45 deg chamfer (the task's docstring). A tip below it (by
+#: the estimate) is between the walls: the plug sliding into the hand there is the walls' friction
+#: while the tip goes in (measured: 1.3-3.0 mm of slide in the first push steps of tips that went on
+#: to succeed), not a jam, which holds the tip on the face or the chamfer.
+MOUTH_DEPTH = 0.002
+#: Probe points (m, x, y) relative to the nominal slot axis, in order. The chamfer and the clearance
+#: catch a tip within about 2.5 mm of the slot's axis along each axis (measured at the probes' start,
+#: seeds 0-399: 82-95 % of the probes within 2.5 mm go in, 40-75 % at 3-3.5 mm). Each blocked probe
+#: slides the plug about 1.5 mm into the hand, and beyond about 12 mm the band leaves the pad and
+#: nothing is read any more, so the order puts the likeliest points first: the centre (the nominal
+#: axis, the blind expert's push), then the four diagonals at 3.5 mm (each covers a quadrant's
+#: [1, 6] x [1, 6] mm of offset), then the axes at 4.5 mm (a slot near an axis). The ring of the
+#: axes first took up to 9 probes for a slot in a corner (a quarter of the offsets).
 PROBES = np.array(
-    [[0.0, 0.0], [0.0045, 0.0], [-0.0045, 0.0], [0.0, 0.0045], [0.0, -0.0045],
-     [0.0045, 0.0045], [-0.0045, 0.0045], [0.0045, -0.0045], [-0.0045, -0.0045]]
+    [[0.0, 0.0], [0.0035, 0.0035], [-0.0035, 0.0035], [0.0035, -0.0035], [-0.0035, -0.0035],
+     [0.0045, 0.0], [-0.0045, 0.0], [0.0, 0.0045], [0.0, -0.0045]]
 )
 
 
@@ -60,11 +77,14 @@ def band_edges(mask: np.ndarray):
 def read_band(depth: np.ndarray, pitch: tuple[float, float]):
     """The housing's imprint on one pad: (angle, end, n_pixels, n_rows), or None when nothing is felt.
 
-    ``angle`` (rad): the band's turn on the pad, the plug's in-hand angle about the pads' normal
-    (positive: the band runs towards higher columns nearer the palm), from straight-line fits of
-    both band edges (rows where an edge meets the pad's border are left out). ``end`` (mm along the
-    rows from the pad's centre, positive towards the palm): where the housing's lower end face
-    crosses the band, the first row with contact, averaged over the middle half of the band.
+    ``angle`` (rad, None where no line could be fitted): the band's turn on the pad, the plug's
+    in-hand angle about the pads' normal (positive: the band runs towards higher columns nearer the
+    palm). A band of at least ``END_FACE_ROWS`` rows gives it by straight-line fits of both side
+    edges (rows where an edge meets the pad's border are left out), a shorter one by a fit of its
+    lower end face (the first row with contact of each column inside the edges), which is turned by
+    the same angle. ``end`` (mm along the rows from the pad's centre, positive towards the palm):
+    where the housing's lower end face crosses the band, the first row with contact, averaged over
+    the middle half of the band.
     """
     mask = depth > CONTACT_MM
     if int(mask.sum()) < MIN_BAND_PIXELS // 2:
@@ -75,6 +95,23 @@ def read_band(depth: np.ndarray, pitch: tuple[float, float]):
         mask = labels == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
     n = int(mask.sum())
     rows, left, right = band_edges(mask)
+    both = np.isfinite(left) & np.isfinite(right)
+    centre = float(np.median(0.5 * (left + right)[both])) if both.any() else mask.shape[1] / 2.0
+    width = float(np.median((right - left)[both])) if both.any() else mask.shape[1] / 2.0
+    cols = np.arange(int(round(centre - width / 4)), int(round(centre + width / 4)) + 1)
+    cols = cols[(cols >= 0) & (cols < mask.shape[1])]
+    firsts = [np.flatnonzero(mask[:, j])[0] for j in cols if mask[:, j].any()]
+    first = float(np.mean(firsts)) if firsts else float(rows.min())
+    end_mm = (first - mask.shape[0] / 2.0) * pitch[0]
+    if rows.size >= END_FACE_ROWS:
+        angle = _side_edges_angle(rows, left, right, pitch)
+    else:
+        angle = _end_face_angle(mask, left[both], right[both], pitch)
+    return angle, end_mm, n, int(rows.size)
+
+
+def _side_edges_angle(rows, left, right, pitch) -> float | None:
+    """The band's angle (rad) from line fits of its side edges (per row: the edges' columns)."""
     body = rows > rows.min() + 2  # rows clear of the slanted end face
     slopes, weights = [], []
     for edge in (left, right):
@@ -85,16 +122,22 @@ def read_band(depth: np.ndarray, pitch: tuple[float, float]):
     if not slopes:
         return None
     slope = float(np.average(slopes, weights=weights))  # columns per row
-    angle = float(np.arctan(slope * pitch[1] / pitch[0]))
-    both = np.isfinite(left) & np.isfinite(right)
-    centre = float(np.median(0.5 * (left + right)[both])) if both.any() else mask.shape[1] / 2.0
-    width = float(np.median((right - left)[both])) if both.any() else mask.shape[1] / 2.0
-    cols = np.arange(int(round(centre - width / 4)), int(round(centre + width / 4)) + 1)
-    cols = cols[(cols >= 0) & (cols < mask.shape[1])]
-    firsts = [np.flatnonzero(mask[:, j])[0] for j in cols if mask[:, j].any()]
-    first = float(np.mean(firsts)) if firsts else float(rows.min())
-    end_mm = (first - mask.shape[0] / 2.0) * pitch[0]
-    return angle, end_mm, n, int(rows.size)
+    return float(np.arctan(slope * pitch[1] / pitch[0]))
+
+
+def _end_face_angle(mask, left, right, pitch) -> float | None:
+    """The band's angle (rad) from a line fit of its lower end face: the first row with contact of
+    each column strictly inside the side edges (``left``, ``right``: the edges of the rows that show
+    both). A positive angle turns the end face towards the fingertip at higher columns."""
+    if left.size == 0:
+        return None
+    inner = np.arange(int(np.ceil(np.median(left))) + 1, int(np.floor(np.median(right))))
+    inner = inner[mask[:, inner].any(axis=0)]
+    if inner.size < MIN_EDGE_ROWS:
+        return None
+    firsts = mask[:, inner].argmax(axis=0)
+    slope = float(np.polyfit(inner, firsts, 1)[0])  # rows per column
+    return float(np.arctan(-slope * pitch[0] / pitch[1]))
 
 
 class InsertHDMIExpert(ScriptedExpert):
@@ -113,9 +156,11 @@ class InsertHDMIExpert(ScriptedExpert):
        the tip is held up by the receptacle's face; the arm is not held up, its error limit pushes
        far harder than the grasp holds), or the slow descent lasts 6 steps (caught on the
        chamfer), lift and go to 1 with the next probe point: the nominal slot axis (0, 0.02) m
-       first (the panel's cutout, which the camera sees), then a ring of 8 points 4.5 mm around it.
+       first (the panel's cutout, which the camera sees), then the four diagonals 3.5 mm from it
+       along each axis, then the four points 4.5 mm from it on the axes (``PROBES``).
     3. INSERT: push towards 21 mm below the top face (4 mm a step at most), upright by the
-       estimate; a plug that slides 2 mm into the hand instead (jammed) goes to the next probe.
+       estimate; a plug that slides 2 mm into the hand while its tip stays in the slot's 2 mm mouth
+       (jammed on the face or the chamfer) goes to the next probe.
 
     Touch-blind (``touch=False``) it never reads a ``tactile_*`` key: the angle stays 0°, no slide
     is ever felt, and the first probe at the nominal axis becomes the push. That is the best blind
@@ -152,9 +197,9 @@ class InsertHDMIExpert(ScriptedExpert):
         reads = [r for r in reads if r is not None]
         if sum(r[2] for r in reads) < MIN_BAND_PIXELS:
             return  # nothing felt: keep the estimate (the prior at first)
-        long_enough = [r[0] for r in reads if r[3] >= MIN_ANGLE_ROWS]
-        if long_enough:  # a band slid far towards the palm is too short for its angle
-            self.angle = float(np.mean(long_enough))
+        angles = [r[0] for r in reads if r[0] is not None]
+        if angles:
+            self.angle = float(np.mean(angles))
         # A sideways load on the tip rolls the housing between the pads and lifts it off one pad
         # near its lower end (and off the other near the palm): the pad nearer the tip that still
         # touches the end shows where it is.
@@ -216,11 +261,12 @@ class InsertHDMIExpert(ScriptedExpert):
             else:
                 speed = PROBE_SPEED if slow else 0.5
                 return self.servo(*self.hand_target([*point, SOCKET_TOP - PROBE_PUSH]), 1.0, max_speed=speed)
-        # INSERT: push down; a plug that slides into the hand instead (jammed on the chamfer or a
-        # wall) goes back to probing.
+        # INSERT: push down; a plug that slides into the hand while its tip stays in the mouth
+        # (jammed on the face or the chamfer) goes back to probing.
         self.feel(obs)
-        if self.slip - self.probe_slip > JAM_SLIP_MM / 1000.0:
-            return self.next_probe(self.tip_estimate())
+        tip = self.tip_estimate()
+        if self.slip - self.probe_slip > JAM_SLIP_MM / 1000.0 and tip[2] > SOCKET_TOP - MOUTH_DEPTH:
+            return self.next_probe(tip)
         target = np.array([*point, SOCKET_TOP - INSERT_DEPTH])
         return self.servo(*self.hand_target(target), 1.0, max_speed=0.4)
 
