@@ -6,13 +6,16 @@
     file_sha256(path)                        # what readers compare with the hash the writer recorded
 
 Both write beside the final path, flush to disk and rename into place, so a crash or a kill leaves the
-old file or folder or the new one, never a mix. The standard library only: importing this module loads
-no torch, so torch-free code (dataset collection) writes through it too.
+old file or folder or the new one, never a mix. A write that fails (a full disk, a read-only folder)
+leaves nothing beside the path, and raises ``unwritable``'s error: the path, the cause and the fix. The
+standard library only: importing this module loads no torch, so torch-free code (dataset collection)
+writes through it too.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import hashlib
 import os
 import shutil
@@ -20,6 +23,10 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 _UNFINISHED = ".tmp-"  # publish_folder's working folder: .<name>.tmp-<pid>
+#: The errors of a disk that cannot take the write, and what each one means.
+_UNWRITABLE = {errno.ENOSPC: "no space left on the disk", errno.EDQUOT: "the disk quota is exceeded",
+               errno.EROFS: "the file system is read-only", errno.EACCES: "permission denied",
+               errno.EPERM: "permission denied"}
 
 
 def write_atomic(path: str | Path, content: str | bytes | Callable[[Path], object]) -> Path:
@@ -32,15 +39,19 @@ def write_atomic(path: str | Path, content: str | bytes | Callable[[Path], objec
     path = Path(path)
     work = path.with_name(f".{path.name}.partial-{os.getpid()}")
     shutil.rmtree(work, ignore_errors=True)
-    work.mkdir(parents=True)
-    tmp = work / path.name
     try:
+        work.mkdir(parents=True)
+        tmp = work / path.name
         if callable(content):
             content(tmp)
         else:
             tmp.write_bytes(content.encode("utf-8") if isinstance(content, str) else content)
         _fsync(tmp)
         os.replace(tmp, path)
+    except OSError as err:
+        if err.errno not in _UNWRITABLE:
+            raise
+        raise unwritable(err, path) from None
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return path
@@ -54,15 +65,20 @@ def publish_folder(path: str | Path) -> Iterator[Path]:
     The old folder is moved aside, the new one renamed in, the old one removed: only in the instant
     between the two renames is ``path`` absent (the old folder then waits as ``.<name>.old-<pid>``)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}{_UNFINISHED}{os.getpid()}")
     shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir()
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp.mkdir()
         yield tmp
         for file in tmp.rglob("*"):
             if file.is_file():
                 _fsync(file)
+    except OSError as err:
+        shutil.rmtree(tmp, ignore_errors=True)
+        if err.errno not in _UNWRITABLE:
+            raise
+        raise unwritable(err, path) from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -80,6 +96,16 @@ def unfinished(path: str | Path) -> list[Path]:
     """The folders that killed ``publish_folder(path)`` calls left beside ``path``."""
     path = Path(path)
     return sorted(path.parent.glob(f".{path.name}{_UNFINISHED}*")) if path.parent.is_dir() else []
+
+
+def unwritable(err: OSError, path: str | Path) -> OSError:
+    """The error to raise for ``err``, a write to ``path`` that failed (``_UNWRITABLE``): the path, the cause
+    and the fix, with ``err``'s errno."""
+    cause = _UNWRITABLE.get(err.errno, err.strerror)
+    where = f" ({err.filename})" if err.filename and str(err.filename) != str(path) else ""
+    return OSError(err.errno, f"cannot write {path}{where}: {cause}. Free space on that disk or make the folder "
+                              f"writable, or pass an --out on another disk; then rerun the same command (a run "
+                              f"resumes from its last checkpoint)")
 
 
 def file_sha256(path: Path) -> str:

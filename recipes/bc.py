@@ -30,6 +30,7 @@ from vtrl.bc import load_training_state, normalization_stats, save_training_stat
 from vtrl.data import ChunkLoader, open_dataset
 from vtrl.policies import VARIANTS, ACTConfig, ACTPolicy
 from vtrl.run_info import RunInfo
+from vtrl.run_lock import locks_out
 from vtrl.training.cli import TorchArgs, parse_args, torch_device
 from vtrl.training.logging import make_logger
 from vtrl.transforms import encoder_task_id
@@ -67,6 +68,7 @@ class Args(TorchArgs):
     """Seed of the initial weights, the sampler and dropout."""
 
 
+@locks_out
 def main(args: Args) -> Path:
     # ---------------------------------------------------------------- config
     device = torch_device(args)

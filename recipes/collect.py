@@ -11,11 +11,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import vtrl.data as data  # its names load on first use: the workers that re-import this module stay light
+from vtrl.run_lock import locks_out
 from vtrl.training.cli import parse_args
 
 Args = data.CollectConfig  # (its fields are the flags)
 
 
+@locks_out
 def main(args: Args) -> Path:
     ds = data.open_dataset(data.collect(args))
     print(f"dataset: {ds.path} ({len(ds)} steps, {ds.meta['n_episodes']} episodes; expert failures {ds.meta['failures']})")

@@ -29,6 +29,7 @@ from vtrl.comparison import evaluation_curve, plot_curves, training_curve, verdi
 from vtrl.evaluation import POLICY_KINDS, evaluate, initial_conditions, write_result
 from vtrl.report import load_results, summarize, write_report
 from vtrl.run_info import RunInfo
+from vtrl.run_lock import locks_out
 from vtrl.training.cli import parse_args
 
 OURS, TUNED, SB3 = "act-vt-muse (BC)", "act-vt-muse + residual PPO", "SB3 PPO from scratch"
@@ -60,6 +61,7 @@ class Args:
     """Evaluation processes (1: in this process)."""
 
 
+@locks_out
 def main(args: Args) -> Path:
     root, out = Path(args.root), Path(args.out)
 

@@ -35,6 +35,7 @@ from vtrl.data import WindowLoader, open_dataset
 from vtrl.diagnostics import latent_projection, reconstruction_metrics
 from vtrl.run_info import RunInfo
 from encoders.presets import load_preset
+from vtrl.run_lock import locks_out
 from vtrl.training.cli import TorchArgs, parse_args, torch_device
 from vtrl.training.distributed import close_world, init_world
 from vtrl.training.logging import make_logger
@@ -102,6 +103,7 @@ class Args(TorchArgs):
     """Seed of the initial weights (the same on every rank), the sampler and the masks."""
 
 
+@locks_out
 def main(args: Args) -> Path:
     # ---------------------------------------------------------------- config
     world = init_world(torch_device(args))

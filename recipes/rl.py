@@ -47,6 +47,7 @@ from vtrl.rl.residual import (AGENT_KIND, LOG_PROB_KEY, OBSERVATION_KEYS, RESIDU
                               ResidualConfig, ResidualPolicy)
 from vtrl.rl.return_scaler import ReturnScaler
 from vtrl.run_info import RunInfo
+from vtrl.run_lock import locks_out
 from vtrl.training.cli import parse_args
 from vtrl.training.logging import make_logger
 
@@ -150,6 +151,7 @@ class Args:
                 if k not in RESUMABLE}
 
 
+@locks_out
 def main(args: Args) -> Path:
     """Train; returns the final policy folder ``<out>/policy``."""
     # ---------------------------------------------------------------- config

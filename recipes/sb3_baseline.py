@@ -38,6 +38,7 @@ from vtrl.rl.env import make_rl_env
 from vtrl.rl.sb3_policy import ACTIVATIONS, CHECKPOINT_KIND, SB3Policy, StandardizedFeatures, sb3_policy_kwargs
 from vtrl.rl.sb3_vec_env import TorchRLVecEnv
 from vtrl.run_info import RunInfo
+from vtrl.run_lock import locks_out
 from vtrl.training.cli import parse_args
 
 #: Columns of ``episodes.csv``: one row per finished episode (``frames``: env steps of all envs so far).
@@ -175,6 +176,7 @@ class Progress(BaseCallback):
         self.rollout = None
 
 
+@locks_out
 def main(args: Args) -> Path:
     """Train; returns the policy folder ``<out>/policy``."""
     # ---------------------------------------------------------------- config
