@@ -12,9 +12,13 @@ Stages, in order (each one a recipe of its own; ``<out>`` layout in brackets):
     sb3          per task: SB3 PPO from scratch on the same observation            [<task>/sb3/]
     compare      evaluation of all on the same initial conditions, the report      [report/]
 
-A finished stage leaves ``<out>/stages/<name>.json`` (its duration) and is skipped when the command runs
-again; an interrupted stage resumes inside itself where its recipe can (collection, pretraining, BC and
-residual PPO and SB3 checkpoint as they go).
+A finished stage leaves ``<out>/stages/<name>.json`` (its duration and the settings it ran with: its
+recipe's ``Args``) and is skipped when the command runs again; an interrupted stage resumes inside itself
+where its recipe can (collection, pretraining, BC and residual PPO and SB3 checkpoint as they go). A rerun
+whose preset or flags give a finished stage other settings is refused before anything runs or is written,
+naming the stage and the fields: a stage rerun silently would leave the later stages (trained on its old
+output) and the report mismatched, and a skipped one would leave ``pipeline.json`` describing budgets that
+never ran. How a stage runs (``RUNTIME_FIELDS``: threads, device, logger, workers) may change between runs.
 """
 
 from __future__ import annotations
@@ -26,10 +30,16 @@ from pathlib import Path
 from typing import Literal
 
 import envs
+from encoders.atomic import write_atomic
+from encoders.checkpoint import check_same_config
 from encoders.presets import load_preset
 from recipes import bc, collect, compare, pretrain, rl, sb3_baseline
 from vtrl.policies import VARIANTS
+from vtrl.run_lock import locks_out
 from vtrl.training.cli import TorchArgs, parse_args
+
+#: Stage settings that change how a stage runs, not what it computes: a rerun may change them.
+RUNTIME_FIELDS = ("threads", "device", "logger", "workers")
 
 
 @dataclass
@@ -81,51 +91,74 @@ class Args(TorchArgs):
     """Rollout videos per task of BC-only and RL-tuned act-vt-muse."""
 
 
+@locks_out
 def main(args: Args) -> Path:
     out = Path(args.out)
-    (out / "stages").mkdir(parents=True, exist_ok=True)
-    (out / "pipeline.json").write_text(json.dumps(asdict(args), indent=1))
     data, stage1, stage2 = out / "data", out / "encoder" / "stage1", out / "encoder" / "stage2"
-    start = time.perf_counter()
-
-    def stage(name: str, run) -> None:
-        marker = out / "stages" / f"{name}.json"
-        if marker.exists():
-            print(f"== {name}: done before, skipped")
-            return
-        print(f"== {name} ({(time.perf_counter() - start) / 60:.1f} min into the job)", flush=True)
-        tic = time.perf_counter()
-        run()
-        marker.write_text(json.dumps({"seconds": round(time.perf_counter() - tic, 1)}))
-
-    stage("collect", lambda: collect.main(collect.Args(
-        tasks=args.tasks, episodes=args.episodes, out=str(data), image_size=args.image_size,
-        tactile_shape=args.tactile_shape, bc_per_task=args.bc_per_task, heldout_per_task=args.heldout_per_task)))
-    for n, folder, init, steps in ((1, stage1, None, args.stage1_steps), (2, stage2, str(stage1), args.stage2_steps)):
-        stage(f"stage{n}", lambda n=n, f=folder, i=init, s=steps: pretrain.main(load_preset(
-            pretrain.Args, args.pretrain_preset, preset=args.pretrain_preset, stage=n, data=str(data), out=str(f),
-            encoder=i, steps=s, threads=args.threads, device=args.device, logger=args.logger)))
     encoder = str(stage2)
+    stages = [("collect", collect.main, collect.Args(
+        tasks=args.tasks, episodes=args.episodes, out=str(data), image_size=args.image_size,
+        tactile_shape=args.tactile_shape, bc_per_task=args.bc_per_task, heldout_per_task=args.heldout_per_task))]
+    for n, folder, init, steps in ((1, stage1, None, args.stage1_steps), (2, stage2, str(stage1), args.stage2_steps)):
+        stages.append((f"stage{n}", pretrain.main, load_preset(
+            pretrain.Args, args.pretrain_preset, preset=args.pretrain_preset, stage=n, data=str(data), out=str(folder),
+            encoder=init, steps=steps, threads=args.threads, device=args.device, logger=args.logger)))
     for task in args.tasks:
         for variant in args.variants:
-            stage(f"bc-{task}-{variant}", lambda t=task, v=variant: bc.main(load_preset(
-                bc.Args, args.bc_preset, preset=args.bc_preset, variant=v, task=t, data=str(data),
-                out=str(out / t / "bc" / v), encoder=encoder if v == "act-vt-muse" else None, steps=args.bc_steps,
-                threads=args.threads, device=args.device, logger=args.logger)))
-        stage(f"rl-{task}", lambda t=task: rl.main(load_preset(rl.Args, args.rl_preset, base={
-            "policy": str(out / t / "bc" / "act-vt-muse"), "task": t, "frames": args.rl_frames,
-            "out": str(out / t / "rl"), "preset": args.rl_preset},
+            stages.append((f"bc-{task}-{variant}", bc.main, load_preset(
+                bc.Args, args.bc_preset, preset=args.bc_preset, variant=variant, task=task, data=str(data),
+                out=str(out / task / "bc" / variant), encoder=encoder if variant == "act-vt-muse" else None,
+                steps=args.bc_steps, threads=args.threads, device=args.device, logger=args.logger)))
+        stages.append((f"rl-{task}", rl.main, load_preset(rl.Args, args.rl_preset, base={
+            "policy": str(out / task / "bc" / "act-vt-muse"), "task": task, "frames": args.rl_frames,
+            "out": str(out / task / "rl"), "preset": args.rl_preset},
             episodes=args.rl_eval_episodes, threads=args.threads, logger=args.logger)))
-        stage(f"sb3-{task}", lambda t=task: sb3_baseline.main(load_preset(
-            sb3_baseline.Args, sb3_baseline.Args.preset, base={
-                "task": t, "encoder": encoder, "frames": args.sb3_frames, "out": str(out / t / "sb3"),
-                "image_size": args.image_size, "tactile_shape": args.tactile_shape})))
-    stage("compare", lambda: compare.main(compare.Args(
+        stages.append((f"sb3-{task}", sb3_baseline.main, load_preset(sb3_baseline.Args, sb3_baseline.Args.preset, base={
+            "task": task, "encoder": encoder, "frames": args.sb3_frames, "out": str(out / task / "sb3"),
+            "image_size": args.image_size, "tactile_shape": args.tactile_shape})))
+    stages.append(("compare", compare.main, compare.Args(
         root=str(out), tasks=args.tasks, out=str(out / "report"), episodes=args.eval_episodes, videos=args.videos,
         workers=args.eval_workers)))
+
+    # Every finished stage must have run with the settings it gets now: checked before anything is written.
+    done = set()
+    for name, _, stage_args in stages:
+        if (out / "stages" / f"{name}.json").exists():
+            _check_marker(out / "stages" / f"{name}.json", name, stage_args)
+            done.add(name)
+    write_atomic(out / "pipeline.json", json.dumps(asdict(args), indent=1))
+    start = time.perf_counter()
+    for name, run, stage_args in stages:
+        if name in done:
+            print(f"== {name}: done before, skipped")
+            continue
+        print(f"== {name} ({(time.perf_counter() - start) / 60:.1f} min into the job)", flush=True)
+        tic = time.perf_counter()
+        run(stage_args)
+        write_atomic(out / "stages" / f"{name}.json", json.dumps(
+            {"seconds": round(time.perf_counter() - tic, 1), "args": _settings(stage_args)}, indent=1))
     report = out / "report" / "report.md"
     print(f"main job finished in {(time.perf_counter() - start) / 60:.1f} min; report: {report}")
     return report
+
+
+def _settings(stage_args) -> dict:
+    """A stage's ``Args`` in JSON form, less ``RUNTIME_FIELDS``."""
+    return {k: v for k, v in json.loads(json.dumps(asdict(stage_args))).items() if k not in RUNTIME_FIELDS}
+
+
+def _check_marker(marker: Path, name: str, stage_args) -> None:
+    """Raise unless the finished stage's marker records the settings ``stage_args`` holds now."""
+    try:
+        recorded = json.loads(marker.read_text())["args"]
+    except (ValueError, KeyError, TypeError):
+        raise SystemExit(f"{marker} does not record the settings stage {name} ran with (corrupted, or written by an "
+                         f"earlier vtrl): delete it and that stage's folder to run the stage again, or pass a fresh "
+                         f"--out") from None
+    check_same_config(_settings(stage_args), recorded, f"stage {name} of {marker.parent.parent} ran with other "
+                      f"settings than this command gives it (found: what it ran with)", "Rerun with the preset and "
+                      f"flags it ran with (pipeline.json holds them), or pass a fresh --out; to redo only that stage "
+                      f"and the later ones, delete their markers in {marker.parent} and their folders")
 
 
 if __name__ == "__main__":
