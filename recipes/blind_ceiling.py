@@ -14,9 +14,7 @@ from __future__ import annotations
 
 import json
 import math
-import multiprocessing
 import os
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -25,6 +23,7 @@ import envs
 from encoders.atomic import write_atomic
 from envs.registry import process_env
 from vtrl.training.cli import ExpertArgs, parse_args
+from vtrl.worker_process import worker_pool
 
 EXPERTS = ("full", "blind", "fed-blank")
 
@@ -64,8 +63,7 @@ class Args(ExpertArgs):
 def main(args: Args) -> dict:
     seeds = range(args.seed, args.seed + args.episodes)
     jobs = [(t, s, e) for t in args.tasks for e in args.experts for s in seeds]
-    ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(args.workers, mp_context=ctx) as pool:
+    with worker_pool(args.workers) as pool:
         outcomes = list(pool.map(expert_succeeds, *zip(*jobs), [args.noise] * len(jobs), chunksize=8))
     results: dict = {t: {e: {} for e in args.experts} for t in args.tasks}
     for (task, seed, expert), ok in zip(jobs, outcomes):

@@ -19,8 +19,6 @@ from __future__ import annotations
 
 import importlib
 import json
-import multiprocessing
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +32,7 @@ from encoders.checkpoint import CONFIG_FILE, find_checkpoint
 from vtrl.run_info import RunInfo
 from vtrl.transforms import VTMuseTransform
 from vtrl.video import write_video
+from vtrl.worker_process import worker_pool
 
 #: Evaluation seeds start here, far from the collection seeds (0, 1, 2, ...).
 EVAL_SEED_BASE = 100_000
@@ -135,8 +134,7 @@ def evaluate(policy_dir: str | Path, task: str | None = None, episodes: int = 10
     if workers == 1:
         parts = [_evaluate_seeds(str(policy_dir), task, chunks[0], video_seeds, str(video_dir) if video_dir else None)]
     else:
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(len(chunks), mp_context=ctx) as pool:
+        with worker_pool(len(chunks)) as pool:
             futures = [pool.submit(_evaluate_seeds, str(policy_dir), task, c, video_seeds,
                                    str(video_dir) if video_dir else None) for c in chunks]
             parts = [f.result() for f in futures]

@@ -14,9 +14,8 @@ folder is removed.
 from __future__ import annotations
 
 import json
-import multiprocessing
 import shutil
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -26,6 +25,7 @@ from tqdm import tqdm
 import envs
 from envs.episode import record_expert_episode
 from vtrl.data.episode_file import EpisodeFileError, write_episode
+from vtrl.worker_process import worker_pool
 
 
 @dataclass(kw_only=True)
@@ -98,8 +98,7 @@ def collect(cfg: CollectConfig, progress: bool = True) -> Path:
     bar = tqdm(total=cfg.episodes * len(cfg.tasks), disable=not progress, desc="collect", unit="ep")
     next_seed = {task: cfg.seed for task in cfg.tasks}
     in_flight: dict = {}
-    ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=cfg.workers, mp_context=ctx) as pool:
+    with worker_pool(cfg.workers) as pool:
         while True:
             bar.n = sum(min(len(_chosen(cfg, outcomes[t])[0]), cfg.episodes) for t in cfg.tasks)
             bar.refresh()

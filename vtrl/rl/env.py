@@ -18,12 +18,14 @@ from torchrl.envs import Compose, EnvBase, GymWrapper, InitTracker, ParallelEnv,
 import envs
 from vtrl.policies import ACTPolicy
 from vtrl.transforms import BaseActionTransform, VTMuseTransform
+from vtrl.worker_process import die_with_parent
 
 
 def make_task_env(task: str, env_kwargs: dict | None = None) -> GymWrapper:
     """``envs.make_env(task, **env_kwargs)`` as a TorchRL env (picklable through ``functools.partial``:
     ``ParallelEnv`` workers import this module, hence ``envs`` first, which chooses MuJoCo's GL backend
     before mujoco loads)."""
+    die_with_parent()  # a ParallelEnv worker (or a collector process stepping its env itself)
     env = envs.make_env(task, **(env_kwargs or {}))
     torch.set_num_threads(1)  # a worker's torch only converts arrays; spare the core its twin needs
     return GymWrapper(env)
@@ -35,6 +37,7 @@ def make_rl_env(task: str, encoder: str | None, num_envs: int = 2, env_kwargs: d
     with the VT-MUSE transform of the encoder checkpoint ``encoder`` and, given ``base``, its base actions."""
     if num_envs < 1:
         raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+    die_with_parent()  # in a collector process (make_collector's backends but "direct"); in the trainer, nothing
     factory = functools.partial(make_task_env, task, env_kwargs)
     batched = (ParallelEnv if parallel else SerialEnv)(num_envs, factory)
     transforms = []
