@@ -80,7 +80,7 @@ def main(args: Args) -> Path:
     encoder_dir = str(find_checkpoint(args.encoder, ENCODER_KINDS).resolve()) if args.encoder else None
 
     # ---------------------------------------------------------------- data
-    ds = open_dataset(args.data)
+    ds = open_dataset(args.data, verify="full")  # every file's sha256: about 1 s per 400 MB, against minutes of training
     rows = ds.rows(args.task, "bc")
     if rows.numel() == 0:
         raise SystemExit(f"{args.data} has no behaviour-cloning episodes of {args.task}")

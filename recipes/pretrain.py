@@ -127,7 +127,7 @@ def main(args: Args) -> Path:
         cfg = load_preset(VTMuseConfig, args.encoder_preset, **overrides)
 
     # ---------------------------------------------------------------- data
-    ds = open_dataset(args.data)
+    ds = open_dataset(args.data, verify="full")  # every file's sha256: about 1 s per 400 MB, against minutes of training
     _check_fits(cfg, ds)
     rows = ds.rows(split="pretrain")
     if rows.numel() == 0:

@@ -216,8 +216,10 @@ def open_dataset(path: str | Path, verify: str = "quick") -> Dataset:
                 f"{path}: {file.name} holds {file.stat().st_size} bytes, meta.json says {n} rows of "
                 f"{meta['keys'][key]['shape']} {meta['keys'][key]['dtype']} = {expected} bytes: truncated or overwritten"
             )
-        if verify == "full" and file_sha256(file) != meta["checksums"][key]:
-            raise DatasetError(f"{path}: {file.name} does not match its checksum in meta.json: the data is corrupted")
+        if verify == "full" and (found := file_sha256(file)) != meta["checksums"][key]:
+            raise DatasetError(f"{path}: {file.name} does not match its checksum in meta.json (sha256 expected "
+                               f"{meta['checksums'][key][:16]}..., found {found[:16]}...): the data is corrupted; "
+                               f"restore the dataset from a copy, or collect it again into a fresh --out")
     try:
         td = TensorDict.load_memmap(path / "td", allow_pickle=False)
     except Exception as e:  # tensordict raises several types for a damaged folder
