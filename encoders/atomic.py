@@ -26,7 +26,7 @@ _UNFINISHED = ".tmp-"  # publish_folder's working folder: .<name>.tmp-<pid>
 #: The errors of a disk that cannot take the write, and what each one means.
 _UNWRITABLE = {errno.ENOSPC: "no space left on the disk", errno.EDQUOT: "the disk quota is exceeded",
                errno.EROFS: "the file system is read-only", errno.EACCES: "permission denied",
-               errno.EPERM: "permission denied"}
+               errno.EPERM: "permission denied", errno.EFBIG: "the file size limit (ulimit -f) is exceeded"}
 
 
 def write_atomic(path: str | Path, content: str | bytes | Callable[[Path], object]) -> Path:

@@ -20,6 +20,7 @@ its checkpoint is: ``find_checkpoint`` looks inside.
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -72,8 +73,8 @@ def write_checkpoint(folder: str | Path, kind: str, config: Mapping[str, Any], t
     folder = Path(folder)
     config_text = json.dumps(config, sort_keys=True)
     with publish_folder(folder) as tmp:
-        save_file({name: t.detach().cpu().contiguous().clone() for name, t in tensors.items()}, str(tmp / WEIGHTS_FILE),
-                  metadata={"format": FORMAT, "kind": kind, "config": config_text})
+        _save_tensors({name: t.detach().cpu().contiguous().clone() for name, t in tensors.items()}, tmp / WEIGHTS_FILE,
+                      metadata={"format": FORMAT, "kind": kind, "config": config_text})
         if optimizer is not None:
             _save_optimizer(tmp, optimizer)
         if trainer is not None:
@@ -219,8 +220,20 @@ def _save_optimizer(folder: Path, optimizer: torch.optim.Optimizer) -> None:
     except TypeError as e:
         raise TypeError(f"optimizer state holds a value JSON cannot store ({e}); use an optimizer whose "
                         f"non-tensor state is numbers, strings, lists or None (Adam, AdamW, SGD)") from None
-    save_file(tensors, str(folder / OPTIMIZER_TENSORS))
+    _save_tensors(tensors, folder / OPTIMIZER_TENSORS)
     (folder / OPTIMIZER_META).write_text(meta)
+
+
+def _save_tensors(tensors: Mapping[str, torch.Tensor], path: Path, metadata: dict[str, str] | None = None) -> None:
+    """safetensors' ``save_file``, its I/O failures raised as the ``OSError`` they are (safetensors reports a full
+    disk as a ``SafetensorError`` "... (os error 28)"), for ``publish_folder`` to name the path and the fix."""
+    try:
+        save_file(tensors, str(path), metadata=metadata)
+    except SafetensorError as err:
+        code = re.search(r"os error (\d+)", str(err))
+        if code is None:
+            raise
+        raise OSError(int(code.group(1)), str(err), str(path)) from None
 
 
 def _read_document(config_file: Path) -> dict[str, Any]:
