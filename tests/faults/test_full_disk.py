@@ -16,12 +16,13 @@ import encoders.checkpoint
 import vtrl.data.episode_file
 from encoders import read_checkpoint, write_checkpoint
 from encoders.atomic import write_atomic
+from encoders.presets import load_preset
 from recipes import bc
-from vtrl.data import build_dataset, write_episode
+from vtrl.data import write_episode
 from vtrl.run_lock import lock_path
 
 from ..data.conftest import make_steps
-from ..recipes.test_bc import TINY_ACT, TINY_BC
+from .conftest import tiny_bc_inputs
 
 ROOT = Path(__file__).resolve().parents[2]
 FIX = r"Free space on that disk or make the folder writable, or pass an --out on another disk; then rerun"
@@ -54,17 +55,12 @@ def test_a_checkpoint_past_the_file_size_limit_keeps_the_old_one(tmp_path):
 
 
 def test_a_full_disk_during_bc_names_the_checkpoint(tmp_path, monkeypatch):
-    files = [write_episode(tmp_path / f"e{i}.npz", make_steps(10, seed=i, image=16, tactile=8), "InsertHole", i)
-             for i in range(2)]
-    data = build_dataset(files, tmp_path / "data", ["InsertHole"], bc_per_task=2, heldout_per_task=0)
-    (tmp_path / "act.toml").write_text(TINY_ACT)
-    (tmp_path / "bc.toml").write_text(TINY_BC.format(act=tmp_path / "act.toml", steps=2))
+    data, preset = tiny_bc_inputs(tmp_path, steps=2)
     out = tmp_path / "run"
     monkeypatch.setattr(encoders.checkpoint, "save_file", full_disk)
     with pytest.raises(OSError, match=rf"cannot write {out}/checkpoint: no space left on the disk\. {FIX}"):
-        bc.main(bc.Args(variant="act-vision", task="InsertHole", data=str(data), out=str(out),
-                        preset=str(tmp_path / "bc.toml"), act_preset=str(tmp_path / "act.toml"), steps=2,
-                        batch_size=4, ckpt_every=2, log_every=2))
+        bc.main(load_preset(bc.Args, str(preset), variant="act-vision", task="InsertHole", data=str(data),
+                            out=str(out)))
     assert leftovers(tmp_path) == [] and not (out / "checkpoint").exists()
     assert not lock_path(out).exists()  # the lock went with the run
 

@@ -15,6 +15,8 @@ import pytest
 from recipes import bc, collect, compare, pipeline, pretrain, rl, sb3_baseline
 from vtrl.run_lock import FolderLocked, lock_folder, lock_path, locks_out
 
+from .conftest import tiny_bc_inputs
+
 ROOT = Path(__file__).resolve().parents[2]
 HOLD = "import sys, time; from vtrl.run_lock import lock_folder\nwith lock_folder(sys.argv[1]):\n" \
        "    print('held', flush=True); time.sleep(120)"
@@ -111,18 +113,10 @@ def test_two_bc_runs_into_one_folder(tmp_path):
     """The fault as found: two ``recipes.bc`` runs into one --out. The second is refused while the first runs
     (stopped, SIGSTOP, once it holds the lock, so that it is still running whatever the machine's load), and
     the first then finishes untouched."""
-    from ..recipes.test_bc import TINY_ACT, TINY_BC
-    from ..data.conftest import make_steps
-    from vtrl.data import build_dataset, write_episode
-
-    files = [write_episode(tmp_path / f"e{i}.npz", make_steps(10, seed=i, image=16, tactile=8), "InsertHole", i)
-             for i in range(2)]
-    data = build_dataset(files, tmp_path / "data", ["InsertHole"], bc_per_task=2, heldout_per_task=0)
-    (tmp_path / "act.toml").write_text(TINY_ACT)
-    (tmp_path / "bc.toml").write_text(TINY_BC.format(act=tmp_path / "act.toml", steps=4))
+    data, preset = tiny_bc_inputs(tmp_path, steps=4)
     out = tmp_path / "run"
     cmd = [sys.executable, "-m", "recipes.bc", "--threads", "1", "--variant", "act-vision", "--task", "InsertHole",
-           "--data", str(data), "--out", str(out), "--preset", str(tmp_path / "bc.toml")]
+           "--data", str(data), "--out", str(out), "--preset", str(preset)]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     first = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
