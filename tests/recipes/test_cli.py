@@ -3,6 +3,7 @@ and the vocabulary is one (``--variant``, ``--seed``, ``--episodes``; ``--device
 
 import dataclasses
 import importlib
+import json
 import os
 import subprocess
 import sys
@@ -23,16 +24,42 @@ PRESETS = {"bc": "bc_*.toml", "pretrain": "pretrain_*.toml", "pipeline": "pipeli
 TRAINERS = ("bc", "pretrain", "pipeline")
 
 
+#: Runs every recipe as ``python -m recipes.<name> --help`` does (its ``__main__`` block, through runpy), in one
+#: interpreter: one start-up and one torch import for all of them. Prints {name: [exit code, stdout, stderr]}.
+HELP_ALL = """
+import contextlib, io, json, runpy, sys
+found = {}
+for name in sys.argv[1:]:
+    sys.argv = [f"recipes.{name}", "--help"]
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            runpy.run_module(f"recipes.{name}", run_name="__main__", alter_sys=True)
+            code = 0
+        except SystemExit as exit:
+            code = exit.code or 0
+    found[name] = [code, out.getvalue(), err.getvalue()]
+print(json.dumps(found))
+"""
+
+
+@pytest.fixture(scope="module")
+def helps() -> dict:
+    env = {**os.environ, "COLUMNS": "200", "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run([sys.executable, "-c", HELP_ALL, *RECIPES], cwd=ROOT, env=env, capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", RECIPES)
-def test_help_lists_every_field_of_its_args(name):
-    env = {**os.environ, "COLUMNS": "200", "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
-    proc = subprocess.run([sys.executable, "-m", f"recipes.{name}", "--help"], cwd=ROOT, env=env,
-                          capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0, proc.stderr
+def test_help_lists_every_field_of_its_args(name, helps):
+    code, stdout, stderr = helps[name]
+    assert code == 0, stderr
     args = importlib.import_module(f"recipes.{name}").Args
     for field in dataclasses.fields(args):
-        assert f"--{field.name.replace('_', '-')}" in proc.stdout, f"{name}: --help lacks {field.name}"
+        assert f"--{field.name.replace('_', '-')}" in stdout, f"{name}: --help lacks {field.name}"
 
 
 @pytest.mark.parametrize("name, pattern", PRESETS.items())
