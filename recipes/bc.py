@@ -31,6 +31,7 @@ from vtrl.bc import load_training_state, normalization_stats, save_training_stat
 from vtrl.data import ChunkLoader, open_dataset
 from vtrl.policies import VARIANTS, ACTConfig, ACTPolicy
 from vtrl.run_info import RunInfo
+from vtrl.run_lock import locks_out
 from vtrl.training.cli import TorchArgs, parse_args, torch_device
 from vtrl.training.logging import make_logger
 from vtrl.transforms import encoder_task_id
@@ -71,6 +72,7 @@ class Args(TorchArgs):
     """Seed of the initial weights, the sampler and dropout."""
 
 
+@locks_out
 def main(args: Args) -> Path:
     # ---------------------------------------------------------------- config
     device = torch_device(args)
@@ -82,7 +84,7 @@ def main(args: Args) -> Path:
     encoder_dir = str(find_checkpoint(args.encoder, ENCODER_KINDS).resolve()) if args.encoder else None
 
     # ---------------------------------------------------------------- data
-    ds = open_dataset(args.data)
+    ds = open_dataset(args.data, verify="full")  # every file's sha256: about 1 s per 400 MB, against minutes of training
     rows = ds.rows(args.task, "bc")
     if rows.numel() == 0:
         raise SystemExit(f"{args.data} has no behaviour-cloning episodes of {args.task}")

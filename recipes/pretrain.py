@@ -35,6 +35,7 @@ from vtrl.data import WindowLoader, open_dataset
 from vtrl.diagnostics import latent_projection, reconstruction_metrics
 from vtrl.run_info import RunInfo
 from encoders.presets import load_preset
+from vtrl.run_lock import locks_out
 from vtrl.training.cli import TorchArgs, parse_args, torch_device
 from vtrl.training.distributed import close_world, init_world
 from vtrl.training.logging import make_logger
@@ -102,6 +103,7 @@ class Args(TorchArgs):
     """Seed of the initial weights (the same on every rank), the sampler and the masks."""
 
 
+@locks_out
 def main(args: Args) -> Path:
     # ---------------------------------------------------------------- config
     world = init_world(torch_device(args))
@@ -125,7 +127,7 @@ def main(args: Args) -> Path:
         cfg = load_preset(VTMuseConfig, args.encoder_preset, **overrides)
 
     # ---------------------------------------------------------------- data
-    ds = open_dataset(args.data)
+    ds = open_dataset(args.data, verify="full")  # every file's sha256: about 1 s per 400 MB, against minutes of training
     _check_fits(cfg, ds)
     rows = ds.rows(split="pretrain")
     if rows.numel() == 0:
