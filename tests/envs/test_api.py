@@ -4,6 +4,7 @@ import subprocess
 import sys
 import warnings
 
+import cv2
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -76,8 +77,17 @@ def test_render_frame_shows_camera_and_both_pads():
     obs, _ = env.reset(seed=0)
     frame = env.render()
     assert frame.shape == (64, 96, 3) and frame.dtype == np.uint8
-    np.testing.assert_array_equal(frame[:, :64], obs["rgb"])
+    np.testing.assert_array_equal(frame, envs.compose_frame(obs))
     env.close()
+    # The tactile column: left pad on top, right below, each (48, 36) image shrunk to (32, 24) and centred.
+    rng = np.random.default_rng(0)
+    left, right = (rng.integers(0, 256, (48, 36, 3), dtype=np.uint8) for _ in range(2))
+    frame = envs.compose_frame({**obs, "tactile_left": left, "tactile_right": right})
+    np.testing.assert_array_equal(frame[:, :64], obs["rgb"])
+    column = frame[:, 64:]
+    for rows, image in ((slice(0, 32), left), (slice(32, 64), right)):
+        np.testing.assert_array_equal(column[rows, 4:28], cv2.resize(image, (24, 32), interpolation=cv2.INTER_AREA))
+        assert not column[rows, :4].any() and not column[rows, 28:].any()  # black margins
 
 
 def test_bad_config_is_refused_with_the_values():

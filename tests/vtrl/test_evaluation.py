@@ -13,13 +13,15 @@ from vtrl.evaluation import EVAL_SEED_BASE, PolicyActor, evaluate, initial_condi
 from vtrl.run_info import RunInfo
 
 from ..policies.tiny_act import tiny_policy
+from .dense_reward import dense, returns_vary
 
 
 @pytest.fixture
 def policy_dir(tmp_path):
+    """A tiny ACT checkpoint evaluated on the dense reward (``dense_reward``: its records carry its actions)."""
     policy = tiny_policy("act-vision").eval()
     optimizer = policy.make_optimizer()
-    run = RunInfo(stage="bc", seed=0, settings={}, task="InsertHDMI", variant="act-vision")
+    run = dense(RunInfo(stage="bc", seed=0, settings={}, task="InsertHDMI", variant="act-vision"))
     return save_training_state(tmp_path / "checkpoint", policy, optimizer, run, {"step": 0})
 
 
@@ -41,6 +43,7 @@ def test_evaluation_is_deterministic_and_records_every_episode(policy_dir, tmp_p
     assert first["seeds"] == initial_conditions(2) == [e["seed"] for e in first["episodes"]]
     assert all(1 <= e["length"] <= envs.TASKS["InsertHDMI"][2] for e in first["episodes"])
     assert (tmp_path / "videos" / first["videos"][0]).stat().st_size > 0
+    assert returns_vary(first)  # the records carry the trajectories, so equal records mean equal actions
     again = evaluate(policy_dir, episodes=2, workers=1)
     assert again["episodes"] == first["episodes"]
 
@@ -49,7 +52,7 @@ def test_evaluation_is_deterministic_and_records_every_episode(policy_dir, tmp_p
 def test_two_workers_give_the_same_records(policy_dir):
     one = evaluate(policy_dir, episodes=3, workers=1)
     two = evaluate(policy_dir, episodes=3, workers=2)
-    assert one["episodes"] == two["episodes"]
+    assert returns_vary(one) and one["episodes"] == two["episodes"]
 
 
 def test_videos_need_a_folder(policy_dir):
@@ -57,10 +60,15 @@ def test_videos_need_a_folder(policy_dir):
         evaluate(policy_dir, episodes=1, workers=1, videos=1)
 
 
-def test_vt_muse_policies_read_the_transform_feature(tmp_path):
-    from encoders import Stage2Model, save_model
+def test_vt_muse_policies_read_the_transform_feature(tmp_path, monkeypatch):
+    """Every step, the policy's ``vt_feature`` is the encoder's offline ``encode`` of the window of the episode's
+    frames ending at that step, bit for bit (the streaming transform inside evaluation equals the offline path)."""
+    from encoders import Stage2Model, load_encoder, save_model
+    from vtrl.policies import ACTPolicy
+    from vtrl.transforms.vt_muse import encoder_task_id
 
     from ..encoders.conftest import tiny_config as tiny_encoder_config
+    from ..transforms.test_vt_muse import FRAME_KEYS, offline_features
 
     cfg = tiny_encoder_config()  # 16 px camera, 8x8 tactile, 16-d features
     torch.manual_seed(0)
@@ -69,9 +77,17 @@ def test_vt_muse_policies_read_the_transform_feature(tmp_path):
     run = RunInfo(stage="bc", seed=0, settings={}, task="InsertHDMI", variant="act-vt-muse", encoder=str(encoder),
                   env={"image_size": cfg.image_size, "tactile_shape": list(cfg.tactile_size)})
     ckpt = save_training_state(tmp_path / "policy", policy, policy.make_optimizer(), run, {"step": 0})
-    first = evaluate(ckpt, episodes=1, workers=1)
-    assert first["policy"] == "act-vt-muse" and first["episodes"][0]["length"] >= 1
-    assert evaluate(ckpt, episodes=1, workers=1)["episodes"] == first["episodes"]
+    frames, features = [], []
+    observe, select = PolicyActor.observe, ACTPolicy.select_action
+    monkeypatch.setattr(PolicyActor, "observe", lambda self, obs: frames.append(obs) or observe(self, obs))
+    monkeypatch.setattr(ACTPolicy, "select_action",
+                        lambda self, obs: features.append(obs["vt_feature"].clone()) or select(self, obs))
+    first = evaluate(ckpt, episodes=1, workers=1)  # one worker: in this process
+    assert first["policy"] == "act-vt-muse" and len(features) == first["episodes"][0]["length"] == len(frames)
+    recorded = {k: torch.stack([torch.as_tensor(f[k]) for f in frames])[None] for k in FRAME_KEYS}  # (1, T, ...)
+    task = torch.tensor([encoder_task_id(encoder, "InsertHDMI")])
+    expected = offline_features(load_encoder(encoder), recorded, task)[0]  # (T, Z)
+    assert torch.equal(torch.stack(features), expected)
 
 
 def test_the_actor_observes_what_the_torchrl_env_stack_gives(tmp_path):
