@@ -53,11 +53,17 @@ def test_other_settings_cannot_reuse_a_staging_folder(tmp_path):
 
 
 def test_failures_are_counted_and_optionally_kept(tmp_path):
-    # A noise this large makes the expert fail on some seeds.
-    kept = open_dataset(collect(config(tmp_path / "kept", episodes=4, noise=3.0, keep_failures=True), progress=False))
-    outcomes = [e.success for e in kept.episodes()]
-    assert kept.meta["seeds"]["LiftBottle"] == [0, 1, 2, 3]
-    assert kept.meta["failures"]["LiftBottle"] == outcomes[:3].count(False)
+    """At noise 0.2 the LiftBottle expert fails seed 4 of seeds 0-5 (and succeeds on the others). Kept or
+    not, that failure is counted in the metadata; kept, it is the dataset's last episode."""
+    small = {"image_size": 16, "tactile_shape": (8, 8)}  # the expert reads the state, not the images
+    kept = open_dataset(collect(config(tmp_path / "kept", episodes=5, noise=0.2, keep_failures=True, **small),
+                                progress=False))
+    assert kept.meta["seeds"]["LiftBottle"] == [0, 1, 2, 3, 4]
+    assert [e.success for e in kept.episodes()] == [True, True, True, True, False]
+    assert kept.meta["failures"]["LiftBottle"] == 1
+    skipped = open_dataset(collect(config(tmp_path / "skipped", episodes=5, noise=0.2, **small), progress=False))
+    assert skipped.meta["seeds"]["LiftBottle"] == [0, 1, 2, 3, 5]  # seed 4 left out
+    assert all(e.success for e in skipped.episodes()) and skipped.meta["failures"]["LiftBottle"] == 1
 
 
 @pytest.mark.slow

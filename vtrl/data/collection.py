@@ -131,7 +131,7 @@ def collect(cfg: CollectConfig, progress: bool = True) -> Path:
             )
         chosen = chosen[: cfg.episodes]
         files += [staging / task / f"{s:07d}.npz" for s in chosen]
-        failures[task] = sum(1 for s in failed if s < chosen[-1])
+        failures[task] = sum(1 for s in failed if s <= chosen[-1])
         seeds[task] = chosen
     from vtrl.data.dataset import build_dataset  # here, not at the top: workers re-import this module
 
