@@ -54,3 +54,31 @@ def test_gaussian_kl_matches_torch_distributions():
     expected = kl_divergence(Normal(mu_q, (0.5 * lv_q).exp()), Normal(mu_p, (0.5 * lv_p).exp())).sum(-1)
     assert torch.allclose(gaussian_kl(mu_q, lv_q, mu_p, lv_p), expected, atol=1e-12)
     assert torch.allclose(gaussian_kl(mu_q, lv_q, mu_q, lv_q), torch.zeros(4, dtype=torch.float64))
+
+
+
+def _simulated_gather(wholes, rank):
+    """``gather_with_grad`` on rank ``rank`` of 2 with 3 samples each: the whole batch its slice belongs to."""
+    def gather(x):
+        whole = next(w for w in wholes if w.shape[1:] == x.shape[1:] and torch.equal(w[3 * rank:3 * rank + 3], x))
+        return whole, 3 * rank
+    return gather
+
+
+def test_gathered_negatives_give_the_loss_of_the_whole_batch(monkeypatch):
+    """With ``gather=True`` each of 2 ranks scores its 3 samples against the 6 gathered ones (its positives at
+    offset 3 x rank): the mean of the ranks' losses is the loss on the concatenated batch. The gather is
+    simulated in one process (tests/encoders/test_distributed.py runs it on 2 processes)."""
+    import encoders.losses as losses
+
+    v, h = torch.randn(6, 3, 8, dtype=torch.float64), torch.randn(6, 3, 8, dtype=torch.float64)
+    s = state(v, h)
+    for loss, args, wholes in ((cross_modal_loss, (v, h), (v, h)),
+                               (temporal_contrast_loss, (s,), (s[:, :-1], s[:, 1:]))):
+        per_rank = []
+        for rank in range(2):
+            monkeypatch.setattr(losses, "gather_with_grad", _simulated_gather(wholes, rank))
+            per_rank.append(loss(*[a[3 * rank:3 * rank + 3] for a in args], 0.1, gather=True).item())
+        whole = loss(*args, 0.1).item()
+        assert abs(sum(per_rank) / 2 - whole) < 1e-12, loss.__name__
+        assert abs(per_rank[0] - loss(*[a[:3] for a in args], 0.1).item()) > 1e-3  # the extra negatives count

@@ -2,6 +2,7 @@
 
 import pytest
 import torch
+from torch.distributions import Normal, kl_divergence
 
 from encoders import Stage1Model, Stage2Model, VTMuseEncoder, random_patch_masks, stage1_loss, stage2_loss
 
@@ -18,11 +19,15 @@ class Indexable:
         return self._data[key]
 
 
-def test_stage1_loss_terms_and_ablation(cfg):
+def test_stage1_loss_terms_and_ablation():
+    """L = lambda_cross L_cross + lambda_temp L_temp + lambda_cons L_cons, with three different weights so that
+    a swapped weight shows."""
+    cfg = tiny_config(lambda_cross=0.3, lambda_temp=1.7, lambda_cons=2.9)
     batch = make_batch(cfg)
     loss, logs = stage1_loss(Stage1Model(cfg), Indexable(batch))
     assert set(logs) == {"cross", "temp", "cons", "loss"}
-    assert abs(logs["loss"] - (logs["cross"] + logs["temp"] + logs["cons"])) < 1e-5
+    assert abs(logs["loss"] - (0.3 * logs["cross"] + 1.7 * logs["temp"] + 2.9 * logs["cons"])) < 1e-5
+    assert abs(loss.item() - logs["loss"]) < 1e-6
     _, logs = stage1_loss(Stage1Model(tiny_config(temporal_contrast=False)), batch)
     assert "temp" not in logs
 
@@ -57,14 +62,23 @@ def test_stage2_ablations_drop_their_heads():
         Stage2Model(tiny_config(stage1_only=True))
 
 
-def test_stage2_loss_is_the_weighted_sum(cfg):
+def test_stage2_loss_is_the_weighted_sum():
+    """L = lambda_I L_rgb + lambda_D L_depth + beta KL, three different weights; each term recomputed by hand:
+    per-frame squared errors summed over pixels, averaged over the (B=4, K=2) masked frames, and the KL of
+    torch.distributions averaged over the batch."""
+    cfg = tiny_config(lambda_rgb=0.7, lambda_depth=2.3, beta=0.05)
     model = Stage2Model(cfg)
     batch = make_batch(cfg)
     loss, logs = stage2_loss(model, batch, generator=torch.Generator().manual_seed(1))
-    assert abs(logs["loss"] - (logs["rgb"] + logs["depth"] + 1e-3 * logs["kl"])) < 1e-3
-    out = model(batch, generator=torch.Generator().manual_seed(1))
+    out = model(batch, latent="posterior", generator=torch.Generator().manual_seed(1))
     rgb = sum(((out["rgb"][b, j] - out["rgb_target"][b, j]) ** 2).sum() for b in range(4) for j in range(2)) / 8
-    assert abs(rgb.item() - logs["rgb"]) < 1e-3
+    depth = sum(((out["depth"][b, j] - out["depth_target"][b, j]) ** 2).sum() for b in range(4) for j in range(2)) / 8
+    kl = kl_divergence(Normal(out["mu_q"], (0.5 * out["logvar_q"]).exp()),
+                       Normal(out["mu_p"], (0.5 * out["logvar_p"]).exp())).sum(-1).mean()
+    for name, value in (("rgb", rgb), ("depth", depth), ("kl", kl)):
+        assert abs(value.item() - logs[name]) <= 1e-4 * max(1.0, abs(value.item())), name
+    expected = 0.7 * rgb + 2.3 * depth + 0.05 * kl
+    assert abs(loss.item() - expected.item()) <= 1e-4 * abs(expected.item()) and logs["loss"] == loss.item()
 
 
 def test_stage2_gradients_skip_the_frozen_frame_encoders(cfg):
