@@ -24,6 +24,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import functools
+import io
 import math
 import time
 from dataclasses import dataclass
@@ -37,6 +38,7 @@ from torchrl.objectives.value import GAE
 from tqdm import tqdm
 
 from encoders import ENCODER_KINDS, load_encoder
+from encoders.atomic import write_atomic
 from encoders.checkpoint import check_same_config, find_checkpoint, load_optimizer, read_checkpoint, write_checkpoint
 from vtrl.evaluation import evaluate, write_result
 from vtrl.policies import ACTPolicy
@@ -150,6 +152,20 @@ class Args:
                 if k not in RESUMABLE}
 
 
+def keep_rows_until(episodes_file: Path, frames: int) -> None:
+    """Drop the rows of ``episodes.csv`` logged after ``frames``: a killed run logs an iteration's episodes
+    before its checkpoint, and the resumed run does that iteration again."""
+    if not episodes_file.exists():
+        return
+    with episodes_file.open(newline="") as f:
+        rows = list(csv.reader(f))
+    kept = rows[:1] + [r for r in rows[1:] if int(r[0]) <= frames]
+    if len(kept) < len(rows):
+        text = io.StringIO(newline="")
+        csv.writer(text).writerows(kept)
+        write_atomic(episodes_file, text.getvalue())
+
+
 def main(args: Args) -> Path:
     """Train; returns the final policy folder ``<out>/policy``."""
     # ---------------------------------------------------------------- config
@@ -206,6 +222,7 @@ def main(args: Args) -> Path:
         scaler.load(ckpt.trainer["reward_stats"])
         torch.set_rng_state(torch.tensor(ckpt.trainer["torch_rng"], dtype=torch.uint8))
         frames, iteration = ckpt.trainer["frames"], ckpt.trainer["iteration"]
+        keep_rows_until(out / "episodes.csv", frames)
     run = dataclasses.replace(run, resumed_at=frames)
     run.write(out)
     logger = make_logger(args.logger, out / "logs", "residual_ppo")

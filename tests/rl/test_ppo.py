@@ -14,14 +14,16 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from encoders.checkpoint import read_checkpoint
 from recipes import rl
 from vtrl.evaluation import evaluate, load_policy
+from vtrl.policies import ACTPolicy
 from vtrl.rl.residual import AGENT_KIND, ResidualAgent, ResidualConfig, ResidualPolicy
 from vtrl.rl.return_scaler import ReturnScaler
 from vtrl.run_info import RunInfo
 from vtrl.training.cli import parse_args
 
+from ..vtrl.dense_reward import returns_vary, save_dense
 from .kill import kill_after
 from .reach import make_reach_env
-from .train_reach import reach_args, use_reach
+from .train_reach import ReachAgent, reach_args, use_reach
 
 
 def deterministic_success(agent, episodes: int = 100) -> float:
@@ -84,20 +86,74 @@ def test_the_presets_load_into_args_and_flags_override_them():
     assert (args.backend, args.num_collectors, args.episodes, args.gamma) == ("process", 2, 3, 0.9)
 
 
+class Resumed(Exception):
+    """Raised where the resumed loop would start: the state it would start from is in ``args[0]``."""
+
+
+def state_at_loop_start(monkeypatch, bc_dir, out, total) -> dict:
+    """Run the recipe into ``out`` (``total`` frames) up to its collector, and return the state its loop would
+    start from: the agent's tensors, the optimiser's state, the return scaler's, torch's RNG."""
+    seen = {}
+
+    class Agent:
+        @staticmethod
+        def for_base(*args, **kwargs):
+            seen["agent"] = ReachAgent.for_base(*args, **kwargs)
+            return seen["agent"]
+
+    class Scaler(ReturnScaler):
+        def __init__(self, *args):
+            super().__init__(*args)
+            seen["scaler"] = self
+
+    adam = torch.optim.Adam
+
+    def optimizer(*args, **kwargs):
+        seen["optimizer"] = adam(*args, **kwargs)
+        return seen["optimizer"]
+
+    def stop(*args, **kwargs):
+        raise Resumed({"tensors": {k: v.clone() for k, v in seen["agent"].tensors().items()},
+                       "optimizer": seen["optimizer"].state_dict(), "scaler": seen["scaler"].state(),
+                       "rng": torch.get_rng_state()})
+
+    with monkeypatch.context() as m:
+        use_reach(m.setattr)
+        m.setattr(rl, "ResidualAgent", Agent)
+        m.setattr(rl, "ReturnScaler", Scaler)
+        m.setattr(torch.optim, "Adam", optimizer)
+        m.setattr(rl, "make_collector", stop)
+        with pytest.raises(Resumed) as stopped:
+            rl.main(reach_args(bc_dir, out, total))
+    return stopped.value.args[0]
+
+
 @pytest.mark.timeout(300)
 def test_a_killed_run_resumes_from_its_last_iteration(bc_dir, tmp_path, monkeypatch):
+    """After a kill -9, the same command restores what the last checkpoint saved (weights, optimiser moments
+    and step counts, return statistics, RNG) and finishes the run."""
     out, total = tmp_path / "run", 8192
     done_at_kill = kill_after([sys.executable, "-m", "tests.rl.train_reach", bc_dir, str(out), str(total)], out,
                               2048)["frames"]
     assert 2048 <= done_at_kill < total
-    saved = read_checkpoint(out / "checkpoint", AGENT_KIND).tensors
+    saved = read_checkpoint(out / "checkpoint", AGENT_KIND)
+
+    start = state_at_loop_start(monkeypatch, bc_dir, out, total)
+    assert saved.tensors.keys() == start["tensors"].keys()
+    for name, tensor in saved.tensors.items():
+        assert torch.equal(start["tensors"][name], tensor), name
+    updates = saved.trainer["iteration"] * 4 * (1024 // 256)  # epochs x minibatches per iteration
+    adam = start["optimizer"]["state"]
+    assert len(adam) == len(list(ResidualAgent(ReachAgent.for_base(None, ResidualConfig(), 2).config).parameters()))
+    assert all(float(p["step"]) == updates and p["exp_avg_sq"].abs().sum() > 0 for p in adam.values())
+    assert start["scaler"] == saved.trainer["reward_stats"] and start["scaler"]["count"] > done_at_kill / 2
+    assert torch.equal(start["rng"], torch.tensor(saved.trainer["torch_rng"], dtype=torch.uint8))
 
     use_reach(monkeypatch.setattr)
     rl.main(reach_args(bc_dir, out, total))  # the same command again
     assert RunInfo.read(out).resumed_at == done_at_kill
     ckpt = read_checkpoint(out / "checkpoint", AGENT_KIND)
     assert ckpt.trainer["frames"] == total and ckpt.trainer["iteration"] == total // 1024
-    assert any(not torch.equal(saved[k], v) for k, v in ckpt.tensors.items())  # it went on learning
     rows = list(csv.DictReader((out / "episodes.csv").open()))
     frames = [int(r["frames"]) for r in rows]
     assert frames == sorted(frames) and frames[-1] == total
@@ -107,10 +163,44 @@ def test_a_killed_run_resumes_from_its_last_iteration(bc_dir, tmp_path, monkeypa
         rl.main(reach_args(bc_dir, out, total, lr=1e-3))
 
 
+@pytest.mark.slow
+@pytest.mark.timeout(300)
+def test_episode_rows_of_an_interrupted_iteration_are_logged_once(bc_dir, tmp_path, monkeypatch):
+    """A run that dies after logging an iteration's episodes but before its checkpoint: the resumed run's
+    ``episodes.csv`` equals that of a run resumed from the same checkpoint with only the checkpointed rows,
+    so no row is lost or repeated (and two resumes from one checkpoint train alike, bit for bit)."""
+    use_reach(monkeypatch.setattr)
+    write = rl.write_checkpoint
+
+    def dies_at_the_second(folder, *args, trainer, **kwargs):
+        if trainer["iteration"] == 2:
+            raise KeyboardInterrupt("killed")
+        return write(folder, *args, trainer=trainer, **kwargs)
+
+    out, copy = tmp_path / "run", tmp_path / "copy"  # the checkpoint names --out: resume both at ``out``
+    with monkeypatch.context() as m:
+        m.setattr(rl, "write_checkpoint", dies_at_the_second)
+        with pytest.raises(KeyboardInterrupt):
+            rl.main(reach_args(bc_dir, out, 3072))
+    rows = list(csv.reader((out / "episodes.csv").open()))
+    assert {r[0] for r in rows[1:]} == {"1024", "2048"}  # the second iteration logged, not checkpointed
+    shutil.copytree(out, copy)
+    rl.main(reach_args(bc_dir, out, 3072))
+    resumed = (out / "episodes.csv").read_text(), read_checkpoint(out / "checkpoint", AGENT_KIND).tensors
+    shutil.rmtree(out)
+    shutil.copytree(copy, out)
+    with (out / "episodes.csv").open("w", newline="") as f:
+        csv.writer(f).writerows([r for r in rows if r[0] != "2048"])
+    rl.main(reach_args(bc_dir, out, 3072))
+    assert resumed[0] == (out / "episodes.csv").read_text()
+    tensors = read_checkpoint(out / "checkpoint", AGENT_KIND).tensors
+    assert all(torch.equal(resumed[1][k], tensors[k]) for k in tensors)
+
+
 @pytest.mark.timeout(300)
 def test_residual_ppo_over_a_bc_checkpoint_on_the_real_stack(bc_dir, tmp_path, capsys):
-    bc_run = tmp_path / "bc"  # a BC run folder: its checkpoint/ is the base
-    shutil.copytree(bc_dir, bc_run / "checkpoint")
+    bc_run = tmp_path / "bc"  # a BC run folder: its checkpoint/ is the base, evaluated on the dense reward
+    save_dense(ACTPolicy.from_pretrained(bc_dir), bc_run / "checkpoint", RunInfo.read(bc_dir))
     args = rl.Args(policy=str(bc_run), out=str(tmp_path / "rl"), frames=512, frames_per_batch=256,
                    minibatch_size=128, eval_every=512, episodes=1, eval_workers=1)
     policy_dir = rl.main(args)
@@ -118,7 +208,8 @@ def test_residual_ppo_over_a_bc_checkpoint_on_the_real_stack(bc_dir, tmp_path, c
     evals = sorted(p.name for p in (tmp_path / "rl" / "evals").iterdir())
     assert evals == ["frames_00000000.json", "frames_00000512.json"]
     first = json.loads((tmp_path / "rl" / "evals" / evals[0]).read_text())
-    assert first["episodes"] == evaluate(bc_dir, episodes=1, workers=1)["episodes"]  # 0 frames: the BC policy
+    assert returns_vary(first)  # its records carry the trajectory
+    assert first["episodes"] == evaluate(bc_run, episodes=1, workers=1)["episodes"]  # 0 frames: the BC policy
     run = RunInfo.read(policy_dir)
     assert run.policy == str((bc_run / "checkpoint").resolve())
     assert run.frames == 512 and run.method == "act-vt-muse+residual-ppo" and run.task == "LiftBottle"

@@ -1,8 +1,6 @@
 """The residual policy: it is the BC policy at initialisation, its base actions are ACT's own, and it saves
 and loads exactly (no pickle)."""
 
-from pathlib import Path
-
 import pytest
 import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
@@ -11,8 +9,10 @@ from vtrl.evaluation import evaluate, load_policy
 from vtrl.policies import ACTPolicy
 from vtrl.rl import ResidualAgent, ResidualConfig, ResidualPolicy, make_rl_env
 from vtrl.rl.residual import BASE_FOLDER
+from vtrl.run_info import RunInfo
 from vtrl.transforms import BaseActionTransform
 
+from ..vtrl.dense_reward import returns_vary, save_dense
 from .conftest import TASK
 from envs import PROPRIO_DIM
 
@@ -126,9 +126,15 @@ def test_missing_observations_are_named(bc_dir):
 
 
 def test_untrained_residual_evaluates_exactly_as_its_bc_policy(bc_dir, tmp_path):
+    """On the dense reward (``tests/vtrl/dense_reward.py``: the records carry the trajectories), the untrained
+    residual's records equal its BC policy's, and a residual that moves the action changes them."""
     base = ACTPolicy.from_pretrained(bc_dir)
-    folder = ResidualPolicy(base, ResidualAgent.for_base(base, vt_feature_dim=16)).save_pretrained(tmp_path / "p")
-    (folder / "run.json").write_text((Path(bc_dir) / "run.json").read_text())
-    bc = evaluate(bc_dir, episodes=2, workers=1)
-    tuned = evaluate(folder, episodes=2, workers=1)
+    run = RunInfo.read(bc_dir)
+    bc = evaluate(save_dense(base, tmp_path / "bc", run), episodes=1, workers=1)
+    agent = ResidualAgent.for_base(base, vt_feature_dim=16)
+    tuned = evaluate(save_dense(ResidualPolicy(base, agent), tmp_path / "p", run), episodes=1, workers=1)
+    assert returns_vary(bc)
     assert tuned["seeds"] == bc["seeds"] and tuned["episodes"] == bc["episodes"]
+    torch.nn.init.normal_(agent.actor_net.mlp[-1].weight, std=0.1)
+    moved = evaluate(save_dense(ResidualPolicy(base, agent), tmp_path / "moved", run), episodes=1, workers=1)
+    assert moved["episodes"] != bc["episodes"]
