@@ -7,6 +7,8 @@ import pytest
 from vtrl.comparison import evaluation_curve, plot_curves, training_curve, verdicts
 from vtrl.report import summarize
 
+from .test_report import assert_interval
+
 
 def _result(task, successes, frames=None):
     seeds = list(range(100_000, 100_000 + len(successes)))
@@ -24,7 +26,9 @@ def test_evaluation_curve_reads_one_point_per_file_in_frame_order(tmp_path):
     curve = evaluation_curve(tmp_path)
     assert [p["frames"] for p in curve] == [0, 1024, 2048]
     assert [p["rate"] for p in curve] == [0.25, 0.5, 0.75]
-    assert all(p["ci_low"] <= p["rate"] <= p["ci_high"] and p["episodes"] == 4 for p in curve)
+    for point, successes in zip(curve, ([0, 0, 1, 0], [1, 0, 1, 0], [1, 1, 0, 1])):
+        assert point["episodes"] == 4
+        assert_interval(point, successes, tol=1 / 4 + 1e-6)
     with pytest.raises(FileNotFoundError, match="recipes/rl.py"):
         evaluation_curve(tmp_path / "nothing")
 
@@ -40,13 +44,25 @@ def test_training_curve_bins_episodes_by_frames(tmp_path):
 
 def test_verdicts_claim_a_difference_only_when_the_interval_excludes_zero():
     n = 60
+    # "Unsure": tuned wins 6 seeds, loses 3 of 60: +5 points, an interval from below 0 to above it.
+    unsure_bc = [0] * 6 + [1] * 3 + [1, 0] * 25 + [0]
+    unsure_tuned = [1] * 6 + [0] * 3 + [1, 0] * 25 + [0]
     results = [
         {**_result("Better", [1] * n), "file": "a"}, {**_result("Better", [0] * (n // 2) + [1] * (n // 2)), "file": "b"},
         {**_result("Same", [1, 0] * (n // 2)), "file": "c"}, {**_result("Same", [0, 1] * (n // 2)), "file": "d"},
+        {**_result("Unsure", unsure_tuned), "file": "e"}, {**_result("Unsure", unsure_bc), "file": "f"},
+        {**_result("Worse", [0] * n), "file": "g"}, {**_result("Worse", [1] * (n // 2) + [0] * (n // 2)), "file": "h"},
     ]
-    summary = summarize(results, lambda r: "tuned" if r["file"] in "ac" else "bc", reference="bc")
+    summary = summarize(results, lambda r: "tuned" if r["file"] in "aceg" else "bc", reference="bc")
+    unsure = summary["comparisons"]["tuned vs bc"]["Unsure"]
+    assert unsure["estimate"] == pytest.approx(0.05) and unsure["ci_low"] < 0 < unsure["ci_high"]
+    assert_interval(unsure, [a - b for a, b in zip(unsure_tuned, unsure_bc)], tol=1 / n + 1e-6)
     lines = dict(line.split(": ", 1) for line in verdicts(summary, "tuned", "bc"))
     assert lines["Better"].startswith("tuned beats bc (+50 points")
     assert lines["Same"].startswith("tuned does not beat bc")
+    assert lines["Unsure"] == (f"tuned does not beat bc on these initial conditions (+5 points "
+                               f"[{100 * unsure['ci_low']:+.0f}, {100 * unsure['ci_high']:+.0f}], P(improvement) = "
+                               f"{unsure['probability_of_improvement']:.2f}); the interval includes no change.")
+    assert lines["Worse"].startswith("tuned is worse than bc (-50 points")
     with pytest.raises(KeyError, match="not other vs bc"):
         verdicts(summary, "other", "bc")

@@ -17,6 +17,20 @@ def result(tmp_path, name, task, successes, seeds=SEEDS):
     return write_result(record, tmp_path / f"{name}_{task}.json")
 
 
+def independent_interval(values, resamples: int = 20_000, seed: int = 1) -> tuple[float, float]:
+    """The 95 % percentile-bootstrap interval of the mean of ``values`` (N,), by NumPy: the reference the
+    report's TorchRL intervals (2,000 resamples, another generator) must match to within sampling noise."""
+    values = np.asarray(values, dtype=float)
+    index = np.random.default_rng(seed).integers(len(values), size=(resamples, len(values)))  # (R, N)
+    low, high = np.quantile(values[index].mean(1), [0.025, 0.975])
+    return float(low), float(high)
+
+
+def assert_interval(cell: dict, values, tol: float) -> None:
+    low, high = independent_interval(values)
+    assert abs(cell["ci_low"] - low) <= tol and abs(cell["ci_high"] - high) <= tol, (cell, (low, high))
+
+
 @pytest.fixture
 def files(tmp_path):
     rng = np.random.default_rng(0)
@@ -27,21 +41,36 @@ def files(tmp_path):
 def test_numbers_are_recomputed_from_the_episodes(files, tmp_path):
     paths, outcomes = files
     summary = summarize(load_results(paths), lambda r: r["policy"], reference="a")
+    n = len(SEEDS)
     for (m, t), x in outcomes.items():
         cell = summary["methods"][m]["tasks"][t]
-        assert cell["rate"] == pytest.approx(x.mean())
-        assert cell["ci_low"] <= cell["rate"] <= cell["ci_high"] and cell["episodes"] == len(SEEDS)
+        assert cell["rate"] == pytest.approx(x.mean()) and cell["episodes"] == n
+        assert_interval(cell, x, tol=1 / n + 1e-6)  # rates of 20 episodes come in steps of 1/20 (float32)
+        assert cell["ci_high"] - cell["ci_low"] > 0.2  # 20 episodes: a wide interval
     for m in ("a", "b"):
         avg = summary["methods"][m]["average"]
-        assert avg["rate"] == pytest.approx(np.mean([outcomes[m, t].mean() for t in ("T1", "T2")]))
+        per_seed = np.mean([outcomes[m, t] for t in ("T1", "T2")], axis=0)  # (N,): the seeds resampled jointly
+        assert avg["rate"] == pytest.approx(per_seed.mean())
+        assert_interval(avg, per_seed, tol=1 / (2 * n) + 0.01)
     for t in ("T1", "T2"):
         b, a = outcomes["b", t].astype(float), outcomes["a", t].astype(float)
         comp = summary["comparisons"]["b vs a"][t]
         assert comp["estimate"] == pytest.approx((b - a).mean())
+        assert_interval(comp, b - a, tol=1 / n + 1e-6)
         assert comp["probability_of_improvement"] == pytest.approx(((b > a) + 0.5 * (b == a)).mean())
     md = write_report(summary, tmp_path / "report")
-    text = md.read_text()
-    assert f"{100 * outcomes['b', 'T1'].mean():.0f} [" in text and "b vs a" in text
+    rows = {line.split(" | ")[0].strip("| "): line.strip("| ").split(" | ")[1:]
+            for line in md.read_text().splitlines() if line.startswith("| ")}
+    assert rows["method"] == ["T1", "T2", "avg"]
+    for m in ("a", "b"):
+        cells = [summary["methods"][m]["tasks"][t] for t in ("T1", "T2")] + [summary["methods"][m]["average"]]
+        assert rows[m] == [f"{100 * c['rate']:.0f} [{100 * c['ci_low']:.0f}, {100 * c['ci_high']:.0f}]" for c in cells]
+    assert rows["b"][0].startswith(f"{100 * outcomes['b', 'T1'].mean():.0f} [")
+    comparisons = [line.strip("| ").split(" | ") for line in md.read_text().splitlines() if line.startswith("| b vs a")]
+    for (name, t, diff, p), task in zip(comparisons, ("T1", "T2"), strict=True):
+        c = summary["comparisons"]["b vs a"][task]
+        assert (t, p) == (task, f"{c['probability_of_improvement']:.2f}")
+        assert diff == f"{100 * c['estimate']:+.0f} [{100 * c['ci_low']:+.0f}, {100 * c['ci_high']:+.0f}]"
     assert json.loads((tmp_path / "report" / "results.json").read_text()) == json.loads(json.dumps(summary))
     assert (tmp_path / "report" / "success.png").stat().st_size > 0
 
