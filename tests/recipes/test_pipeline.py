@@ -86,3 +86,25 @@ def test_main_job_writes_a_report_computed_from_its_episode_files(tmp_path):
     again = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stderr[-3000:]
     assert again.stdout.count("done before, skipped") == len(list((out / "stages").glob("*.json"))) == 9
+
+    # Known outcomes (2 BC steps succeed nowhere): the report stage, run again, must follow the files.
+    known = {"act-vt-muse": [True, False, True], "act-vt-muse-tuned": [True, True, True],
+             "act-vision": [False, False, True]}
+    for name, outcomes in known.items():
+        path = out / "report" / "results" / "LiftBottle" / f"{name}.json"
+        record = json.loads(path.read_text())
+        record["episodes"] = [{**e, "success": x} for e, x in zip(record["episodes"], outcomes, strict=True)]
+        path.write_text(json.dumps(record))
+    (out / "stages" / "compare.json").unlink()
+    third = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert third.returncode == 0, third.stderr[-3000:]
+    summary = json.loads((out / "report" / "results.json").read_text())
+    ours, tuned = "act-vt-muse (BC)", "act-vt-muse + residual PPO"
+    rates = {m: row["tasks"]["LiftBottle"]["rate"] for m, row in summary["methods"].items()}
+    assert rates[ours] == pytest.approx(2 / 3) and rates[tuned] == 1.0 and rates["act-vision (BC)"] == pytest.approx(1 / 3)
+    assert rates["act-visuotactile (BC)"] == pytest.approx(_mean(successes["act-visuotactile (BC)"]))  # untouched
+    comparison = summary["comparisons"][f"{tuned} vs {ours}"]["LiftBottle"]
+    assert comparison["estimate"] == pytest.approx(1 / 3) and comparison["probability_of_improvement"] == pytest.approx(2 / 3)
+    text = report.read_text()
+    assert f"| {tuned} | 100 [100, 100] | 100 [100, 100] |" in text and f"| {ours} | 67 [" in text
+    assert f"- LiftBottle: {tuned} does not beat {ours} on these initial conditions (+33 points" in text
