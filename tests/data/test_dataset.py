@@ -78,7 +78,7 @@ def test_publishing_is_atomic_and_refuses_to_overwrite(tmp_path, episode_files):
     with pytest.raises(DatasetError, match="exists already"):
         build(tmp_path, files)
     broken = [files[0], tmp_path / "missing.npz"]
-    with pytest.raises(Exception):
+    with pytest.raises(FileNotFoundError, match="missing.npz"):
         build_dataset(broken, tmp_path / "ds2", ["A", "B"])
     assert not (tmp_path / "ds2").exists()  # nothing visible under the final name
     assert out.is_dir()

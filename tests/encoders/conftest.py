@@ -31,6 +31,13 @@ def make_batch(cfg: VTMuseConfig, batch_size: int = 4, seed: int = 0) -> dict:
     }
 
 
+def assert_same_state(found: dict, expected: dict) -> None:
+    """Two state dicts hold the same names and, name by name, equal tensors (bit for bit)."""
+    assert list(found) == list(expected), (sorted(set(expected) - set(found)), sorted(set(found) - set(expected)))
+    for name, tensor in expected.items():
+        assert found[name].dtype == tensor.dtype and torch.equal(found[name], tensor), name
+
+
 @pytest.fixture
 def cfg() -> VTMuseConfig:
     return tiny_config()

@@ -7,7 +7,7 @@ import torch
 from encoders import (Stage1Model, build_stage1, load_encoder, load_model, load_optimizer, read_model, save_model,
                       stage1_loss, stage2_from_stage1, stage2_loss, write_checkpoint)
 
-from .conftest import make_batch, tiny_config
+from .conftest import assert_same_state, make_batch, tiny_config
 
 
 def _trained_stage1(cfg, steps=1):
@@ -36,16 +36,14 @@ def test_bit_exact_round_trip_and_resume(tmp_path, cfg):
     model, opt = _trained_stage1(cfg)
     save_model(tmp_path / "ck", model, cfg, stage=1, optimizer=opt)
     loaded, ckpt = load_model(tmp_path / "ck", cfg)
-    for (k, a), (_, b) in zip(model.state_dict().items(), loaded.state_dict().items()):
-        assert torch.equal(a, b), k
+    assert_same_state(loaded.state_dict(), model.state_dict())
     opt2 = torch.optim.AdamW([p for p in loaded.parameters() if p.requires_grad], lr=1e-3)
     load_optimizer(ckpt, opt2)
     for m, o in ((model, opt), (loaded, opt2)):  # one more step each: identical
         o.zero_grad()
         stage1_loss(m, make_batch(cfg, seed=1), generator=torch.Generator().manual_seed(0))[0].backward()
         o.step()
-    for (k, a), (_, b) in zip(model.state_dict().items(), loaded.state_dict().items()):
-        assert torch.equal(a, b), k
+    assert_same_state(loaded.state_dict(), model.state_dict())
 
 
 def test_stage2_round_trip_and_deployable_encoder(tmp_path, cfg):

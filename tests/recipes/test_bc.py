@@ -117,12 +117,19 @@ def test_a_checkpoint_without_statistics_is_refused_clearly(setup, tmp_path):
 
 
 def test_a_rerun_resumes_from_the_checkpoint(setup, tmp_path):
+    """2 steps, then the same command with 4, equal a straight 4-step run bit for bit: weights, optimiser state,
+    sampler and RNG states (the files' sha256 in config.json; run.json differs by resumed_at and its date)."""
     root, data, _ = setup
-    args = ["--variant", "act-vision", "--task", "LiftBottle", "--data", str(data), "--out", str(tmp_path)]
-    bc(*args, "--preset", str(bc_preset(root, 2)))
-    bc(*args, "--preset", str(bc_preset(root, 4)))
-    assert RunInfo.read(tmp_path).resumed_at == 2
-    assert json.loads((tmp_path / "checkpoint" / "trainer.json").read_text())["step"] == 4
+    args = ["--variant", "act-vision", "--task", "LiftBottle", "--data", str(data)]
+    bc(*args, "--out", str(tmp_path / "resumed"), "--preset", str(bc_preset(root, 2)))
+    bc(*args, "--out", str(tmp_path / "resumed"), "--preset", str(bc_preset(root, 4)))
+    bc(*args, "--out", str(tmp_path / "straight"), "--preset", str(bc_preset(root, 4)))
+    assert RunInfo.read(tmp_path / "resumed").resumed_at == 2 and RunInfo.read(tmp_path / "straight").resumed_at == 0
+    resumed, straight = (json.loads((tmp_path / out / "checkpoint" / "config.json").read_text())["files"]
+                         for out in ("resumed", "straight"))
+    assert set(resumed) == set(straight) and "optimizer.safetensors" in resumed
+    assert {k: v for k, v in resumed.items() if k != "run.json"} == {k: v for k, v in straight.items() if k != "run.json"}
+    assert json.loads((tmp_path / "resumed" / "checkpoint" / "trainer.json").read_text())["step"] == 4
 
 
 @pytest.mark.parametrize("extra, message", [(["--variant", "act-vt-muse"], "--encoder is required"),

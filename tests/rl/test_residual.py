@@ -114,7 +114,7 @@ def test_corrupted_or_mismatched_residual_checkpoints_are_refused(bc_dir, tmp_pa
         ResidualPolicy.from_pretrained(folder, expected_config=ResidualConfig(vt_feature_dim=16, residual_scale=0.2))
     weights = folder / "model.safetensors"
     weights.write_bytes(weights.read_bytes()[:100])
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"model.safetensors is corrupted or truncated: sha256 expected"):
         ResidualPolicy.from_pretrained(folder)
 
 

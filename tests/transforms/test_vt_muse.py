@@ -9,7 +9,7 @@ from tensordict import TensorDict
 
 from tests.transforms.tiny import make_env  # first: imports vtrl (MUJOCO_GL) before torchrl
 from encoders import Stage1Model, Stage2Model, load_encoder, save_model
-from tests.encoders.conftest import tiny_config
+from tests.encoders.conftest import assert_same_state, tiny_config
 from tests.transforms.conftest import TASKS
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import CatTensors, Compose, ParallelEnv, SerialEnv, StepCounter, TransformedEnv
@@ -279,8 +279,7 @@ def test_from_checkpoint(checkpoint):
     transform = VTMuseTransform.from_checkpoint(checkpoint, "InsertHole")
     assert int(transform.task_id) == TASKS.index("InsertHole")
     reference = load_encoder(checkpoint)
-    for (name, p), q in zip(transform.encoder.state_dict().items(), reference.state_dict().values()):
-        assert torch.equal(p, q), name
+    assert_same_state(transform.encoder.state_dict(), reference.state_dict())
     with pytest.raises(ValueError, match=r"'Stack' is not in the task list .*expected one of \['LiftBottle'"):
         VTMuseTransform.from_checkpoint(checkpoint, "Stack")
 
