@@ -85,6 +85,22 @@ def test_l1_is_mean_over_valid_steps():
     assert loss.item() == pytest.approx(expected.item(), rel=1e-5)
 
 
+def test_kl_is_that_of_torch_distributions():
+    """The KL term: KL(N(mu, sigma^2) || N(0, I)) of torch.distributions on the posterior the network returns,
+    summed over latent dimensions, averaged over the batch; the loss weighs it by kl_weight."""
+    policy = tiny_policy(kl_weight=3.0).eval()
+    seen = []
+    policy.network.register_forward_hook(lambda module, args, out: seen.append(out[1]))
+    loss, logs = policy(training_batch(policy.config, batch=3))
+    mu, log_sigma_x2 = seen[0]  # (B, latent) each
+    posterior = torch.distributions.Normal(mu.double(), (0.5 * log_sigma_x2.double()).exp())
+    prior = torch.distributions.Normal(torch.zeros_like(mu.double()), torch.ones_like(mu.double()))
+    expected = torch.distributions.kl_divergence(posterior, prior).sum(-1).mean()
+    assert mu.shape == (3, policy.config.latent_dim) and expected > 0.01
+    assert logs["kl_loss"] == pytest.approx(expected.item(), rel=1e-5)
+    assert loss.item() == pytest.approx(logs["l1_loss"] + 3.0 * logs["kl_loss"], rel=1e-5)
+
+
 def test_training_batch_errors():
     policy = tiny_policy()
     batch = training_batch(policy.config)
