@@ -70,3 +70,30 @@ def test_expert_moves_on_when_the_fingers_stop_not_after_a_step_count(task):
     assert not late, f"{task}: (grip switch, fingers stopped) at {late}: the expert still waits once the fingers stopped"
     if task in ("LiftBottle", "PullOutKey"):
         assert len(switches) > 0, "the demonstration never switches the grip: the test checks nothing"
+
+
+def _actions_until_touch(env, seed: int, hidden: dict) -> list[np.ndarray]:
+    """The noise-free expert's actions from ``reset(seed)`` with ``hidden``, up to the first touch of a pad."""
+    expert = envs.make_expert(env, noise=0.0, seed=seed)
+    obs, _ = env.reset(seed=seed, options={"hidden": hidden})
+    expert.reset()
+    actions = []
+    while not (obs["tactile_depth_left"].any() or obs["tactile_depth_right"].any()) and len(actions) < 200:
+        actions.append(expert(obs))
+        obs, *_ = env.step(actions[-1])
+    return actions
+
+
+@pytest.mark.parametrize("task", ["LiftBottle", "PullOutKey"])  # InsertHole, InsertHDMI: the object is in hand at reset
+def test_before_touch_the_expert_acts_the_same_whatever_the_hidden_values(task):
+    """The experts feel the hidden variables; they do not read them. With the same seed and the hidden
+    values at both ends of their ranges, the actions are the same until a pad first touches. (PullOutKey's
+    expert reads the key's pose, where the detent's spring shows at 1e-15 before contact: atol 1e-9.)"""
+    env = gym.make(envs.TASKS[task][0])
+    spaces = env.unwrapped.hidden_space.spaces
+    for seed in (3, 8):
+        low, high = ({k: float(getattr(space, end)) for k, space in spaces.items()} for end in ("low", "high"))
+        a, b = _actions_until_touch(env, seed, low), _actions_until_touch(env, seed, high)
+        assert len(a) == len(b) >= 10
+        np.testing.assert_allclose(np.stack(a), np.stack(b), rtol=0, atol=1e-9)
+    env.close()
