@@ -26,7 +26,11 @@ def load_results(paths: list[str | Path]) -> list[dict]:
     """Result records (``vtrl.evaluation.evaluate``) from JSON files, each tagged with its file."""
     results = []
     for path in paths:
-        record = json.loads(Path(path).read_text())
+        try:
+            record = json.loads(Path(path).read_text())
+        except (UnicodeDecodeError, json.JSONDecodeError) as err:
+            raise ValueError(f"{path} is corrupted (expected an evaluation result in JSON, found invalid JSON: "
+                             f"{err}); delete it and evaluate again") from None
         missing = {"task", "seeds", "episodes"} - set(record)
         if missing:
             raise ValueError(f"{path} is not an evaluation result (missing {sorted(missing)})")

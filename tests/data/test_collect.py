@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import envs
-from vtrl.data import CollectConfig, collect, open_dataset
+from vtrl.data import CollectConfig, collect, open_dataset, read_episode
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -64,6 +64,31 @@ def test_failures_are_counted_and_optionally_kept(tmp_path):
     skipped = open_dataset(collect(config(tmp_path / "skipped", episodes=5, noise=0.2, **small), progress=False))
     assert skipped.meta["seeds"]["LiftBottle"] == [0, 1, 2, 3, 5]  # seed 4 left out
     assert all(e.success for e in skipped.episodes()) and skipped.meta["failures"]["LiftBottle"] == 1
+
+
+def test_a_truncated_staging_episode_is_collected_again(tmp_path, monkeypatch):
+    """An episode file cut short in the staging folder (a full disk, a copy interrupted) is dropped and its
+    seed collected again: the dataset holds the episode the expert plays on that seed."""
+    import vtrl.data.collection as collection
+
+    cfg = config(tmp_path / "ds", workers=1, image_size=16, tactile_shape=(8, 8))
+
+    def fail(*args, **kwargs):
+        raise RuntimeError("stop before publishing")
+
+    with monkeypatch.context() as m:
+        m.setattr("vtrl.data.dataset.build_dataset", fail)
+        with pytest.raises(RuntimeError, match="stop before publishing"):
+            collect(cfg, progress=False)
+    episode = tmp_path / "ds.staging" / "LiftBottle" / "0000001.npz"
+    steps, *_ = read_episode(episode)
+    episode.write_bytes(episode.read_bytes()[: episode.stat().st_size // 2])
+    ds = open_dataset(collection.collect(cfg, progress=False), verify="full")
+    assert ds.meta["seeds"] == {"LiftBottle": [0, 1]}
+    last = ds.episodes()[1]
+    assert last.seed == 1 and last.length == len(steps["action"])
+    for key, value in steps.items():
+        np.testing.assert_array_equal(ds.td[key][last.start:last.start + last.length].numpy(), value, err_msg=key)
 
 
 @pytest.mark.slow

@@ -79,12 +79,17 @@ def test_optimizer_states_that_do_not_fit_are_refused(tmp_path):
     assert not (tmp_path / "odd").exists() and not unfinished(tmp_path / "odd")
 
 
-@pytest.mark.parametrize("name", ["model.safetensors", "trainer.json", "optimizer.safetensors", "run.json"])
-def test_a_tampered_file_is_named(tmp_path, name):
+@pytest.mark.parametrize("damage", ["flipped byte", "truncated"])
+@pytest.mark.parametrize("name", ["model.safetensors", "trainer.json", "optimizer.safetensors", "optimizer.json",
+                                  "run.json"])
+def test_a_tampered_file_is_named(tmp_path, name, damage):
     folder = write_checkpoint(tmp_path / "ck", "thing", CONFIG, tensors(), optimizer=trained_optimizer(),
                               trainer={"step": 3}, beside=[lambda tmp: (tmp / "run.json").write_text("{}")])
     data = bytearray((folder / name).read_bytes())
-    data[len(data) // 2] ^= 0xFF
+    if damage == "truncated":
+        del data[len(data) // 2:]
+    else:
+        data[len(data) // 2] ^= 0xFF
     (folder / name).write_bytes(bytes(data))
     with pytest.raises(ValueError, match=rf"{name} is corrupted or truncated: sha256 expected .*save again"):
         read_checkpoint(folder, "thing")

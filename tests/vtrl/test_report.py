@@ -97,3 +97,8 @@ def test_a_malformed_result_file_is_refused(tmp_path):
     path.write_text(json.dumps({"task": "T1"}))
     with pytest.raises(ValueError, match="missing"):
         load_results([path])
+    good = result(tmp_path, "a", "T1", [1] * 20)
+    path.write_text(good.read_text()[:-40])  # a truncated result file
+    with pytest.raises(ValueError, match=r"bad.json is corrupted \(expected an evaluation result in JSON, found "
+                                         r"invalid JSON.*evaluate again"):
+        load_results([path])

@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import multiprocessing
 import shutil
+import zipfile
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -170,8 +171,8 @@ def _scan(folder: Path) -> dict[int, tuple[bool, int]]:
             with np.load(path, allow_pickle=False) as f:
                 success = f["success"]
             outcomes[int(path.stem)] = (bool(success[-1]), len(success))
-        except (OSError, ValueError, KeyError, EpisodeFileError):
-            path.unlink()  # unreadable: run it again
+        except (OSError, ValueError, KeyError, EpisodeFileError, zipfile.BadZipFile):
+            path.unlink()  # unreadable (a truncated file is not a zip archive): run it again
     for partial in folder.glob(".*.partial-*"):  # what a kill left mid-write (encoders.atomic.write_atomic)
         shutil.rmtree(partial, ignore_errors=True)
     return outcomes

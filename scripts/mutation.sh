@@ -1,0 +1,68 @@
+#!/usr/bin/env bash
+# Mutation testing, a measurement (not CI): for each MODULE (a source file), mutmut mutates it and runs
+# only the tests that cover it, then this prints "mutation score: K/N" (K mutants killed of N).
+#
+#   scripts/mutation.sh encoders/losses.py vtrl/report.py
+#   scripts/mutation.sh            # every module in TESTS below
+#
+# Each module runs in a copy of the working tree under ${MUTATION_DIR:-/tmp/vtrl-mutation}/<module>/, one
+# worker at a time (MUTATION_WORKERS, default 1), torch on one thread. The survivors of a module are listed
+# after its score (`mutmut show NAME` in its folder shows the diff). mutmut comes with the dev extras
+# (pip install -e ".[dev]"), or from MUTMUT_PATH (a folder on PYTHONPATH that holds it).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+root=$(pwd)
+PY=${PYTHON:-$root/.venv/bin/python}
+
+# module -> the tests that cover it (a run takes minutes, not hours)
+declare -A TESTS=(
+  [encoders/losses.py]="tests/encoders/test_losses.py tests/encoders/test_model.py"
+  [encoders/stage1.py]="tests/encoders/test_losses.py tests/encoders/test_model.py"
+  [encoders/stage2.py]="tests/encoders/test_losses.py tests/encoders/test_model.py"
+  [vtrl/rl/residual.py]="tests/rl/test_residual.py"
+  [vtrl/rl/return_scaler.py]="tests/rl/test_ppo.py::test_return_scaler_matches_a_direct_computation"
+  [vtrl/data/dataset.py]="tests/data/test_dataset.py"
+  [vtrl/data/samplers.py]="tests/data/test_samplers.py"
+  [vtrl/evaluation.py]="tests/vtrl/test_evaluation.py"
+  [vtrl/report.py]="tests/vtrl/test_report.py tests/vtrl/test_comparison.py"
+  [envs/tactile.py]="tests/envs/test_tactile.py tests/envs/test_gel.py"
+)
+
+modules=("$@")
+[ ${#modules[@]} -gt 0 ] || modules=("${!TESTS[@]}")
+for module in "${modules[@]}"; do
+  tests=${TESTS[$module]:-}
+  if [ -z "$tests" ]; then
+    echo "no tests listed for $module: expected one of ${!TESTS[*]}; add it to TESTS in $0" >&2
+    exit 2
+  fi
+  work=${MUTATION_DIR:-/tmp/vtrl-mutation}/${module//\//_}
+  rm -rf "$work" && mkdir -p "$work"
+  # the working tree as it is (tracked and untracked, not ignored), without the virtualenv
+  git ls-files -co --exclude-standard -z | grep -zv '^\.venv' | tar -c --null -T - | tar -x -C "$work"
+  selection=$(printf '    %s\n' $tests)
+  # mutants/ holds a copy of every package (the tests import them all); only MODULE is mutated.
+  cat >> "$work/pyproject.toml" <<EOF
+
+[tool.mutmut]
+source_paths = ["envs", "encoders", "vtrl", "recipes"]
+only_mutate = ["$module"]
+pytest_add_cli_args = ["-p", "no:cacheprovider", "-p", "no:timeout", "-q"]
+pytest_add_cli_args_test_selection = [$(printf '"%s", ' $tests)]
+process_isolation = "forkserver"
+use_git_change_detection = false
+EOF
+  echo "== $module: tests $tests"
+  (cd "$work" && OMP_NUM_THREADS=1 PYTHONPATH="$work${MUTMUT_PATH:+:$MUTMUT_PATH}" \
+     "$PY" -m mutmut run --max-children "${MUTATION_WORKERS:-1}" > mutmut.log 2>&1) || {
+    echo "mutmut failed on $module: see $work/mutmut.log" >&2; tail -20 "$work/mutmut.log" >&2; exit 1; }
+  (cd "$work" && PYTHONPATH="$work${MUTMUT_PATH:+:$MUTMUT_PATH}" "$PY" -m mutmut export-cicd-stats > /dev/null)
+  "$PY" - "$work/mutants/mutmut-cicd-stats.json" "$module" <<'EOF'
+import json, sys
+s = json.load(open(sys.argv[1]))
+n = s["total"] - s["skipped"]
+print(f"{sys.argv[2]}: mutation score: {s['killed'] + s['timeout']}/{n} "
+      f"(survived {s['survived']}, no tests {s['no_tests']}, suspicious {s['suspicious']})")
+EOF
+  (cd "$work" && PYTHONPATH="$work${MUTMUT_PATH:+:$MUTMUT_PATH}" "$PY" -m mutmut results 2>/dev/null | grep -v ': killed' || true)
+done
