@@ -16,6 +16,7 @@ from vtrl.run_info import RunInfo
 from vtrl.transforms import encoder_task_id
 
 from ..data.conftest import make_steps
+from ..encoders.conftest import assert_same_state
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY_ACT = """
@@ -128,6 +129,8 @@ def test_a_rerun_resumes_from_the_checkpoint(setup, tmp_path):
     resumed, straight = (json.loads((tmp_path / out / "checkpoint" / "config.json").read_text())["files"]
                          for out in ("resumed", "straight"))
     assert set(resumed) == set(straight) and "optimizer.safetensors" in resumed
+    weights = [read_checkpoint(tmp_path / out / "checkpoint", "act").tensors for out in ("resumed", "straight")]
+    assert_same_state(*weights)  # names the tensor that differs
     assert {k: v for k, v in resumed.items() if k != "run.json"} == {k: v for k, v in straight.items() if k != "run.json"}
     assert json.loads((tmp_path / "resumed" / "checkpoint" / "trainer.json").read_text())["step"] == 4
 
