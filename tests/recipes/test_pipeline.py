@@ -8,6 +8,8 @@ from pathlib import Path
 
 import pytest
 
+from ..vtrl.test_report import assert_interval
+
 ROOT = Path(__file__).resolve().parents[2]
 
 TINY_RL = """
@@ -64,7 +66,7 @@ def test_main_job_writes_a_report_computed_from_its_episode_files(tmp_path):
         assert record["seeds"] == [100_000, 100_001, 100_002]
         successes[method] = [float(e["success"]) for e in record["episodes"]]
         assert cell["rate"] == pytest.approx(_mean(successes[method]))
-        assert cell["ci_low"] <= cell["rate"] <= cell["ci_high"]
+        assert_interval(cell, successes[method], tol=1 / 3 + 1e-6)  # 3 episodes: rates in steps of 1/3
     for name, per_task in summary["comparisons"].items():
         method, reference = name.split(" vs ")
         diff = [a - b for a, b in zip(successes[method], successes[reference])]

@@ -30,6 +30,7 @@ from vtrl.training.cli import parse_args
 from vtrl.transforms import VTMuseTransform
 
 from ..encoders.conftest import tiny_config
+from ..vtrl.dense_reward import returns_vary, save_dense
 from .kill import kill_after
 from envs import PROPRIO_DIM
 
@@ -246,10 +247,13 @@ def test_train_writes_a_pickle_free_policy_folder_that_evaluation_can_run(traine
     assert env.step(td.set("action", action))["next", "proprio"].shape == (PROPRIO_DIM,)
 
 
-def test_evaluation_runs_the_policy_folder_deterministically(trained):
+def test_evaluation_runs_the_policy_folder_deterministically(trained, tmp_path):
     first = evaluate(trained, episodes=1, workers=1)  # loads it by config.json's kind, builds the env from run.json
     assert first["policy"] == "sb3-ppo" and first["episodes"][0]["length"] == HORIZON  # no success: truncated
-    assert evaluate(trained, episodes=1, workers=1)["episodes"] == first["episodes"]
+    # On the dense reward the record carries the trajectory (tests/vtrl/dense_reward.py), so equal is a check.
+    dense = save_dense(SB3Policy.from_pretrained(trained), tmp_path / "dense", RunInfo.read(trained))
+    once = evaluate(dense, episodes=1, workers=1)
+    assert returns_vary(once) and evaluate(dense, episodes=1, workers=1)["episodes"] == once["episodes"]
 
 
 def test_a_corrupted_weights_file_gives_a_clear_error(trained, tmp_path):
