@@ -171,3 +171,85 @@ def test_shading_follows_the_documented_model():
     expected = (shader.background[4, 4] + phong(n) - phong(np.array([0.0, 0.0, 1.0])) - darkening) * marker
     # Interior of a constant slope: blurring a constant difference changes nothing.
     np.testing.assert_allclose(shader.render(ramp)[4, 4], np.clip(np.rint(expected), 0, 255), atol=1)
+
+
+@pytest.mark.parametrize("dx", [0.003, -0.003])
+def test_both_pads_index_their_images_alike(tmp_path, dx):
+    """The image convention (``envs.tactile``): on both pads row 0 is at the fingertip and column j runs along
+    the pad's x axis, the same hand axis for both, so a block between the pads, off centre by ``dx`` and
+    ``dz``, shows at the same (row, column) on the left and the right image, where the left test above puts
+    it (seen from the object, one image is the other's mirror)."""
+    dz = -0.003
+    env = ProbeEnv(tmp_path, (0.004, 0.015, 0.004), (dx, 0.0, dz))
+    env.reset(seed=0)
+    obs = hold(env, 0.5, steps=15)
+    half_x, _, half_z = 1000 * env.model.geom_size[env.pads["left"].geom_id]  # mm
+    expected = ((1000 * dz + half_z) / (2 * half_z) * 48 - 0.5, (1000 * dx + half_x) / (2 * half_x) * 36 - 0.5)
+    for side in ("left", "right"):
+        depth = obs[f"tactile_depth_{side}"]
+        rows, cols = np.nonzero(depth)
+        assert 0.1 < depth.max() < 4.0, side  # pressed, not through the gel
+        centre = np.average(rows, weights=depth[rows, cols]), np.average(cols, weights=depth[rows, cols])
+        np.testing.assert_allclose(centre, expected, atol=1.0, err_msg=side)
+
+
+HIGH_HAND = HAND + [0.0, 0.0, 0.1]  # far above the table, the other static geom (its top at 0.14 m)
+STATIC_XML = f"""
+<mujoco model="tactile_static">
+  <include file="{ASSETS}/common.xml"/>
+  <worldbody>
+    <include file="{ASSETS}/gripper.xml"/>
+    <geom name="post" type="box" size="0.004 0.015 0.004" pos="{HIGH_HAND[0] + 0.003} {HIGH_HAND[1]} {HIGH_HAND[2] - 0.003}"/>
+  </worldbody>
+</mujoco>
+"""
+
+
+class StaticPostEnv(SceneEnv):
+    """The gripper around a box that is part of the world (no body of its own: a static geom)."""
+
+    settle_steps = 0
+
+    def __init__(self, tmp_path):
+        path = tmp_path / "static.xml"
+        path.write_text(STATIC_XML)
+        self.xml_file = str(path)
+        super().__init__(tactile_noise_std=0.0, rgb=False)
+
+    def _reset_task(self):
+        self.set_hand_pose(HIGH_HAND, [1, 0, 0, 0], 0.09)
+
+
+def _pressed_on_the_post(tmp_path):
+    env = StaticPostEnv(tmp_path)
+    env.reset(seed=0)
+    obs = hold(env, 0.5, steps=15)
+    half_x, _, half_z = 1000 * env.model.geom_size[env.pads["left"].geom_id]  # mm
+    # Where the post (x in [-1, 7] mm, z in [-7, 1] mm of the pad's centre) covers the image, less the
+    # edge pixels: rows, cols.
+    covered = (slice(round((-7 + half_z) / (2 * half_z) * 48) + 1, round((1 + half_z) / (2 * half_z) * 48) - 1),
+               slice(round((-1 + half_x) / (2 * half_x) * 36) + 1, 36))
+    return env, obs, covered
+
+
+def test_a_pad_pressed_on_a_static_geom_feels_it(tmp_path):
+    """Geoms welded to the world take another ray path (MuJoCo's static flag): pressed on one, off centre,
+    both pads read its imprint where it touches, and an indentation whose force balances the pad's contact
+    force."""
+    env, obs, covered = _pressed_on_the_post(tmp_path)
+    for side, pad in env.pads.items():
+        depth = obs[f"tactile_depth_{side}"]
+        assert (depth[covered] > 0.1).all() and 0.1 < (depth > 0).mean() < 0.6, side  # the post's patch
+        assert not depth[20:, :12].any(), side  # beside the post, nothing
+        assert pad.stiffness * depth.sum() * pad.pixel_area == pytest.approx(pad.normal_force, rel=1e-3)
+
+
+@pytest.mark.xfail(strict=True, reason="found by this test: pressed on a static geom, each pad also reads a "
+                   "phantom imprint along its fingertip row (row 0, every column), which a moving block of the same "
+                   "shape does not give (test_both_pads_index_their_images_alike); the static ray path (envs/tactile.py "
+                   "GelPads._gap with static=True) needs a look")
+def test_a_static_geom_leaves_no_imprint_where_it_does_not_touch(tmp_path):
+    env, obs, covered = _pressed_on_the_post(tmp_path)
+    for side in env.pads:
+        depth = obs[f"tactile_depth_{side}"]
+        assert not depth[0].any(), side  # the fingertip row, 2.6 mm from the post
