@@ -7,8 +7,9 @@
 #
 # Each module runs in a copy of the working tree under ${MUTATION_DIR:-/tmp/vtrl-mutation}/<module>/, one
 # worker at a time (MUTATION_WORKERS, default 1), torch on one thread. The survivors of a module are listed
-# after its score (`mutmut show NAME` in its folder shows the diff). mutmut comes with the dev extras
-# (pip install -e ".[dev]"), or from MUTMUT_PATH (a folder on PYTHONPATH that holds it).
+# before its score (`mutmut show NAME` in its folder shows the diff). MUTANTS="glob ..." checks only the
+# mutants whose names match (e.g. "vtrl.report.x_summarize*"); N then counts those. mutmut comes with the
+# dev extras (pip install -e ".[dev]"), or from MUTMUT_PATH (a folder on PYTHONPATH that holds it).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$(pwd)
@@ -54,15 +55,14 @@ use_git_change_detection = false
 EOF
   echo "== $module: tests $tests"
   (cd "$work" && OMP_NUM_THREADS=1 PYTHONPATH="$work${MUTMUT_PATH:+:$MUTMUT_PATH}" \
-     "$PY" -m mutmut run --max-children "${MUTATION_WORKERS:-1}" > mutmut.log 2>&1) || {
+     "$PY" -m mutmut run --max-children "${MUTATION_WORKERS:-1}" ${MUTANTS:-} > mutmut.log 2>&1) || {
     echo "mutmut failed on $module: see $work/mutmut.log" >&2; tail -20 "$work/mutmut.log" >&2; exit 1; }
-  (cd "$work" && PYTHONPATH="$work${MUTMUT_PATH:+:$MUTMUT_PATH}" "$PY" -m mutmut export-cicd-stats > /dev/null)
-  "$PY" - "$work/mutants/mutmut-cicd-stats.json" "$module" <<'EOF'
-import json, sys
-s = json.load(open(sys.argv[1]))
-n = s["total"] - s["skipped"]
-print(f"{sys.argv[2]}: mutation score: {s['killed'] + s['timeout']}/{n} "
-      f"(survived {s['survived']}, no tests {s['no_tests']}, suspicious {s['suspicious']})")
-EOF
-  (cd "$work" && PYTHONPATH="$work${MUTMUT_PATH:+:$MUTMUT_PATH}" "$PY" -m mutmut results 2>/dev/null | grep -v ': killed' || true)
+  # K: killed (a test failed, or it ran past the timeout); N: every mutant checked.
+  (cd "$work" && PYTHONPATH="$work${MUTMUT_PATH:+:$MUTMUT_PATH}" "$PY" -m mutmut results --all true 2>/dev/null) \
+    > "$work/results.txt"
+  awk -F': ' -v module="$module" '
+    $2 == "killed" || $2 == "timeout" { k++ }
+    $2 != "not checked" && $2 != "skipped" && NF == 2 { n++ }
+    $2 != "killed" && $2 != "timeout" && $2 != "not checked" && NF == 2 { print }
+    END { printf "%s: mutation score: %d/%d\n", module, k, n }' "$work/results.txt"
 done
