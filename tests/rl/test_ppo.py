@@ -62,8 +62,17 @@ def test_return_scaler_matches_a_direct_computation():
             if done[e, t, 0]:
                 g = 0.0
     var = (np.var(returns) * 8 + 1.0 * 1e-4 + np.mean(returns) ** 2 * 1e-4 * 8 / (8 + 1e-4)) / (8 + 1e-4)
-    torch.testing.assert_close(scaled, reward / float(np.sqrt(var + 1e-8)), rtol=1e-5, atol=1e-6)
+    # float64 statistics, SB3's start (count 1e-4): equal to float32 rounding of the float64 reference
+    torch.testing.assert_close(scaled, reward / float(np.sqrt(var + 1e-8)), rtol=1e-7, atol=0)
     assert scaler.returns.tolist() == pytest.approx([2.0, 1 + 0.9 + 0.81 + 0.729])
+    assert scaler.rms.var.dtype == torch.float64 and scaler.state()["count"] == pytest.approx(8 + 1e-4, abs=1e-12)
+
+
+def test_return_scaler_clips_both_ways():
+    scaler = ReturnScaler(0.0, num_envs=2, clip=3.0)
+    scaler(torch.ones(2, 64, 1) * 1e-3, torch.zeros(2, 64, 1, dtype=torch.bool))  # a return std of about 1e-3
+    big = scaler(torch.tensor([[1.0], [-1.0]])[:, None], torch.zeros(2, 1, 1, dtype=torch.bool))
+    assert big.flatten().tolist() == [3.0, -3.0]
 
 
 def test_bad_settings_are_refused():
