@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import zipfile
 from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -131,7 +132,7 @@ def collect(cfg: CollectConfig, progress: bool = True) -> Path:
             )
         chosen = chosen[: cfg.episodes]
         files += [staging / task / f"{s:07d}.npz" for s in chosen]
-        failures[task] = sum(1 for s in failed if s < chosen[-1])
+        failures[task] = sum(1 for s in failed if s <= chosen[-1])
         seeds[task] = chosen
     from vtrl.data.dataset import build_dataset  # here, not at the top: workers re-import this module
 
@@ -170,8 +171,8 @@ def _scan(folder: Path) -> dict[int, tuple[bool, int]]:
             with np.load(path, allow_pickle=False) as f:
                 success = f["success"]
             outcomes[int(path.stem)] = (bool(success[-1]), len(success))
-        except (OSError, ValueError, KeyError, EpisodeFileError):
-            path.unlink()  # unreadable: run it again
+        except (OSError, ValueError, KeyError, EpisodeFileError, zipfile.BadZipFile):
+            path.unlink()  # unreadable (a truncated file is not a zip archive): run it again
     for partial in folder.glob(".*.partial-*"):  # what a kill left mid-write (encoders.atomic.write_atomic)
         shutil.rmtree(partial, ignore_errors=True)
     return outcomes
