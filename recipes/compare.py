@@ -128,10 +128,12 @@ def main(args: Args) -> Path:
 
 
 def _is_current(path: Path, episodes: int) -> bool:
-    """A result file already evaluated on exactly these initial conditions (a resumed comparison)."""
+    """A result file already evaluated on exactly these initial conditions, in the current format (a resumed
+    comparison)."""
     if not path.exists():
         return False
-    return json.loads(path.read_text()).get("seeds") == initial_conditions(episodes)
+    record = json.loads(path.read_text())
+    return "method" in record and record.get("seeds") == initial_conditions(episodes)
 
 
 if __name__ == "__main__":

@@ -40,8 +40,8 @@ def main(args: Args) -> Path:
     out = Path(args.out)
     result = evaluate(args.policy, args.task, args.episodes, args.workers, args.videos, out.parent / "videos", args.seed)
     write_result(result, out)
-    row = summarize([{**result, "file": str(out)}], lambda r: r["policy"])["methods"][result["policy"]]["tasks"][result["task"]]
-    print(f"{result['policy']} on {result['task']}: success {100 * row['rate']:.0f}% "
+    row = summarize([{**result, "file": str(out)}], lambda r: r["method"])["methods"][result["method"]]["tasks"][result["task"]]
+    print(f"{result['method']} on {result['task']}: success {100 * row['rate']:.0f}% "
           f"[{100 * row['ci_low']:.0f}, {100 * row['ci_high']:.0f}] over {row['episodes']} episodes -> {out}")
     return out
 

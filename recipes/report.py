@@ -2,7 +2,8 @@
 
     python -m recipes.report --results runs/eval/*.json --reference act-vision --out runs/report
 
-Methods are named by their policy variant unless ``--label FILE=NAME`` renames one.
+Methods are named by each result file's ``method`` (``RunInfo.method``: the variant, with its RL tuning)
+unless ``--label FILE=NAME`` renames one.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ class Args:
 def main(args: Args) -> Path:
     labels = dict(item.split("=", 1) for item in args.label)
     results = load_results(args.results)
-    summary = summarize(results, lambda r: labels.get(r["file"], r["policy"]), args.reference)
+    summary = summarize(results, lambda r: labels.get(r["file"], r["method"]), args.reference)
     path = write_report(summary, Path(args.out))
     print(f"report: {path}")
     return path

@@ -118,7 +118,7 @@ def evaluate(policy_dir: str | Path, task: str | None = None, episodes: int = 10
     """Evaluate the policy checkpoint ``policy_dir`` (BC, RL-tuned, SB3; or the run folder that holds it) on
     ``episodes`` fixed initial conditions.
 
-    Returns the result record: ``task``, ``policy`` (its method: ``RunInfo.method``), ``checkpoint``, ``seeds``,
+    Returns the result record: ``task``, ``method`` (``RunInfo.method``), ``checkpoint``, ``seeds``,
     ``episodes`` (per-episode ``envs.Episode.record()``: seed, success, return, length) and ``videos`` (files of
     the first ``videos`` seeds).
     """
@@ -143,7 +143,7 @@ def evaluate(policy_dir: str | Path, task: str | None = None, episodes: int = 10
     by_seed = {r["seed"]: r for part in parts for r in part}
     return {
         "task": task,
-        "policy": run.method,
+        "method": run.method,
         "checkpoint": str(Path(policy_dir).resolve()),
         "seeds": seeds,
         "episodes": [by_seed[s] for s in seeds],

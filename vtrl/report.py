@@ -27,7 +27,10 @@ def load_results(paths: list[str | Path]) -> list[dict]:
     results = []
     for path in paths:
         record = json.loads(Path(path).read_text())
-        missing = {"task", "seeds", "episodes"} - set(record)
+        if "policy" in record and "method" not in record:
+            raise ValueError(f"{path}: expected the method's name under the key 'method', found it under 'policy' "
+                             "(the format before the rename): rename that key to 'method', or evaluate again")
+        missing = {"task", "method", "seeds", "episodes"} - set(record)
         if missing:
             raise ValueError(f"{path} is not an evaluation result (missing {sorted(missing)})")
         if [e["seed"] for e in record["episodes"]] != record["seeds"]:
@@ -53,7 +56,7 @@ def summarize(results: list[dict], method_of, reference: str | None = None) -> d
 
     Args:
         results: records from :func:`load_results`.
-        method_of: record -> method name (e.g. its policy variant, or a label).
+        method_of: record -> method name (e.g. its ``method``, or a label).
         reference: the method every other one is compared against, pairwise per task.
     """
     table: dict = defaultdict(dict)

@@ -248,7 +248,7 @@ def test_train_writes_a_pickle_free_policy_folder_that_evaluation_can_run(traine
 
 def test_evaluation_runs_the_policy_folder_deterministically(trained):
     first = evaluate(trained, episodes=1, workers=1)  # loads it by config.json's kind, builds the env from run.json
-    assert first["policy"] == "sb3-ppo" and first["episodes"][0]["length"] == HORIZON  # no success: truncated
+    assert first["method"] == "sb3-ppo" and first["episodes"][0]["length"] == HORIZON  # no success: truncated
     assert evaluate(trained, episodes=1, workers=1)["episodes"] == first["episodes"]
 
 

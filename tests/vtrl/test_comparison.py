@@ -10,7 +10,7 @@ from vtrl.report import summarize
 
 def _result(task, successes, frames=None):
     seeds = list(range(100_000, 100_000 + len(successes)))
-    record = {"task": task, "policy": "p", "seeds": seeds,
+    record = {"task": task, "method": "p", "seeds": seeds,
               "episodes": [{"seed": s, "success": bool(x), "ret": float(x), "length": 10} for s, x in zip(seeds, successes)]}
     if frames is not None:
         record["frames"] = frames

@@ -37,7 +37,7 @@ def test_initial_conditions_are_a_fixed_list():
 
 def test_evaluation_is_deterministic_and_records_every_episode(policy_dir, tmp_path):
     first = evaluate(policy_dir, episodes=2, workers=1, videos=1, video_dir=tmp_path / "videos")
-    assert first["task"] == "InsertHDMI" and first["policy"] == "act-vision"
+    assert first["task"] == "InsertHDMI" and first["method"] == "act-vision"
     assert first["seeds"] == initial_conditions(2) == [e["seed"] for e in first["episodes"]]
     assert all(1 <= e["length"] <= envs.TASKS["InsertHDMI"][2] for e in first["episodes"])
     assert (tmp_path / "videos" / first["videos"][0]).stat().st_size > 0
@@ -70,7 +70,7 @@ def test_vt_muse_policies_read_the_transform_feature(tmp_path):
                   env={"image_size": cfg.image_size, "tactile_shape": list(cfg.tactile_size)})
     ckpt = save_training_state(tmp_path / "policy", policy, policy.make_optimizer(), run, {"step": 0})
     first = evaluate(ckpt, episodes=1, workers=1)
-    assert first["policy"] == "act-vt-muse" and first["episodes"][0]["length"] >= 1
+    assert first["method"] == "act-vt-muse" and first["episodes"][0]["length"] >= 1
     assert evaluate(ckpt, episodes=1, workers=1)["episodes"] == first["episodes"]
 
 

@@ -12,7 +12,7 @@ SEEDS = list(range(100, 120))
 
 
 def result(tmp_path, name, task, successes, seeds=SEEDS):
-    record = {"task": task, "policy": name, "seeds": seeds,
+    record = {"task": task, "method": name, "seeds": seeds,
               "episodes": [{"seed": s, "success": bool(x), "ret": float(x), "length": 10} for s, x in zip(seeds, successes)]}
     return write_result(record, tmp_path / f"{name}_{task}.json")
 
@@ -26,7 +26,7 @@ def files(tmp_path):
 
 def test_numbers_are_recomputed_from_the_episodes(files, tmp_path):
     paths, outcomes = files
-    summary = summarize(load_results(paths), lambda r: r["policy"], reference="a")
+    summary = summarize(load_results(paths), lambda r: r["method"], reference="a")
     for (m, t), x in outcomes.items():
         cell = summary["methods"][m]["tasks"][t]
         assert cell["rate"] == pytest.approx(x.mean())
@@ -49,7 +49,7 @@ def test_numbers_are_recomputed_from_the_episodes(files, tmp_path):
 def test_results_on_other_initial_conditions_are_refused(tmp_path):
     paths = [result(tmp_path, "a", "T1", [1] * 20), result(tmp_path, "b", "T1", [1] * 20, seeds=list(range(20)))]
     with pytest.raises(ValueError, match="same seeds"):
-        summarize(load_results(paths), lambda r: r["policy"])
+        summarize(load_results(paths), lambda r: r["method"])
 
 
 def test_two_results_for_one_cell_are_refused(tmp_path):
@@ -57,14 +57,22 @@ def test_two_results_for_one_cell_are_refused(tmp_path):
     second = tmp_path / "copy.json"
     second.write_text(first.read_text())
     with pytest.raises(ValueError, match="two results"):
-        summarize(load_results([first, second]), lambda r: r["policy"])
+        summarize(load_results([first, second]), lambda r: r["method"])
 
 
 def test_a_malformed_result_file_is_refused(tmp_path):
     path = tmp_path / "bad.json"
-    path.write_text(json.dumps({"task": "T1", "seeds": [1, 2], "episodes": [{"seed": 2, "success": True}]}))
+    path.write_text(json.dumps({"task": "T1", "method": "a", "seeds": [1, 2], "episodes": [{"seed": 2, "success": True}]}))
     with pytest.raises(ValueError, match="seed list"):
         load_results([path])
     path.write_text(json.dumps({"task": "T1"}))
     with pytest.raises(ValueError, match="missing"):
         load_results([path])
+
+
+def test_a_result_file_of_the_old_format_names_the_renamed_key(tmp_path):
+    record = json.loads(result(tmp_path, "a", "T1", [1] * 20).read_text())
+    old = tmp_path / "old.json"
+    old.write_text(json.dumps({"policy": record.pop("method"), **record}))
+    with pytest.raises(ValueError, match="under the key 'method', found it under 'policy'.*rename that key"):
+        load_results([old])
