@@ -16,10 +16,11 @@ interleaved across layouts so that all see the same machine load.
 
 from __future__ import annotations
 
-import argparse
 import functools
 import os
 import time
+from dataclasses import dataclass, field
+from typing import Literal
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -30,6 +31,7 @@ from torch import nn  # noqa: E402
 
 from vtrl.rl.collectors import make_collector, sync_weights  # noqa: E402
 from vtrl.rl.env import make_rl_env, make_task_env  # noqa: E402
+from vtrl.training.cli import parse_args  # noqa: E402
 
 TASK = "LiftBottle"
 #: layout -> (backend, env factory, collectors): 2 envs in all for each.
@@ -75,13 +77,19 @@ def measure(layout: str, frames: int, frames_per_batch: int) -> dict[str, float]
             "sync_ms": 1e3 * sync_time / n_batches, "shutdown": done - collected}
 
 
-def main(argv=None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--frames", type=int, default=2000)
-    parser.add_argument("--frames-per-batch", type=int, default=200)
-    parser.add_argument("--repeats", type=int, default=2, help="runs per layout; the best of each figure is kept")
-    parser.add_argument("--layouts", nargs="+", default=list(LAYOUTS), choices=list(LAYOUTS))
-    args = parser.parse_args(argv)
+@dataclass
+class Args:
+    """What to collect, in which layouts."""
+
+    frames: int = 2000
+    """Frames of each collection run."""
+    frames_per_batch: int = 200
+    repeats: int = 2
+    """Runs per layout; the best of each figure is kept."""
+    layouts: list[Literal[tuple(LAYOUTS)]] = field(default_factory=lambda: list(LAYOUTS))
+
+
+def main(args: Args) -> None:
     torch.set_num_threads(1)
     runs = {layout: [] for layout in args.layouts}
     for _ in range(args.repeats):
@@ -98,4 +106,4 @@ def main(argv=None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    main(parse_args(Args, description=__doc__))

@@ -12,13 +12,14 @@
 
 from __future__ import annotations
 
-import argparse
 import shutil
 import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import multiprocessing
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -26,6 +27,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 import envs
 from envs.episode import record_expert_episode
 from vtrl.data import ChunkLoader, WindowLoader, open_dataset
+from vtrl.training.cli import parse_args
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -44,12 +46,18 @@ def steady_rate(task: str, episodes: int, workers: int) -> float:
         return steps / (time.perf_counter() - first)
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--task", default="LiftBottle", choices=list(envs.TASKS))
-    parser.add_argument("--episodes", type=int, default=8)
-    parser.add_argument("--batches", type=int, default=50)
-    args = parser.parse_args(argv)
+@dataclass
+class Args:
+    """What to collect and sample."""
+
+    task: Literal[tuple(envs.TASKS)] = "LiftBottle"
+    episodes: int = 8
+    """Expert episodes collected with each worker count."""
+    batches: int = 50
+    """Batches drawn from each sampler."""
+
+
+def main(args: Args):
     root = Path(tempfile.mkdtemp())
     try:
         rates = {}
@@ -84,4 +92,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    main(parse_args(Args, description=__doc__))

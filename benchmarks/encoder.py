@@ -1,22 +1,23 @@
 """VT-MUSE encoder throughput on this CPU: training samples/s of both stages, the share of a step spent
 waiting for data, inference time for 8 windows, parameter counts.
 
-    python benchmarks/encoder.py [--data DATASET] [--preset encoder_cpu_quick] [--steps 10]
+    python benchmarks/encoder.py [--data DATASET] [--encoder-preset encoder_cpu_quick] [--steps 10]
 
 Without ``--data`` a small dataset is collected first (LiftBottle and InsertHole, 6 episodes each).
 """
 
 from __future__ import annotations
 
-import argparse
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
 
 from encoders import VTMuseConfig, build_stage1, load_preset, save_model, stage1_loss, stage2_from_stage1, stage2_loss
 from vtrl.data import CollectConfig, WindowLoader, collect, open_dataset
+from vtrl.training.cli import parse_args
 
 
 def count(model) -> tuple[int, int]:
@@ -40,18 +41,25 @@ def train_rate(model, loss_fn, loader, steps: int) -> tuple[float, float]:
     return steps * loader.batch_size / (wait + compute), wait / (wait + compute)
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--data", default=None)
-    parser.add_argument("--preset", default="encoder_cpu_quick")
-    parser.add_argument("--steps", type=int, default=10)
-    parser.add_argument("--batch-size", type=int, default=32)
-    args = parser.parse_args(argv)
+@dataclass
+class Args:
+    """Which encoder to time, on which data."""
+
+    data: str | None = None
+    """Dataset folder (None: collect a small one first)."""
+    encoder_preset: str = "encoder_cpu_quick"
+    """Encoder preset (recipes/configs/<name>.toml)."""
+    steps: int = 10
+    """Timed optimiser steps per stage."""
+    batch_size: int = 32
+
+
+def main(args: Args):
     tmp = Path(tempfile.mkdtemp())
     data = args.data or collect(CollectConfig(tasks=["LiftBottle", "InsertHole"], episodes=6, out=str(tmp / "data"),
                                               bc_per_task=1, heldout_per_task=1), progress=False)
     ds = open_dataset(data)
-    cfg = load_preset(VTMuseConfig, args.preset)
+    cfg = load_preset(VTMuseConfig, args.encoder_preset)
     loader = WindowLoader(ds, ds.rows(), cfg.window_length, cfg.stride, args.batch_size)
     torch.manual_seed(0)
     stage1 = build_stage1(cfg).train()
@@ -71,7 +79,7 @@ def main(argv=None):
         for _ in range(20):
             encoder.encode(batch)
         infer = (time.perf_counter() - start) / 20
-    print(f"preset {args.preset}, batch {args.batch_size}, torch threads {torch.get_num_threads()}\n")
+    print(f"preset {args.encoder_preset}, batch {args.batch_size}, torch threads {torch.get_num_threads()}\n")
     print("| measure | value |\n|---|---|")
     print(f"| Stage I training | {s1_rate:,.1f} windows/s (data wait {s1_wait:.1%} of the step) |")
     print(f"| Stage II training | {s2_rate:,.1f} windows/s (data wait {s2_wait:.1%} of the step) |")
@@ -82,4 +90,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    main(parse_args(Args, description=__doc__))

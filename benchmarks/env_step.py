@@ -22,15 +22,18 @@ with other jobs, preemption then does not count (cache contention still does).
 
 from __future__ import annotations
 
-import argparse
 import os
 import time
+from dataclasses import dataclass, field
+from typing import Literal
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import envs  # noqa: E402  (before mujoco: it picks the GL backend when imported)
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
+
+from vtrl.training.cli import parse_args  # noqa: E402
 
 _clock = time.perf_counter
 MODES = {"physics": dict(rgb=False, tactile=False), "+tactile": dict(rgb=False, tactile=True), "+rgb (full)": dict()}
@@ -95,13 +98,20 @@ def time_mode(task: str, mode: dict, actions, seed: int, repeats: int) -> tuple[
     return float(t_env), float(t_floor)
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--tasks", nargs="+", default=list(envs.TASKS), choices=list(envs.TASKS))
-    parser.add_argument("--repeats", type=int, default=3, help="replays per measurement; each step's best is kept")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--clock", choices=["wall", "cpu"], default="wall", help="wall clock or process CPU time")
-    args = parser.parse_args(argv)
+@dataclass
+class Args:
+    """Which tasks to time, and how."""
+
+    tasks: list[Literal[tuple(envs.TASKS)]] = field(default_factory=lambda: list(envs.TASKS))
+    repeats: int = 3
+    """Replays per measurement; each step's best is kept."""
+    seed: int = 0
+    """Reset seed of the recorded expert episode."""
+    clock: Literal["wall", "cpu"] = "wall"
+    """Wall clock or process CPU time."""
+
+
+def main(args: Args):
     global _clock
     _clock = time.perf_counter if args.clock == "wall" else time.process_time
     if hasattr(os, "sched_setaffinity"):
@@ -117,4 +127,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    main(parse_args(Args, description=__doc__))

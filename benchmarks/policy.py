@@ -8,13 +8,14 @@ Batches are synthetic (random images, the dataset's shapes), which costs the sam
 
 from __future__ import annotations
 
-import argparse
 import time
+from dataclasses import dataclass
 
 import torch
 
 from vtrl.policies import VARIANTS, ACTConfig, ACTPolicy
 from encoders import load_preset
+from vtrl.training.cli import parse_args
 
 
 def batch_for(cfg: ACTConfig, b: int) -> dict:
@@ -31,12 +32,18 @@ def batch_for(cfg: ACTConfig, b: int) -> dict:
     return {k: v for k, v in out.items() if k in (*cfg.observation_keys, "action", "action_is_pad")}
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--steps", type=int, default=10)
-    parser.add_argument("--batch-size", type=int, default=32)
-    parser.add_argument("--threads", type=int, default=None)
-    args = parser.parse_args(argv)
+@dataclass
+class Args:
+    """How long to time, on how many threads."""
+
+    steps: int = 10
+    """Timed training steps per variant."""
+    batch_size: int = 32
+    threads: int | None = None
+    """torch threads (None: torch's default)."""
+
+
+def main(args: Args):
     if args.threads:
         torch.set_num_threads(args.threads)
     print(f"ACT CPU quick preset, batch {args.batch_size}, torch threads {torch.get_num_threads()}\n")
@@ -74,4 +81,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    main(parse_args(Args, description=__doc__))

@@ -20,13 +20,14 @@ the residual loop's top functions (cProfile, cumulative time) after the table. P
 
 from __future__ import annotations
 
-import argparse
 import cProfile
 import pstats
 import shutil
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import vtrl  # noqa: F401  (first: ``envs`` sets MUJOCO_GL before torchrl imports mujoco)
 import torch
@@ -37,6 +38,7 @@ from encoders import Stage2Model, VTMuseConfig, load_preset, save_model
 from vtrl.bc import save_training_state
 from vtrl.policies import ACTConfig, ACTPolicy
 from vtrl.run_info import RunInfo
+from vtrl.training.cli import parse_args
 
 ENV = {"image_size": 64, "tactile_shape": [32, 32]}
 #: TorchRL's multi-process collection: 2 collectors of 1 env, each running the env, encoder and base policy.
@@ -76,13 +78,20 @@ def sb3_ppo(task: str, encoder: str, out: Path, frames: int) -> float:
     return frames / (time.perf_counter() - tic)
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--task", default="LiftBottle", choices=list(envs.TASKS))
-    parser.add_argument("--frames", type=int, default=4096)
-    parser.add_argument("--repeats", type=int, default=2)
-    parser.add_argument("--profile", action="store_true")
-    args = parser.parse_args(argv)
+@dataclass
+class Args:
+    """What to train on, for how long."""
+
+    task: Literal[tuple(envs.TASKS)] = "LiftBottle"
+    frames: int = 4096
+    """Frames of each training run."""
+    repeats: int = 2
+    """Runs of each learner; the best counts."""
+    profile: bool = False
+    """Print the residual loop's top functions (cProfile) after the table."""
+
+
+def main(args: Args):
     torch.set_num_threads(1)
     root = Path(tempfile.mkdtemp(prefix="vtrl-bench-rl-"))
     try:
@@ -109,4 +118,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    main(parse_args(Args, description=__doc__))

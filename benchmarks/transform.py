@@ -1,7 +1,7 @@
 """Per-step cost of ``VTMuseTransform`` (per-frame token cache) against naive re-encoding of the whole
 L-frame window at every step, on the same recorded frames, for one env and a batch of 2.
 
-    python benchmarks/transform.py [--preset encoder_cpu_quick] [--steps 30] [--repeats 3] [--threads 2]
+    python benchmarks/transform.py [--encoder-preset encoder_cpu_quick] [--steps 30] [--repeats 3] [--threads 2]
 
 Frames come from a random-action rollout of LiftBottle at the env's default sizes (64x64 RGB, 32x32
 tactile). The encoder is the preset's architecture with random weights (its cost does not depend on the
@@ -18,8 +18,8 @@ the best of ``--repeats`` runs, in ms per env step (all envs of the batch togeth
 
 from __future__ import annotations
 
-import argparse
 import time
+from dataclasses import dataclass
 
 import vtrl  # noqa: F401  (first: ``envs`` sets MUJOCO_GL before torchrl imports mujoco)
 import torch
@@ -29,6 +29,7 @@ from torchrl.envs import SerialEnv
 from encoders import VTMuseConfig, VTMuseEncoder, load_preset
 from vtrl.data.samplers import window_rows
 from vtrl.rl.env import make_task_env
+from vtrl.training.cli import parse_args
 from vtrl.transforms import FrameEncodingCounter, VTMuseTransform
 
 FRAME_KEYS = ("rgb", "tactile_left", "tactile_right")
@@ -81,14 +82,22 @@ def measure(path, encoder: VTMuseEncoder, td: TensorDict, repeats: int) -> tuple
     return count.visual / steps, count.tactile / steps, best / steps * 1e3
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--preset", default="encoder_cpu_quick")
-    parser.add_argument("--steps", type=int, default=30)
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--threads", type=int, default=torch.get_num_threads(), help="torch intra-op threads")
-    args = parser.parse_args(argv)
-    cfg = load_preset(VTMuseConfig, args.preset)
+@dataclass
+class Args:
+    """Which encoder to time, over how many steps."""
+
+    encoder_preset: str = "encoder_cpu_quick"
+    """Encoder preset (recipes/configs/<name>.toml)."""
+    steps: int = 30
+    """Recorded steps after the reset."""
+    repeats: int = 3
+    """Timed runs of each path; the best counts."""
+    threads: int = torch.get_num_threads()
+    """torch intra-op threads."""
+
+
+def main(args: Args):
+    cfg = load_preset(VTMuseConfig, args.encoder_preset)
     torch.manual_seed(0)
     encoder = VTMuseEncoder(cfg).eval().requires_grad_(False)
     rows = []
@@ -100,7 +109,7 @@ def main(argv=None):
         for name, (visual, tactile, ms) in results.items():
             speedup = results["naive"][2] / ms
             rows.append(f"| {num_envs} | {name} | {visual:.2f} | {tactile:.2f} | {ms:.2f} | {speedup:.2f}x |")
-    print(f"preset {args.preset} (L={cfg.window_length}, s={cfg.stride}, K={cfg.num_masked}, "
+    print(f"preset {args.encoder_preset} (L={cfg.window_length}, s={cfg.stride}, K={cfg.num_masked}, "
           f"{cfg.image_size}x{cfg.image_size} RGB, {cfg.tactile_size[0]}x{cfg.tactile_size[1]} tactile), "
           f"{args.steps} steps + reset, best of {args.repeats}, torch threads {args.threads}\n")
     print("| envs | path | visual ViT frames / step | tactile ViT frames / step | ms / step | speed-up |")
@@ -109,4 +118,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    main(parse_args(Args, description=__doc__))

@@ -14,6 +14,8 @@ and task under ``<out>/results/``, reused when present); the table, the paired c
 act-vt-muse, the verdicts and the learning curves are all computed from those files and from the RL run's
 own per-episode evaluation files. Writes ``report.md``, ``results.json``, ``success.png``,
 ``curves_<task>.png`` and rollout videos of BC-only and RL-tuned act-vt-muse under ``<out>/videos/``.
+Each of the ``--workers`` evaluation processes runs torch on ``--threads`` threads and the policies on
+``--device``. It writes result files and a report, not metrics, so it takes no ``--logger``.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from vtrl.comparison import evaluation_curve, plot_curves, training_curve, verdi
 from vtrl.evaluation import POLICY_KINDS, evaluate, initial_conditions, write_result
 from vtrl.report import load_results, summarize, write_report
 from vtrl.run_info import RunInfo
-from vtrl.training.cli import parse_args
+from vtrl.training.cli import EvaluationArgs, parse_args, torch_device
 
 OURS, TUNED, SB3 = "act-vt-muse (BC)", "act-vt-muse + residual PPO", "SB3 PPO from scratch"
 #: method -> its run folder under <root>/<task>/
@@ -43,7 +45,7 @@ METHODS = {
 
 
 @dataclass
-class Args:
+class Args(EvaluationArgs):
     """Which runs to compare, on how many initial conditions."""
 
     root: str
@@ -52,15 +54,12 @@ class Args:
     """Tasks to compare on."""
     out: str
     """Report folder."""
-    episodes: int = 100
-    """Initial conditions per task (the paper: 100)."""
     videos: int = 2
     """Rollout videos per task of BC-only and RL-tuned ours."""
-    workers: int = 2
-    """Evaluation processes (1: in this process)."""
 
 
 def main(args: Args) -> Path:
+    torch_device(args)  # --device cuda without a GPU: refused here, before any evaluation
     root, out = Path(args.root), Path(args.out)
 
     # ---------------------------------------------------------------- evaluate every method on the same seeds
@@ -75,7 +74,8 @@ def main(args: Args) -> Path:
             path = out / "results" / task / f"{method.split(' ')[0]}{'-tuned' if method == TUNED else ''}.json"
             if not _is_current(path, args.episodes):
                 videos = args.videos if method in (OURS, TUNED) else 0
-                result = evaluate(folder, task, args.episodes, args.workers, videos, out / "videos" / path.stem)
+                result = evaluate(folder, task, args.episodes, args.workers, videos, out / "videos" / path.stem,
+                                  threads=args.threads, device=args.device)
                 write_result(result, path)
             files.append(path)
             labels[str(path)] = method

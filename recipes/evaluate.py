@@ -3,7 +3,9 @@
     python -m recipes.evaluate --policy runs/bc_vision/checkpoint --episodes 100 --out runs/eval/vision.json
 
 Writes the result file (the seeds and each episode's success, return and length) and, with
-``--videos N``, rollout videos of the first N seeds (camera image beside both tactile images).
+``--videos N``, rollout videos of the first N seeds (camera image beside both tactile images). Each of the
+``--workers`` processes runs torch on ``--threads`` threads and the policy on ``--device``. It writes no
+metrics, so it takes no ``--logger``.
 """
 
 from __future__ import annotations
@@ -13,11 +15,11 @@ from pathlib import Path
 
 from vtrl.evaluation import EVAL_SEED_BASE, evaluate, write_result
 from vtrl.report import summarize
-from vtrl.training.cli import parse_args
+from vtrl.training.cli import EvaluationArgs, parse_args, torch_device
 
 
 @dataclass
-class Args:
+class Args(EvaluationArgs):
     """What to evaluate, on which initial conditions."""
 
     policy: str
@@ -26,19 +28,17 @@ class Args:
     """Result JSON file (videos go to ``videos/`` beside it)."""
     task: str | None = None
     """The task (None: the task the policy was trained on)."""
-    episodes: int = 100
-    """Initial conditions (the paper: 100 per task)."""
     seed: int = EVAL_SEED_BASE
     """First seed of the fixed list."""
-    workers: int = 2
-    """Evaluation processes (1: in this process)."""
     videos: int = 0
     """Record videos of the first N episodes."""
 
 
 def main(args: Args) -> Path:
+    torch_device(args)  # --device cuda without a GPU: refused here, before the workers start
     out = Path(args.out)
-    result = evaluate(args.policy, args.task, args.episodes, args.workers, args.videos, out.parent / "videos", args.seed)
+    result = evaluate(args.policy, args.task, args.episodes, args.workers, args.videos, out.parent / "videos", args.seed,
+                      threads=args.threads, device=args.device)
     write_result(result, out)
     row = summarize([{**result, "file": str(out)}], lambda r: r["method"])["methods"][result["method"]]["tasks"][result["task"]]
     print(f"{result['method']} on {result['task']}: success {100 * row['rate']:.0f}% "

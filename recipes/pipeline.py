@@ -34,8 +34,9 @@ from vtrl.training.cli import TorchArgs, parse_args
 
 @dataclass
 class Args(TorchArgs):
-    """What the main job runs; the stages' own settings live in the presets named here. ``threads``, ``device``
-    and ``logger`` go to pretraining and BC (residual PPO's learner uses one thread)."""
+    """What the main job runs; the stages' own settings live in the presets named here. ``device`` and ``logger``
+    go to every training stage and ``device`` to the final evaluations; ``threads`` to pretraining, BC and residual
+    PPO (None: one learner thread there) but not SB3 (its preset's)."""
 
     preset: str = "pipeline_cpu_quick"
     """Pipeline preset (``recipes/configs/<name>.toml``) or path; the flags override it."""
@@ -115,14 +116,15 @@ def main(args: Args) -> Path:
         stage(f"rl-{task}", lambda t=task: rl.main(load_preset(rl.Args, args.rl_preset, base={
             "policy": str(out / t / "bc" / "act-vt-muse"), "task": t, "frames": args.rl_frames,
             "out": str(out / t / "rl"), "preset": args.rl_preset},
-            episodes=args.rl_eval_episodes, threads=args.threads, logger=args.logger)))
+            episodes=args.rl_eval_episodes, threads=args.threads, device=args.device, logger=args.logger)))
         stage(f"sb3-{task}", lambda t=task: sb3_baseline.main(load_preset(
             sb3_baseline.Args, sb3_baseline.Args.preset, base={
                 "task": t, "encoder": encoder, "frames": args.sb3_frames, "out": str(out / t / "sb3"),
-                "image_size": args.image_size, "tactile_shape": args.tactile_shape})))
+                "image_size": args.image_size, "tactile_shape": args.tactile_shape},
+            device=args.device, logger=args.logger)))
     stage("compare", lambda: compare.main(compare.Args(
         root=str(out), tasks=args.tasks, out=str(out / "report"), episodes=args.eval_episodes, videos=args.videos,
-        workers=args.eval_workers)))
+        workers=args.eval_workers, device=args.device)))
     report = out / "report" / "report.md"
     print(f"main job finished in {(time.perf_counter() - start) / 60:.1f} min; report: {report}")
     return report

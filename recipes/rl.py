@@ -5,7 +5,8 @@
 The frozen BC policy (``--policy``: its checkpoint or run folder, any variant) proposes each action; a
 residual Gaussian actor reading the VT-MUSE feature, proprioception and the base action adds
 a = a_base + 0.1 r (zero at the start, so the first evaluation is the BC policy's). ``--encoder`` gives the
-feature for bases without one (act-vision, act-visuotactile).
+feature for bases without one (act-vision, act-visuotactile). ``--device cuda`` puts the learner on the GPU;
+the envs, their transforms and the collector's copy of the policy stay on the CPU (``PPOArgs``).
 
 Reads top to bottom: config -> envs (``make_rl_env``: ``ParallelEnv`` workers, ``VTMuseTransform`` and
 ``BaseActionTransform``) -> models (``ResidualAgent``) -> loss (``GAE``, ``ClipPPOLoss``) -> collector
@@ -21,6 +22,7 @@ episodes (the partial episodes of the lost iteration are not replayed) on fresh 
 
 from __future__ import annotations
 
+import copy
 import csv
 import dataclasses
 import functools
@@ -47,66 +49,42 @@ from vtrl.rl.residual import (AGENT_KIND, LOG_PROB_KEY, OBSERVATION_KEYS, RESIDU
                               ResidualConfig, ResidualPolicy)
 from vtrl.rl.return_scaler import ReturnScaler
 from vtrl.run_info import RunInfo
-from vtrl.training.cli import parse_args
+from vtrl.training.cli import PPOArgs, parse_args, torch_device
 from vtrl.training.logging import make_logger
 
 #: Training episodes draw their initial conditions from here on (demos use 0, 1, ...; evaluation 100000 on).
 TRAIN_SEED_BASE = 200_000
 #: What PPO's minibatches keep of a collected batch (the images stay out of the replay buffer).
 LOSS_KEYS = [*OBSERVATION_KEYS, RESIDUAL_KEY, LOG_PROB_KEY, "advantage", "value_target", "state_value"]
-#: Args a resumed run may change (they do not change what it learns).
-RESUMABLE = ("frames", "preset", "threads", "logger", "eval_workers")
 
 
 @dataclass
-class Args:
+class Args(PPOArgs):
     """Residual PPO. Sources: ResiP (anchors), TorchRL's PPO example; departures noted per field."""
+
+    RESUMABLE = (*PPOArgs.RESUMABLE, "eval_workers")
 
     policy: str
     """The BC policy to refine: its checkpoint or its run folder (recipes/bc.py, any variant)."""
     out: str
     """The run folder; a folder with a checkpoint/ resumes."""
-    frames: int
-    """Environment steps in all (a resumed run counts what it did), rounded up to whole iterations."""
     task: str | None = None
     """Default: the task the BC policy was trained on."""
     encoder: str | None = None
     """VT-MUSE checkpoint or run folder (default: the BC policy's; required for act-vision/act-visuotactile)."""
     preset: str = "rl_cpu_quick"
     """Preset (recipes/configs/<name>.toml) or TOML path: the defaults of the settings below."""
-    seed: int = 0
-    threads: int = 1
-    """Torch threads of the learner (env workers use 1)."""
-    logger: str = "csv"
-    """"csv" or "tensorboard"."""
 
-    # --- envs and collection
-    num_envs: int = 2
-    """Envs per collector (``ParallelEnv`` workers): one per core here. ResiP: 512-2048 GPU envs."""
+    # --- collection
     backend: str = "direct"
     """Collection backend (``vtrl.rl.collectors``): "direct" (one collector in the learner, the envs in a
     ``ParallelEnv``), "process", "distributed" (torch.distributed; several machines), "ray", "rpc"."""
     num_collectors: int = 1
     """Collectors, each with ``num_envs`` envs (1 for "direct")."""
-    frames_per_batch: int = 1024
-    """Frames per iteration, over all envs."""
-    reward_type: str = "sparse"
-    """"sparse": 1 on success (ResiP); "dense": the task's documented shaping (``envs`` docstrings)."""
 
-    # --- PPO
-    epochs: int = 4
-    minibatch_size: int = 256
-    lr: float = 3e-4
-    """Adam. ResiP: 1e-4 over 1e8 frames; a 1e4-1e5 frame CPU budget needs larger steps."""
-    gamma: float = 0.99
-    """ResiP: 0.999 for ~1000-step episodes; ours last at most 120 steps."""
-    gae_lambda: float = 0.95
-    clip_epsilon: float = 0.2
+    # --- PPO, beyond the shared settings
     clip_value: bool = True
     """Clip the value loss to clip_epsilon around the old value (ResiP)."""
-    entropy_coeff: float = 0.0
-    critic_coeff: float = 0.5
-    max_grad_norm: float = 0.5
     normalize_reward: bool = True
     """Scale rewards by the running std of the discounted return, clipped to +-10 (SB3's VecNormalize)."""
     normalize_advantage: bool = True
@@ -130,30 +108,21 @@ class Args:
     eval_workers: int = 2
 
     def __post_init__(self):
+        super().__post_init__()
         self.hidden_sizes = tuple(self.hidden_sizes)
         envs_total = self.num_envs * self.num_collectors
         if self.frames_per_batch % envs_total:
             raise ValueError(f"frames_per_batch ({self.frames_per_batch}) must be a multiple of num_envs x "
                              f"num_collectors ({self.num_envs} x {self.num_collectors}): every env steps the same "
                              "number of times per batch")
-        if self.frames_per_batch % self.minibatch_size:
-            raise ValueError(f"minibatch_size ({self.minibatch_size}) must divide frames_per_batch "
-                             f"({self.frames_per_batch})")
-        if self.reward_type not in ("sparse", "dense"):
-            raise ValueError(f"reward_type must be 'sparse' or 'dense', got {self.reward_type!r}")
         if self.backend not in BACKENDS:
             raise ValueError(f"backend: expected one of {BACKENDS}, found {self.backend!r}")
-
-    def settings(self) -> dict:
-        """What run.json records and what a resumed run must share (``RESUMABLE`` aside), JSON-ready."""
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()
-                if k not in RESUMABLE}
 
 
 def main(args: Args) -> Path:
     """Train; returns the final policy folder ``<out>/policy``."""
     # ---------------------------------------------------------------- config
-    torch.set_num_threads(args.threads)
+    device = torch_device(args)  # the learner's; the envs, their transforms and the collector's policy: the CPU
     out = Path(args.out)
     policy_dir = find_checkpoint(args.policy, ACT_KIND).resolve()
     bc_run = RunInfo.read(policy_dir)
@@ -178,8 +147,10 @@ def main(args: Args) -> Path:
     torch.manual_seed(args.seed)
     residual = ResidualConfig(hidden_sizes=args.hidden_sizes, residual_scale=args.residual_scale,
                               log_std_init=args.log_std_init)
-    agent = ResidualAgent.for_base(base, residual, vt_feature_dim=load_encoder(encoder).feature_dim)
+    agent = ResidualAgent.for_base(base, residual, vt_feature_dim=load_encoder(encoder).feature_dim).to(device)
     deployable = ResidualPolicy(base, agent)
+    # The collector acts with a copy on the CPU, beside the envs, when the learner is elsewhere (the usual split).
+    actor = agent.policy if device.type == "cpu" else copy.deepcopy(agent.policy).cpu()
 
     # ---------------------------------------------------------------- loss
     gae = GAE(gamma=args.gamma, lmbda=args.gae_lambda, value_network=agent.critic, average_gae=False)
@@ -190,8 +161,8 @@ def main(args: Args) -> Path:
     loss_module.set_keys(action=RESIDUAL_KEY, sample_log_prob=LOG_PROB_KEY)
     optimizer = torch.optim.Adam(agent.parameters(), lr=args.lr)
     scaler = ReturnScaler(args.gamma, envs_total)
-    buffer = ReplayBuffer(storage=LazyTensorStorage(args.frames_per_batch), sampler=SamplerWithoutReplacement(),
-                          batch_size=args.minibatch_size)
+    buffer = ReplayBuffer(storage=LazyTensorStorage(args.frames_per_batch, device=device),
+                          sampler=SamplerWithoutReplacement(), batch_size=args.minibatch_size)
 
     # ---------------------------------------------------------------- resume
     frames, iteration = 0, 0
@@ -230,7 +201,7 @@ def main(args: Args) -> Path:
     # ---------------------------------------------------------------- collector
     evaluate_if_due()  # at 0 frames, or one a kill interrupted
     if iteration < iterations:
-        collector = make_collector(make_env, agent.policy, frames_per_batch=args.frames_per_batch,
+        collector = make_collector(make_env, actor, frames_per_batch=args.frames_per_batch,
                                    total_frames=(iterations - iteration) * args.frames_per_batch,
                                    backend=args.backend, num_collectors=args.num_collectors,
                                    seed=TRAIN_SEED_BASE + 10_000 * args.seed + 100 * iteration)
@@ -242,6 +213,7 @@ def main(args: Args) -> Path:
                 tic = time.perf_counter()
                 if data.ndim > 2:  # (collectors, envs, time) from multi-process collectors
                     data = data.reshape(-1, data.shape[-1])  # (E, T)
+                data = data.to(device)
                 # The first batch enters the input statistics before its update (the zero-initialised actor's
                 # output did not depend on them); later batches after theirs.
                 if iteration == 0:
@@ -269,7 +241,7 @@ def main(args: Args) -> Path:
                     agent.update_statistics(data)
                 frames += data.numel()
                 iteration += 1
-                sync_weights(collector, agent.policy)
+                sync_weights(collector, actor, learner=agent.policy)
 
                 # log: one row per finished episode, then the scalars
                 done = data.get(("next", "done"))[..., 0]  # (E, T)

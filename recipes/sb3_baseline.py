@@ -4,8 +4,10 @@
 
 SB3's PPO learns in the same batched TorchRL env stack as residual PPO (``make_rl_env``: the task's envs
 in a ``ParallelEnv``, the frozen VT-MUSE transform; ``TorchRLVecEnv`` puts SB3's interface on it),
-observing ``concat(vt_feature, proprio)``, with no BC policy. The settings use residual PPO's names
-(``recipes/rl.py``) and map onto SB3's ``PPO`` arguments.
+observing ``concat(vt_feature, proprio)``, with no BC policy. The settings it shares with residual PPO
+(``vtrl.training.cli.PPOArgs``: the same names and defaults) map onto SB3's ``PPO`` arguments. ``--device
+cuda`` trains and collects with SB3's networks on the GPU; a 64 x 64 MLP is faster on the CPU than behind
+GPU transfers.
 
 Reads top to bottom: config -> envs -> model (SB3 ``PPO("MlpPolicy")``) -> resume -> ``model.learn``
 with a callback that logs each finished episode and checkpoints after every update -> the policy.
@@ -38,63 +40,32 @@ from vtrl.rl.env import make_rl_env
 from vtrl.rl.sb3_policy import ACTIVATIONS, CHECKPOINT_KIND, SB3Policy, StandardizedFeatures, sb3_policy_kwargs
 from vtrl.rl.sb3_vec_env import TorchRLVecEnv
 from vtrl.run_info import RunInfo
-from vtrl.training.cli import parse_args
+from vtrl.training.cli import PPOArgs, parse_args, torch_device
 
 #: Columns of ``episodes.csv``: one row per finished episode (``frames``: env steps of all envs so far).
 EPISODE_COLUMNS = ("frames", "env", "success", "return", "length")
-#: Args a resumed run may change (they do not change what it learns).
-RESUMABLE = ("frames", "preset", "threads", "logger", "parallel")
 
 
 @dataclass
-class Args:
+class Args(PPOArgs):
     """SB3 PPO from scratch; defaults for 10^4 - 10^5 frames on a CPU (SB3's defaults unless noted)."""
+
+    RESUMABLE = (*PPOArgs.RESUMABLE, "parallel")
 
     task: str
     encoder: str
     """VT-MUSE encoder checkpoint or run folder (recipes/pretrain.py)."""
     out: str
     """The run folder; a folder with a checkpoint/ resumes."""
-    frames: int
-    """Environment steps in all (a resumed run counts what it did), rounded up to whole rollouts."""
     preset: str = "sb3_cpu_quick"
     """Preset (recipes/configs/<name>.toml) or TOML path: the defaults of the settings below."""
-    seed: int = 0
-    threads: int = 1
-    device: str = "cpu"
-    """Where SB3's networks train: a 64 x 64 MLP is faster on the CPU than behind GPU transfers."""
-    logger: str = "csv"
-    """"csv" or "tensorboard" (SB3's logger; progress.csv either way)."""
 
     # --- envs
-    num_envs: int = 2
     parallel: bool = True
     """Envs in worker processes (``ParallelEnv``); False: in this process (``SerialEnv``)."""
     image_size: int = 64
     """Camera size; the encoder's (and the BC policies') observation sizes."""
     tactile_shape: tuple[int, int] = envs.EnvConfig.tactile_shape
-    reward_type: str = "sparse"
-    """"sparse": 1 on success; "dense": the task's documented shaping."""
-
-    # --- PPO (SB3's argument in brackets)
-    frames_per_batch: int = 1024
-    """Frames per rollout over all envs [n_steps = frames_per_batch / num_envs]."""
-    minibatch_size: int = 256
-    """[batch_size]: 4 minibatches of the 1024-frame rollout."""
-    epochs: int = 4
-    """[n_epochs] SB3: 10; fewer, since 10^4 frames give only ~10 rollouts."""
-    lr: float = 3e-4
-    """[learning_rate], constant."""
-    gamma: float = 0.99
-    """A 120-step horizon: a sparse success reward ~100 steps ahead is discounted to ~0.37."""
-    gae_lambda: float = 0.95
-    clip_epsilon: float = 0.2
-    """[clip_range]"""
-    entropy_coeff: float = 0.0
-    """[ent_coef]: exploration from the Gaussian's learnt std only."""
-    critic_coeff: float = 0.5
-    """[vf_coef]"""
-    max_grad_norm: float = 0.5
 
     # --- the policy (SB3's MlpPolicy defaults, written out so that config.json records them)
     hidden_sizes: tuple[int, ...] = (64, 64)
@@ -109,19 +80,13 @@ class Args:
     proprioception entries differ in scale by orders of magnitude."""
 
     def __post_init__(self):
+        super().__post_init__()
         self.hidden_sizes, self.tactile_shape = tuple(self.hidden_sizes), tuple(self.tactile_shape)
         if self.frames_per_batch % self.num_envs:
             raise ValueError(f"frames_per_batch ({self.frames_per_batch}) must be a multiple of num_envs "
                              f"({self.num_envs}): every env steps the same number of times per rollout")
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"activation: expected one of {sorted(ACTIVATIONS)}, found {self.activation!r}")
-        if self.reward_type not in ("sparse", "dense"):
-            raise ValueError(f"reward_type must be 'sparse' or 'dense', got {self.reward_type!r}")
-
-    def settings(self) -> dict:
-        """What run.json records and what a resumed run must share (``RESUMABLE`` aside), JSON-ready."""
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()
-                if k not in RESUMABLE}
 
     def policy_kwargs(self) -> dict:
         """``ActorCriticPolicy`` keyword arguments in JSON form (the saved policy's config)."""
@@ -180,7 +145,7 @@ def main(args: Args) -> Path:
     # ---------------------------------------------------------------- config
     if args.frames < 1:
         raise ValueError(f"--frames: expected a positive number of environment steps, found {args.frames}")
-    torch.set_num_threads(args.threads)
+    device = torch_device(args)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     encoder = find_checkpoint(args.encoder, ENCODER_KINDS).resolve()
@@ -199,7 +164,7 @@ def main(args: Args) -> Path:
     model = PPO("MlpPolicy", vec_env, seed=args.seed, n_steps=args.frames_per_batch // args.num_envs,
                 batch_size=args.minibatch_size, n_epochs=args.epochs, learning_rate=args.lr, gamma=args.gamma,
                 gae_lambda=args.gae_lambda, clip_range=args.clip_epsilon, ent_coef=args.entropy_coeff,
-                vf_coef=args.critic_coeff, max_grad_norm=args.max_grad_norm, device=args.device, verbose=0,
+                vf_coef=args.critic_coeff, max_grad_norm=args.max_grad_norm, device=device, verbose=0,
                 policy_kwargs=sb3_policy_kwargs(policy_kwargs))
     policy = SB3Policy.from_model(model, policy_kwargs)
 

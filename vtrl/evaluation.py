@@ -17,6 +17,7 @@ deterministically (ACT's z = 0). A result file holds the seeds and each episode'
 
 from __future__ import annotations
 
+import functools
 import importlib
 import json
 import multiprocessing
@@ -71,13 +72,14 @@ class PolicyActor:
     ``VTMuseTransform`` of the encoder checkpoint ``encoder`` if given, then ``policy.env_transforms()``.
     They are called as a ``TransformedEnv`` calls them (``_reset`` at an episode's first observation,
     ``_call`` at every later one), so the policy reads what it would read in the TorchRL env it trained in.
-    ``reset()`` starts an episode (pass it as ``run_episode``'s ``reset``).
+    ``reset()`` starts an episode (pass it as ``run_episode``'s ``reset``). The policy and the transforms run on
+    ``device``; the actions come back as NumPy arrays.
     """
 
-    def __init__(self, policy, task: str, encoder: str | None = None):
-        self.policy = policy
+    def __init__(self, policy, task: str, encoder: str | None = None, device: str | torch.device = "cpu"):
+        self.policy, self.device = policy.to(device), torch.device(device)
         chain = [VTMuseTransform.from_checkpoint(encoder, task)] if encoder is not None else []
-        self.transforms = Compose(*chain, *policy.env_transforms())
+        self.transforms = Compose(*chain, *policy.env_transforms()).to(device)
         self.first = True
 
     def reset(self) -> None:
@@ -86,21 +88,24 @@ class PolicyActor:
 
     def observe(self, obs: dict) -> TensorDictBase:
         """``obs`` with what the env transforms write (``vt_feature``, ``base_action``), as tensors."""
-        td = TensorDict({k: torch.as_tensor(v) for k, v in obs.items()}, batch_size=[])
+        td = TensorDict({k: torch.as_tensor(v) for k, v in obs.items()}, batch_size=[], device=self.device)
         td = self.transforms._reset(td.empty(), td) if self.first else self.transforms._call(td)
         self.first = False
         return td
 
     def __call__(self, obs: dict) -> np.ndarray:
         td = self.observe(obs)
-        return self.policy.select_action({k: td[k] for k in self.policy.observation_keys}).to(torch.float32).numpy()
+        action = self.policy.select_action({k: td[k] for k in self.policy.observation_keys})
+        return action.to(torch.float32).cpu().numpy()
 
 
-def _evaluate_seeds(policy_dir: str, task: str, seeds: list[int], video_seeds: list[int], video_dir: str | None) -> list[dict]:
-    """Worker: load the policy and its env once, run the seeds (one torch thread: the other core has a twin)."""
-    torch.set_num_threads(1)
+def _evaluate_seeds(policy_dir: str, task: str, seeds: list[int], video_seeds: list[int], video_dir: str | None,
+                    threads: int | None, device: str) -> list[dict]:
+    """Worker: load the policy (on ``device``) and its env once, run the seeds on ``threads`` torch threads."""
+    if threads:
+        torch.set_num_threads(threads)
     run = RunInfo.read(policy_dir)
-    actor = PolicyActor(load_policy(policy_dir), task, run.encoder)
+    actor = PolicyActor(load_policy(policy_dir), task, run.encoder, device)
     env = envs.make_env(task, **(run.env or {}))
     records = []
     for seed in seeds:
@@ -114,9 +119,11 @@ def _evaluate_seeds(policy_dir: str, task: str, seeds: list[int], video_seeds: l
 
 
 def evaluate(policy_dir: str | Path, task: str | None = None, episodes: int = 100, workers: int = 2,
-             videos: int = 0, video_dir: str | Path | None = None, seed_base: int = EVAL_SEED_BASE) -> dict:
+             videos: int = 0, video_dir: str | Path | None = None, seed_base: int = EVAL_SEED_BASE, *,
+             threads: int | None = 1, device: str = "cpu") -> dict:
     """Evaluate the policy checkpoint ``policy_dir`` (BC, RL-tuned, SB3; or the run folder that holds it) on
-    ``episodes`` fixed initial conditions.
+    ``episodes`` fixed initial conditions, in ``workers`` processes (1: this one), each running torch on
+    ``threads`` threads (None: torch's default; one per worker shares the cores) and the policy on ``device``.
 
     Returns the result record: ``task``, ``method`` (``RunInfo.method``), ``checkpoint``, ``seeds``,
     ``episodes`` (per-episode ``envs.Episode.record()``: seed, success, return, length) and ``videos`` (files of
@@ -132,14 +139,13 @@ def evaluate(policy_dir: str | Path, task: str | None = None, episodes: int = 10
     if videos and video_dir is None:
         raise ValueError("videos > 0 needs a video_dir")
     chunks = [seeds[i::workers] for i in range(workers) if seeds[i::workers]]
+    job = functools.partial(_evaluate_seeds, str(policy_dir), task, video_seeds=video_seeds,
+                            video_dir=str(video_dir) if video_dir else None, threads=threads, device=device)
     if workers == 1:
-        parts = [_evaluate_seeds(str(policy_dir), task, chunks[0], video_seeds, str(video_dir) if video_dir else None)]
+        parts = [job(chunks[0])]
     else:
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(len(chunks), mp_context=ctx) as pool:
-            futures = [pool.submit(_evaluate_seeds, str(policy_dir), task, c, video_seeds,
-                                   str(video_dir) if video_dir else None) for c in chunks]
-            parts = [f.result() for f in futures]
+        with ProcessPoolExecutor(len(chunks), mp_context=multiprocessing.get_context("spawn")) as pool:
+            parts = list(pool.map(job, chunks))
     by_seed = {r["seed"]: r for part in parts for r in part}
     return {
         "task": task,

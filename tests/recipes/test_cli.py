@@ -4,6 +4,7 @@ and the vocabulary is one (``--variant``, ``--seed``, ``--episodes``; ``--device
 import dataclasses
 import importlib
 import os
+import runpy
 import subprocess
 import sys
 from pathlib import Path
@@ -12,25 +13,31 @@ import pytest
 import torch
 
 from encoders.presets import CONFIG_DIR, load_preset
-from vtrl.training.cli import TorchArgs, parse_args, torch_device
+from vtrl.training.cli import EvaluationArgs, PPOArgs, TorchArgs, parse_args, torch_device
 
 ROOT = Path(__file__).resolve().parents[2]
-#: every recipe with its own Args (rl and sb3_baseline are rewritten on another branch)
-RECIPES = ("bc", "pretrain", "collect", "evaluate", "compare", "pipeline", "demo", "blind_ceiling", "report",
-           "import_episodes")
+#: every recipe with its own Args
+RECIPES = ("bc", "pretrain", "collect", "rl", "sb3_baseline", "evaluate", "compare", "pipeline", "demo",
+           "blind_ceiling", "report", "import_episodes")
 #: recipe -> the presets that are its Args
-PRESETS = {"bc": "bc_*.toml", "pretrain": "pretrain_*.toml", "pipeline": "pipeline_*.toml"}
-TRAINERS = ("bc", "pretrain", "pipeline")
+PRESETS = {"bc": "bc_*.toml", "pretrain": "pretrain_*.toml", "rl": "rl_*.toml", "sb3_baseline": "sb3_*.toml",
+           "pipeline": "pipeline_*.toml"}
+BENCHMARKS = sorted(p.stem for p in (ROOT / "benchmarks").glob("*.py"))
+TRAINERS = ("bc", "pretrain", "rl", "sb3_baseline", "pipeline")
+#: recipes that run policies but log no metrics (they write result files)
+EVALUATORS = ("evaluate", "compare")
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", RECIPES)
+@pytest.mark.parametrize("name", [f"recipes.{name}" for name in RECIPES] + [f"benchmarks/{name}.py" for name in BENCHMARKS])
 def test_help_lists_every_field_of_its_args(name):
     env = {**os.environ, "COLUMNS": "200", "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
-    proc = subprocess.run([sys.executable, "-m", f"recipes.{name}", "--help"], cwd=ROOT, env=env,
-                          capture_output=True, text=True, timeout=120)
+    command = [name] if name.endswith(".py") else ["-m", name]
+    proc = subprocess.run([sys.executable, *command, "--help"], cwd=ROOT, env=env, capture_output=True, text=True,
+                          timeout=120)
     assert proc.returncode == 0, proc.stderr
-    args = importlib.import_module(f"recipes.{name}").Args
+    # a benchmark is a script, not a module of a package
+    args = runpy.run_path(str(ROOT / name))["Args"] if name.endswith(".py") else importlib.import_module(name).Args
     for field in dataclasses.fields(args):
         assert f"--{field.name.replace('_', '-')}" in proc.stdout, f"{name}: --help lacks {field.name}"
 
@@ -52,6 +59,11 @@ def test_the_vocabulary_is_one():
     for name in TRAINERS:
         assert issubclass(importlib.import_module(f"recipes.{name}").Args, TorchArgs), name
         assert {"threads", "device", "logger"} <= fields[name]
+    for name in EVALUATORS:
+        assert issubclass(importlib.import_module(f"recipes.{name}").Args, EvaluationArgs), name
+        assert {"threads", "device", "episodes", "workers"} <= fields[name] and "logger" not in fields[name]
+    from recipes import rl, sb3_baseline
+    assert issubclass(rl.Args, PPOArgs) and issubclass(sb3_baseline.Args, PPOArgs)  # one set of PPO settings
     assert "variant" in fields["bc"] and "policy" in fields["evaluate"]
     banned = {"seed_start", "seed_base", "seeds", "init"}  # the old names of seed and encoder
     for name, names in fields.items():
@@ -69,3 +81,14 @@ def test_bc_flags_override_its_preset():
 def test_device_cuda_without_a_gpu_is_a_clear_error():
     with pytest.raises(SystemExit, match="--device cuda: expected a CUDA device, found none.*pass --device cpu"):
         torch_device(TorchArgs(device="cuda"))
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="the machine has a GPU")
+@pytest.mark.parametrize("name", ("rl", "sb3_baseline", "evaluate", "compare"))
+def test_every_recipe_refuses_device_cuda_without_a_gpu_before_it_starts(name, tmp_path):
+    recipe = importlib.import_module(f"recipes.{name}")
+    values = {"frames": 8, "tasks": ["LiftBottle"]}  # the other required fields: paths that do not exist
+    required = {f.name: values.get(f.name, str(tmp_path / "none")) for f in dataclasses.fields(recipe.Args)
+                if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING}
+    with pytest.raises(SystemExit, match="--device cuda: expected a CUDA device, found none"):
+        recipe.main(recipe.Args(**required, device="cuda"))

@@ -85,6 +85,7 @@ import importlib.util
 import socket
 from collections.abc import Callable
 
+import torch
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModuleBase
 from torchrl.collectors import BaseCollector, Collector
@@ -172,13 +173,18 @@ def make_collector(create_env: Callable[[], EnvBase], policy: TensorDictModuleBa
                      backend_options=options, **kwargs)
 
 
-def sync_weights(collector: BaseCollector, policy: TensorDictModuleBase) -> None:
+def sync_weights(collector: BaseCollector, policy: TensorDictModuleBase,
+                 learner: TensorDictModuleBase | None = None) -> None:
     """Make every collector of ``collector`` act with ``policy``'s current weights from its next batch on
-    (the policy given to ``make_collector``, after in-place updates).
+    (the policy given to ``make_collector``, after in-place updates). With ``learner``, the policy being trained
+    on another device (``policy`` is its copy on the envs' device), its weights are first copied into ``policy``.
 
     The weights go as a ``TensorDict``: TorchRL 0.15's direct ``Collector.update_policy_weights_(module)``
     fails (``'Sequential' object has no attribute 'data'``); on the direct backend this copies the weights
     onto themselves, since that collector runs ``policy`` itself."""
+    if learner is not None and learner is not policy:
+        with torch.no_grad():
+            TensorDict.from_module(policy).update_(TensorDict.from_module(learner))
     collector.update_policy_weights_(TensorDict.from_module(policy))
 
 

@@ -19,7 +19,7 @@ class ReturnScaler:
 
     def __call__(self, reward: torch.Tensor, done: torch.Tensor) -> torch.Tensor:
         """``reward``, ``done``: (E, T, 1), time along dim 1 -> scaled rewards (E, T, 1)."""
-        r, d = reward[..., 0].double().numpy(), done[..., 0].numpy()  # (E, T)
+        r, d = reward[..., 0].double().cpu().numpy(), done[..., 0].cpu().numpy()  # (E, T)
         seen = np.empty_like(r)
         for t in range(r.shape[1]):
             self.returns = self.returns * self.gamma + r[:, t]
@@ -27,7 +27,7 @@ class ReturnScaler:
             self.returns[d[:, t]] = 0.0
         self.rms.update(torch.from_numpy(seen))
         scaled = np.clip(r / np.sqrt(self.rms.var.item() + self.eps), -self.clip, self.clip)
-        return torch.as_tensor(scaled, dtype=reward.dtype)[..., None]
+        return torch.as_tensor(scaled, dtype=reward.dtype, device=reward.device)[..., None]
 
     def state(self) -> dict:
         return {key: value.item() for key, value in self.rms.state_dict().items()}  # mean, var, count

@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 import sys
 from collections.abc import Sequence
-from typing import Literal, TypeVar
+from typing import ClassVar, Literal, TypeVar
 
 import tyro
 
@@ -42,18 +42,39 @@ def parse_args(cls: type[T], argv: Sequence[str] | None = None, description: str
 
 
 @dataclasses.dataclass(kw_only=True)
-class TorchArgs:
-    """The settings of every recipe that trains: torch threads, device and logger (a base of its ``Args``)."""
+class DeviceArgs:
+    """The settings of every recipe that runs torch models: threads and device (a base of its ``Args``)."""
 
     threads: int | None = None
     """torch threads (None: torch's default; pretraining under torchrun: cores / processes)."""
     device: Literal["cpu", "cuda"] = "cpu"
     """Where the model trains."""
+
+
+@dataclasses.dataclass(kw_only=True)
+class TorchArgs(DeviceArgs):
+    """The settings of every recipe that trains: torch threads, device and logger (a base of its ``Args``)."""
+
     logger: Literal["csv", "tensorboard"] = "csv"
     """Metrics logger, writing under ``<out>/logs/``."""
 
 
-def torch_device(args: TorchArgs):
+@dataclasses.dataclass(kw_only=True)
+class EvaluationArgs(DeviceArgs):
+    """The settings of every recipe that evaluates policies (``vtrl.evaluation.evaluate``): it writes result files,
+    not metrics, so it has no logger (a base of its ``Args``)."""
+
+    episodes: int = 100
+    """Initial conditions per task (the paper: 100)."""
+    workers: int = 2
+    """Evaluation processes (1: in this process)."""
+    threads: int | None = 1
+    """Torch threads of each evaluation process (None: torch's default)."""
+    device: Literal["cpu", "cuda"] = "cpu"
+    """Where the policy and its encoder run (the envs step on the CPU)."""
+
+
+def torch_device(args: DeviceArgs):
     """Set ``args.threads`` (when given) and return ``args.device`` (a ``torch.device``), checked to exist."""
     import torch  # here: the collection and expert workers that import this module stay torch-free
 
@@ -63,6 +84,64 @@ def torch_device(args: TorchArgs):
         raise SystemExit("--device cuda: expected a CUDA device, found none (torch.cuda.is_available() is False): "
                          "pass --device cpu or run on a machine with a GPU")
     return torch.device(args.device)
+
+
+@dataclasses.dataclass(kw_only=True)
+class PPOArgs(TorchArgs):
+    """The settings residual PPO (recipes/rl.py) and SB3 PPO (recipes/sb3_baseline.py) share, with the same
+    defaults, for 10^4 - 10^5 frames on a CPU; SB3's argument in brackets (a base of their ``Args``)."""
+
+    #: Fields a resumed run may change (they do not change what it learns); each recipe adds its own.
+    RESUMABLE: ClassVar[tuple[str, ...]] = ("frames", "preset", "threads", "device", "logger")
+
+    frames: int
+    """Environment steps in all (a resumed run counts what it did), rounded up to whole batches."""
+    seed: int = 0
+    threads: int | None = 1
+    """Torch threads of the learner (the env workers use 1)."""
+    device: Literal["cpu", "cuda"] = "cpu"
+    """Where the learner trains. Residual PPO's collectors act with a copy of the policy on the CPU, beside the
+    envs and their transforms (a CUDA learner with CPU collectors: the usual split); SB3 collects with its one
+    policy on this device, the observations moved there every step."""
+
+    # --- envs and collection
+    num_envs: int = 2
+    """Envs (per collector for residual PPO): one per core here. ResiP: 512-2048 GPU envs."""
+    frames_per_batch: int = 1024
+    """Frames per iteration (a rollout) over all envs [n_steps = frames_per_batch / num_envs]."""
+    reward_type: Literal["sparse", "dense"] = "sparse"
+    """"sparse": 1 on success (ResiP); "dense": the task's documented shaping (``envs`` docstrings)."""
+
+    # --- PPO
+    epochs: int = 4
+    """[n_epochs] SB3: 10; fewer, since 10^4 frames give only ~10 batches."""
+    minibatch_size: int = 256
+    """[batch_size]: 4 minibatches of a 1024-frame batch."""
+    lr: float = 3e-4
+    """Adam, constant [learning_rate]. ResiP: 1e-4 over 1e8 frames; a 1e4-1e5 frame CPU budget needs larger steps."""
+    gamma: float = 0.99
+    """ResiP: 0.999 for ~1000-step episodes; ours last at most 120 steps (a sparse success reward ~100 steps
+    ahead is discounted to ~0.37)."""
+    gae_lambda: float = 0.95
+    clip_epsilon: float = 0.2
+    """[clip_range]"""
+    entropy_coeff: float = 0.0
+    """[ent_coef]: exploration from the Gaussian's learnt std only."""
+    critic_coeff: float = 0.5
+    """[vf_coef]"""
+    max_grad_norm: float = 0.5
+
+    def __post_init__(self):
+        if self.frames_per_batch % self.minibatch_size:
+            raise ValueError(f"minibatch_size ({self.minibatch_size}) must divide frames_per_batch "
+                             f"({self.frames_per_batch})")
+        if self.reward_type not in ("sparse", "dense"):
+            raise ValueError(f"reward_type must be 'sparse' or 'dense', got {self.reward_type!r}")
+
+    def settings(self) -> dict:
+        """What run.json records and what a resumed run must share (``RESUMABLE`` aside), JSON-ready."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()
+                if k not in self.RESUMABLE}
 
 
 @dataclasses.dataclass(kw_only=True)

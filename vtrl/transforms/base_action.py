@@ -76,7 +76,7 @@ class BaseActionTransform(Transform):
         self.index[rows] = 0
 
     def _write(self, tensordict: TensorDictBase) -> TensorDictBase:
-        rows = torch.arange(self.index.numel())
+        rows = torch.arange(self.index.numel(), device=self.index.device)
         action = self.chunk[rows, self.index]  # (B, A)
         return tensordict.set(self.out_keys[0], action.reshape(*tensordict.batch_size, -1))
 
@@ -88,9 +88,9 @@ class BaseActionTransform(Transform):
                 raise RuntimeError(f"BaseActionTransform: the first reset must reset every env, found the mask "
                                    f"{reset.tolist()}")
             self.batch_shape = tensordict_reset.batch_size
-            n = reset.numel()
-            self.chunk = torch.zeros(n, self.n_action_steps, self.policy.config.action_dim)
-            self.index = torch.zeros(n, dtype=torch.int64)
+            n, device = reset.numel(), next(self.policy.parameters()).device  # where its chunks are predicted
+            self.chunk = torch.zeros(n, self.n_action_steps, self.policy.config.action_dim, device=device)
+            self.index = torch.zeros(n, dtype=torch.int64, device=device)
         rows = reset.nonzero().squeeze(-1)
         if rows.numel():
             with torch.no_grad():
