@@ -40,10 +40,6 @@ def load_results(paths: list[str | Path]) -> list[dict]:
     return results
 
 
-def _successes(record: dict) -> torch.Tensor:
-    return torch.tensor([float(e["success"]) for e in record["episodes"]])
-
-
 def interval(values: torch.Tensor) -> dict:
     """Mean of ``values`` with its bootstrap interval: ``{"rate", "ci_low", "ci_high"}`` (fixed resampling seed)."""
     g = torch.Generator().manual_seed(STAT_SEED)
@@ -60,6 +56,7 @@ def summarize(results: list[dict], method_of, reference: str | None = None) -> d
         reference: the method every other one is compared against, pairwise per task.
     """
     table: dict = defaultdict(dict)
+    successes: dict = {}  # (method, task) -> (N,) per-episode success
     seeds_of_task: dict = {}
     for record in results:
         method, task = method_of(record), record["task"]
@@ -69,37 +66,29 @@ def summarize(results: list[dict], method_of, reference: str | None = None) -> d
         if seeds != record["seeds"]:
             raise ValueError(f"{record['file']} was evaluated on other initial conditions than the other {task} "
                              "results: evaluate every method on the same seeds")
-        table[method][task] = {**interval(_successes(record)), "episodes": len(record["seeds"]), "file": record["file"]}
+        successes[method, task] = torch.tensor([float(e["success"]) for e in record["episodes"]])
+        table[method][task] = {**interval(successes[method, task]), "episodes": len(seeds), "file": record["file"]}
     tasks = sorted(seeds_of_task)
     summary = {"tasks": tasks, "methods": {}, "comparisons": {}}
     for method, cells in table.items():
         average = None
         if all(t in cells for t in tasks) and len({cells[t]["episodes"] for t in tasks}) == 1:
             # The average of the task rates; its interval from resampling the seed index, all tasks jointly.
-            per_task = torch.stack([_successes(_find(results, method_of, method, t)) for t in tasks])  # (T, N)
-            average = interval(per_task.mean(0))
+            average = interval(torch.stack([successes[method, t] for t in tasks]).mean(0))  # (T, N) -> (N,)
         summary["methods"][method] = {"tasks": cells, "average": average}
     if reference is not None:
         if reference not in table:
             raise ValueError(f"reference method {reference!r} has no results; methods: {sorted(table)}")
-        for method in table:
-            if method == reference:
-                continue
+        for method in [m for m in table if m != reference]:
             comp = {}
             for task in tasks:
                 if task in table[method] and task in table[reference]:
-                    first = _successes(_find(results, method_of, method, task))
-                    second = _successes(_find(results, method_of, reference, task))
                     g = torch.Generator().manual_seed(STAT_SEED)
-                    pc = paired_comparison(first, second, statistic="mean", confidence=CONFIDENCE,
-                                           num_resamples=RESAMPLES, generator=g)
+                    pc = paired_comparison(successes[method, task], successes[reference, task], statistic="mean",
+                                           confidence=CONFIDENCE, num_resamples=RESAMPLES, generator=g)
                     comp[task] = {k: float(pc[k]) for k in ("estimate", "ci_low", "ci_high", "probability_of_improvement")}
             summary["comparisons"][f"{method} vs {reference}"] = comp
     return summary
-
-
-def _find(results, method_of, method, task):
-    return next(r for r in results if method_of(r) == method and r["task"] == task)
 
 
 def _cell(c: dict | None) -> str:

@@ -37,12 +37,10 @@ def key_moments(observations: list[dict]) -> dict[str, int]:
         moments["largest shear"] = max(contact, key=lambda t: _shear(observations[t]))
         moments["deepest press"] = max(contact, key=lambda t: _depth(observations[t]))
     moments["end"] = len(observations) - 1
-    unique, seen = {}, set()
+    first_label: dict[int, str] = {}
     for label, step in moments.items():
-        if step not in seen:
-            unique[label] = step
-            seen.add(step)
-    return dict(sorted(unique.items(), key=lambda item: item[1]))
+        first_label.setdefault(step, label)
+    return {label: step for step, label in sorted(first_label.items())}
 
 
 def touch_grid(observations: list[dict], moments: dict[str, int], path: str | Path, title: str = "") -> Path:

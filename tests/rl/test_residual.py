@@ -107,14 +107,12 @@ def test_residual_policy_round_trip_is_exact(bc_dir, tmp_path):
     assert not torch.equal(loaded.select_action(obs), obs["base_action"])
 
 
-def test_corrupted_or_mismatched_residual_checkpoints_are_refused(bc_dir, tmp_path):
+def test_a_corrupted_residual_checkpoint_is_refused(bc_dir, tmp_path):
     base = ACTPolicy.from_pretrained(bc_dir)
     folder = ResidualPolicy(base, ResidualAgent.for_base(base, vt_feature_dim=16)).save_pretrained(tmp_path / "p")
-    with pytest.raises(ValueError, match="another config"):
-        ResidualPolicy.from_pretrained(folder, expected_config=ResidualConfig(vt_feature_dim=16, residual_scale=0.2))
     weights = folder / "model.safetensors"
     weights.write_bytes(weights.read_bytes()[:100])
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="corrupted or truncated"):
         ResidualPolicy.from_pretrained(folder)
 
 

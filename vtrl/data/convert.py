@@ -42,19 +42,16 @@ def import_episodes(src: str | Path, out: str | Path, tasks: list[str] | None = 
     if not files:
         raise FileNotFoundError(f"no .npz or HDF5 episode files in {src}")
     with tempfile.TemporaryDirectory(dir=Path(out).parent if Path(out).parent.exists() else None) as tmp:
-        npz = []
+        npz, found = [], {}  # the episode files, and their tasks in order of appearance
         for i, path in enumerate(files):
             if path.suffix == ".npz":
+                task = read_episode(path)[1]  # read whole: a malformed file is refused here
                 npz.append(path)
             else:
                 steps, task, seed = _read_hdf5(path)
-                npz.append(write_episode(Path(tmp) / f"{i:07d}.npz", steps, task, seed))
-        found = []
-        for path in npz:
-            _, task, _, _ = read_episode(path)
-            if task not in found:
-                found.append(task)
-        task_list = list(tasks) if tasks is not None else found
+                npz.append(write_episode(Path(tmp) / f"{i:07d}.npz", steps, task, seed))  # validates the steps
+            found.setdefault(task)
+        task_list = list(tasks) if tasks is not None else list(found)
         missing = sorted(set(found) - set(task_list))
         if missing:
             raise ValueError(f"episodes of tasks {missing} are not in the given task list {task_list}")

@@ -25,7 +25,6 @@ from torchrl.data.replay_buffers.samplers import Sampler
 
 from vtrl.data.dataset import Dataset
 
-WINDOW_KEYS = ("rgb", "tactile_left", "tactile_right", "tactile_depth_left", "tactile_depth_right", "proprio", "task_id")
 OBS_KEYS = ("rgb", "tactile_left", "tactile_right", "tactile_depth_left", "tactile_depth_right", "proprio", "task_id")
 
 
@@ -103,7 +102,7 @@ class WindowLoader:
         self.window = window
         self.batch_size = batch_size
         self.sampler = WindowSampler(rows, ds.episode_start, window, stride, seed)
-        storage = TensorStorage(ds.td.select(*WINDOW_KEYS))
+        storage = TensorStorage(ds.td.select(*OBS_KEYS))
         self.buffer = ReplayBuffer(storage=storage, sampler=self.sampler, batch_size=batch_size)
 
     def __iter__(self):
@@ -112,7 +111,7 @@ class WindowLoader:
     def __next__(self) -> TensorDict:
         flat, info = self.buffer.sample(return_info=True)  # (B * L,)
         b, L = self.batch_size, self.window
-        out = TensorDict({k: flat[k].reshape(b, L, *flat[k].shape[1:]) for k in WINDOW_KEYS}, batch_size=[b])
+        out = TensorDict({k: flat[k].reshape(b, L, *flat[k].shape[1:]) for k in OBS_KEYS}, batch_size=[b])
         out["task_id"] = out["task_id"][:, -1]  # (B,) one task per window
         out["index"] = info["index"].reshape(b, L)
         for side in ("left", "right"):

@@ -24,9 +24,9 @@ from envs import PROPRIO_DIM
 import torch
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import Tensor, nn
-from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
+from torchrl.modules import MLP, IndependentNormal, ProbabilisticActor, ValueOperator
 
-from encoders.checkpoint import check_same_config, check_weights_fit, read_checkpoint, write_checkpoint
+from encoders.checkpoint import check_weights_fit, read_checkpoint, write_checkpoint
 from vtrl.policies import ACTPolicy
 from vtrl.policies.normalization import RunningMeanStd
 from vtrl.transforms import BaseActionTransform
@@ -72,15 +72,6 @@ class ResidualConfig:
         return values
 
 
-def _mlp(sizes: list[int]) -> nn.Sequential:
-    layers: list[nn.Module] = []
-    for i, (n_in, n_out) in enumerate(zip(sizes[:-1], sizes[1:])):
-        layers.append(nn.Linear(n_in, n_out))
-        if i < len(sizes) - 2:
-            layers.append(nn.Tanh())
-    return nn.Sequential(*layers)
-
-
 class ResidualInputs(RunningMeanStd):
     """(vt_feature, proprio, base_action) -> one input vector (*, vt + P + A): the state normalised by its running
     statistics (``update``), clipped to +-``clip``; the base action as it is."""
@@ -105,7 +96,7 @@ class ResidualActorNet(nn.Module):
     def __init__(self, config: ResidualConfig, inputs: ResidualInputs):
         super().__init__()
         self.inputs = inputs
-        self.mlp = _mlp([config.input_dim, *config.hidden_sizes, config.action_dim])
+        self.mlp = MLP(config.input_dim, config.action_dim, num_cells=config.hidden_sizes, activation_class=nn.Tanh)
         nn.init.zeros_(self.mlp[-1].weight)
         nn.init.zeros_(self.mlp[-1].bias)
         self.log_std = nn.Parameter(torch.full((config.action_dim,), float(config.log_std_init)))
@@ -121,7 +112,7 @@ class CriticNet(nn.Module):
     def __init__(self, config: ResidualConfig, inputs: ResidualInputs):
         super().__init__()
         self.inputs = inputs
-        self.mlp = _mlp([config.input_dim, *config.hidden_sizes, 1])
+        self.mlp = MLP(config.input_dim, 1, num_cells=config.hidden_sizes, activation_class=nn.Tanh)
 
     def forward(self, vt_feature: Tensor, proprio: Tensor, base_action: Tensor) -> Tensor:
         return self.mlp(self.inputs(vt_feature, proprio, base_action))  # (*, 1)
@@ -223,15 +214,9 @@ class ResidualPolicy(nn.Module):
                                 beside=[lambda tmp: self.base.save_pretrained(tmp / BASE_FOLDER), *beside])
 
     @classmethod
-    def from_pretrained(cls, folder: str | Path, expected_config: ResidualConfig | None = None) -> ResidualPolicy:
-        """The policy saved in ``folder`` (or in the run folder ``folder``), in ``eval()`` mode; with
-        ``expected_config`` the agent's config must equal it."""
+    def from_pretrained(cls, folder: str | Path) -> ResidualPolicy:
+        """The policy saved in ``folder`` (or in the run folder ``folder``), in ``eval()`` mode."""
         ckpt = read_checkpoint(folder, CHECKPOINT_KIND)
-        config = ResidualConfig(**ckpt.config)
-        if expected_config is not None:
-            check_same_config(expected_config.to_dict(), config.to_dict(), f"{ckpt.path} holds a residual agent "
-                              f"with another config", "Load it without expected_config, or pass the config it was "
-                              f"trained with")
-        agent = ResidualAgent(config)
+        agent = ResidualAgent(ResidualConfig(**ckpt.config))
         agent.load_tensors(ckpt.tensors, str(ckpt.path))
         return cls(ACTPolicy.from_pretrained(ckpt.path / BASE_FOLDER), agent).eval()

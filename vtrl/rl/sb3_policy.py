@@ -69,11 +69,6 @@ def sb3_policy_kwargs(policy_kwargs: Mapping[str, Any]) -> dict[str, Any]:
     return {**kwargs, "activation_fn": ACTIVATIONS[name]}
 
 
-def _constant_schedule(progress_remaining: float) -> float:
-    """The learning-rate schedule a rebuilt policy's (unused) optimiser gets."""
-    return 0.0
-
-
 class SB3Policy(nn.Module):
     """A trained SB3 ``ActorCriticPolicy`` under the evaluation protocol (``vtrl.evaluation``): deterministic
     actions (the Gaussian's mean, clipped to the action bounds) from ``observation_keys`` of one env step.
@@ -95,7 +90,7 @@ class SB3Policy(nn.Module):
             raise ValueError(f"policy: expected an observation space of shape ({sum(observation_dims)},) for "
                              f"{dict(zip(observation_keys, observation_dims))}, found {policy.observation_space.shape}")
         self.policy = policy
-        self._observation_keys = tuple(observation_keys)
+        self.observation_keys = tuple(observation_keys)  # what select_action reads (the evaluation protocol)
         self.observation_dims = tuple(int(d) for d in observation_dims)
         self.policy_kwargs = dict(policy_kwargs)
         space, device = policy.action_space, policy.device
@@ -103,11 +98,6 @@ class SB3Policy(nn.Module):
                              persistent=False)  # (A,)
         self.register_buffer("action_high", torch.as_tensor(space.high, dtype=torch.float32, device=device),
                              persistent=False)  # (A,)
-
-    @property
-    def observation_keys(self) -> tuple[str, ...]:
-        """The observation keys ``select_action`` reads (the evaluation protocol, ``vtrl.evaluation``)."""
-        return self._observation_keys
 
     def env_transforms(self) -> list:
         """Transforms evaluation appends after the VT-MUSE transform: none, SB3 reads the env's own keys."""
@@ -119,12 +109,12 @@ class SB3Policy(nn.Module):
     @torch.no_grad()
     def select_action(self, obs: Mapping[str, Any]) -> torch.Tensor:
         """The deterministic action, (A,) float32 for one env step (or (*B, A) for observations (*B, d_k))."""
-        for key, dim in zip(self._observation_keys, self.observation_dims):
+        for key, dim in zip(self.observation_keys, self.observation_dims):
             if key in obs.keys() and torch.as_tensor(obs[key]).shape[-1:] != (dim,):
                 raise ValueError(f"{key}: expected shape (..., {dim}) (the size the policy was trained on), found "
                                  f"{tuple(torch.as_tensor(obs[key]).shape)}; evaluate with the encoder and env "
                                  f"settings of the policy's run.json")
-        x = observation_vector(obs, self._observation_keys)  # (*B, D)
+        x = observation_vector(obs, self.observation_keys)  # (*B, D)
         batch = x.shape[:-1]
         x = x.reshape(-1, x.shape[-1]).to(self.action_low.device)  # (N, D)
         action = self.policy.get_distribution(x).get_actions(deterministic=True)  # (N, A): the Gaussian's mean
@@ -144,7 +134,7 @@ class SB3Policy(nn.Module):
     def checkpoint_config(self) -> dict[str, Any]:
         """The JSON config that ``from_pretrained`` rebuilds the policy from."""
         return {
-            "observation_keys": list(self._observation_keys),
+            "observation_keys": list(self.observation_keys),
             "observation_dims": list(self.observation_dims),
             "action_low": self.action_low.tolist(),
             "action_high": self.action_high.tolist(),
@@ -171,7 +161,7 @@ class SB3Policy(nn.Module):
         observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(sum(config["observation_dims"]),), dtype=np.float32)
         action_space = gym.spaces.Box(np.asarray(config["action_low"], dtype=np.float32),
                                       np.asarray(config["action_high"], dtype=np.float32), dtype=np.float32)
-        sb3_policy = ActorCriticPolicy(observation_space, action_space, _constant_schedule,
+        sb3_policy = ActorCriticPolicy(observation_space, action_space, lambda _: 0.0,  # the unused optimiser's lr
                                        **sb3_policy_kwargs(config["policy_kwargs"]))
         load_weights(sb3_policy, ckpt.tensors, str(ckpt.path))
         return cls(sb3_policy, config["observation_keys"], config["observation_dims"],

@@ -27,7 +27,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from torch import nn
 from torchrl.data.tensor_specs import Composite, TensorSpec, Unbounded
 from torchrl.envs.transforms import Transform
@@ -248,13 +248,13 @@ class VTMuseTransform(Transform):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         """Features of recorded trajectories (a rollout, or trajectories sampled from a replay buffer), equal
-        to what the env path writes on the same steps.
+        to what the env path writes on the same steps: the steps are replayed through the env path (``_reset``,
+        ``_call``) of a fresh history, so the two agree bit for bit.
 
         ``tensordict`` (*batch, T): the time dim is the one named "time", else the last. Each row's first step
-        starts an episode, and so does every step after a ``("next", "done")``. Writes ``out_key`` and, when
-        the ``("next", ...)`` frames are there, ``("next", out_key)``. Frames are encoded one time step at a
-        time (the rows in one batch), as the env path encodes them, so that the two agree bit for bit when
-        no env was reset alone mid-rollout.
+        starts an episode, and so does every step after a ``("next", "done")`` (those rows reset alone, as in a
+        collector). Writes ``out_key`` and, when the ``("next", ...)`` frames are there, ``("next", out_key)``;
+        then, as in a rollout, a step's frames are the previous step's next frames unless an episode starts.
         """
         if not tensordict.batch_dims:
             raise ValueError("VTMuseTransform.forward: expected a trajectory with a time dim, found batch size []; "
@@ -265,43 +265,31 @@ class VTMuseTransform(Transform):
         batch = td.batch_size
         td = td.reshape(-1, batch[-1])  # (R, T)
         R, T = td.batch_size
-        t = torch.arange(T, device=self.task_id.device).expand(R, T)  # (R, T)
         done = td.get(("next", "done"), None)
-        start = torch.zeros(R, T, dtype=torch.bool, device=t.device)  # (R, T) first steps of episodes
+        start = torch.zeros(R, T, dtype=torch.bool, device=td.device)  # (R, T) first steps of episodes
         start[:, 0] = True
         if done is not None:
-            start[:, 1:] = done.reshape(R, T, -1).any(-1)[:, :-1].to(t.device)
-        episode_start = torch.where(start, t, 0).cummax(dim=1).values  # (R, T) first step of each step's episode
-        slots = window_rows(t, episode_start, self.window_length, self.stride)  # (R, T, L) steps, oldest first
-        # The window of the next frame of step i: this episode's steps up to i, then the next frame as its newest.
-        next_slots = window_rows(t + 1, episode_start, self.window_length, self.stride)[..., :-1]  # (R, T, L-1)
-        task = self._task_ids(torch.Size(batch[:-1])).reshape(-1, 1).expand(-1, T).reshape(R, T)  # (R, T)
-        v, h = self._encode_steps(td)  # (R, T, D) each
-        rows = torch.arange(R, device=t.device)[:, None]  # (R, 1)
-        root, nxt = [], []
+            start[:, 1:] = done.reshape(R, T, -1).any(-1)[:, :-1]
         next_frames = all(("next", key) in td.keys(True, True) for key in self.in_keys)
-        if next_frames:
-            v_next, h_next = self._encode_steps(td.get("next"))  # (R, T, D) each
-        for i in range(T):
-            root.append(self.encoder.encode_tokens(v[rows, slots[:, i]], h[rows, slots[:, i]], task[:, i]))  # (R, Z)
-            if next_frames:
-                V = torch.cat([v[rows, next_slots[:, i]], v_next[:, i, None]], dim=1)  # (R, L, D)
-                H = torch.cat([h[rows, next_slots[:, i]], h_next[:, i, None]], dim=1)  # (R, L, D)
-                nxt.append(self.encoder.encode_tokens(V, H, task[:, i]))  # (R, Z)
         out_key = self.out_keys[0]
-        td.set(out_key, torch.stack(root, dim=1).to(td.device or t.device))  # (R, T, Z)
+        keys = dict(zip(("rgb_key", "tactile_left_key", "tactile_right_key"), self.in_keys), out_key=out_key)
+        replay = VTMuseTransform(self.encoder, self._task_ids(torch.Size(batch[:-1])), **keys)  # (R,) task ids
+        root, nxt = [], []
+        for i in range(T):
+            step = td[:, i].select(*self.in_keys)  # (R,)
+            if i:  # every row steps on; then the rows that start an episode reset
+                features = nxt[-1] if next_frames else replay._call(step).get(out_key)  # (R, Z)
+            if start[:, i].any():
+                features = replay._reset(TensorDict({"_reset": start[:, i, None]}, batch_size=[R]), step).get(out_key)
+            root.append(features)
+            if next_frames:
+                nxt.append(replay._call(td[:, i].get("next").select(*self.in_keys)).get(out_key))  # (R, Z)
+        td.set(out_key, torch.stack(root, dim=1))  # (R, T, Z)
         if next_frames:
-            td.set(("next", out_key), torch.stack(nxt, dim=1).to(td.device or t.device))  # (R, T, Z)
+            td.set(("next", out_key), torch.stack(nxt, dim=1))  # (R, T, Z)
         td = td.reshape(batch)
         td = td.transpose(tdim, -1) if tdim != tensordict.batch_dims - 1 else td
         tensordict.set(out_key, td.get(out_key))
         if next_frames:
             tensordict.set(("next", out_key), td.get(("next", out_key)))
         return tensordict
-
-    def _encode_steps(self, td: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
-        """(R, T) frames -> tokens (R, T, D) x 2, one encode_frames call of R frames per time step."""
-        frames = [td.get(key).to(self.task_id.device) for key in self.in_keys]  # (R, T, ...) each
-        tokens = [self.encoder.encode_frames(*(x[:, i] for x in frames)) for i in range(td.shape[1])]
-        v, h = zip(*tokens)
-        return torch.stack(v, dim=1), torch.stack(h, dim=1)  # (R, T, D) each
