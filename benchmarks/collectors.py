@@ -24,13 +24,13 @@ from typing import Literal
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import vtrl  # noqa: E402,F401  (before torchrl: MUJOCO_GL)
+import envs  # noqa: E402  (before torchrl: MUJOCO_GL)
 import torch  # noqa: E402
 from tensordict.nn import TensorDictModule  # noqa: E402
 from torch import nn  # noqa: E402
 
 from vtrl.rl.collectors import make_collector, sync_weights  # noqa: E402
-from vtrl.rl.env import make_rl_env, make_task_env  # noqa: E402
+from vtrl.rl.env import make_rl_env  # noqa: E402
 from vtrl.training.cli import parse_args  # noqa: E402
 
 TASK = "LiftBottle"
@@ -47,11 +47,8 @@ LAYOUTS = {
 def measure(layout: str, frames: int, frames_per_batch: int) -> dict[str, float]:
     """Start, steady frames/s, ms per weight sync and shutdown seconds of one collection run."""
     backend, create_env, num_collectors = LAYOUTS[layout]
-    probe = make_task_env(TASK)
-    proprio_dim = probe.observation_spec["proprio"].shape[-1]
-    probe.close()
     torch.manual_seed(0)
-    policy = TensorDictModule(nn.Sequential(nn.Linear(proprio_dim, 7), nn.Tanh()), in_keys=["proprio"],
+    policy = TensorDictModule(nn.Sequential(nn.Linear(envs.PROPRIO_DIM, 7), nn.Tanh()), in_keys=["proprio"],
                               out_keys=["action"])
     start = time.perf_counter()
     collector = make_collector(create_env, policy, frames_per_batch=frames_per_batch, total_frames=frames,

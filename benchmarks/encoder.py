@@ -15,7 +15,8 @@ from pathlib import Path
 
 import torch
 
-from encoders import VTMuseConfig, build_stage1, load_preset, save_model, stage1_loss, stage2_from_stage1, stage2_loss
+from encoders import (VTMuseConfig, build_stage1, load_encoder, load_preset, save_model, stage1_loss, stage2_from_stage1,
+                      stage2_loss)
 from vtrl.data import CollectConfig, WindowLoader, collect, open_dataset
 from vtrl.training.cli import parse_args
 
@@ -68,8 +69,6 @@ def main(args: Args):
     stage2 = stage2_from_stage1(tmp / "s1").train()
     s2_rate, s2_wait = train_rate(stage2, stage2_loss, loader, args.steps)
     save_model(tmp / "s2", stage2, cfg, 2)
-    from encoders import load_encoder
-
     encoder = load_encoder(tmp / "s2")
     window = WindowLoader(ds, ds.rows(), cfg.window_length, cfg.stride, 8)
     batch = next(window)

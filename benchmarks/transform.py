@@ -18,6 +18,7 @@ the best of ``--repeats`` runs, in ms per env step (all envs of the batch togeth
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass
 
@@ -35,8 +36,7 @@ from vtrl.transforms import FrameEncodingCounter, VTMuseTransform
 FRAME_KEYS = ("rgb", "tactile_left", "tactile_right")
 
 
-def make_env():
-    return make_task_env("LiftBottle")
+make_env = functools.partial(make_task_env, "LiftBottle")
 
 
 def record(num_envs: int, steps: int) -> TensorDict:

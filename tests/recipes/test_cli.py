@@ -29,7 +29,7 @@ EVALUATORS = ("evaluate", "compare")
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", [f"recipes.{name}" for name in RECIPES] + [f"benchmarks/{name}.py" for name in BENCHMARKS])
+@pytest.mark.parametrize("name", [f"recipes.{n}" for n in RECIPES] + [f"benchmarks/{n}.py" for n in BENCHMARKS])
 def test_help_lists_every_field_of_its_args(name):
     env = {**os.environ, "COLUMNS": "200", "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
     command = [name] if name.endswith(".py") else ["-m", name]

@@ -29,31 +29,20 @@ import numpy as np
 
 from encoders.atomic import write_atomic  # the standard library only: collection stays torch-free
 
-#: Observation keys stored per step, with their dtypes.
-OBS_KEYS = {
-    "rgb": np.uint8,
-    "tactile_left": np.uint8,
-    "tactile_right": np.uint8,
-    "tactile_depth_left": np.float32,
-    "tactile_depth_right": np.float32,
-    "tactile_shear_left": np.float32,
-    "tactile_shear_right": np.float32,
-    "proprio": np.float32,
+#: Keys stored per step: dtype and trailing dimensions (None = any size).
+STEPS = {
+    "rgb": (np.uint8, (None, None, 3)),
+    "tactile_left": (np.uint8, (None, None, 3)),
+    "tactile_right": (np.uint8, (None, None, 3)),
+    "tactile_depth_left": (np.float32, (None, None)),
+    "tactile_depth_right": (np.float32, (None, None)),
+    "tactile_shear_left": (np.float32, (None, None, 2)),
+    "tactile_shear_right": (np.float32, (None, None, 2)),
+    "proprio": (np.float32, (None,)),
+    "action": (np.float32, (7,)),
+    "success": (np.bool_, ()),
 }
-STEP_KEYS = {**OBS_KEYS, "action": np.float32, "success": np.bool_}
-#: Trailing dimensions each key must have (None = any size).
-RANKS = {
-    "rgb": (None, None, 3),
-    "tactile_left": (None, None, 3),
-    "tactile_right": (None, None, 3),
-    "tactile_depth_left": (None, None),
-    "tactile_depth_right": (None, None),
-    "tactile_shear_left": (None, None, 2),
-    "tactile_shear_right": (None, None, 2),
-    "proprio": (None,),
-    "action": (7,),
-    "success": (),
-}
+STEP_KEYS = {k: dtype for k, (dtype, _) in STEPS.items()}
 
 
 class EpisodeFileError(ValueError):
@@ -111,7 +100,7 @@ def validate_steps(steps: dict[str, np.ndarray], source: str) -> int:
         arr = steps[key]
         if arr.dtype != dtype:
             raise EpisodeFileError(f"{source}: {key} must be {np.dtype(dtype)}, found {arr.dtype}")
-        tail = RANKS[key]
+        tail = STEPS[key][1]
         if arr.ndim != 1 + len(tail) or any(t is not None and t != s for t, s in zip(tail, arr.shape[1:])):
             want = "(T, " + ", ".join("*" if t is None else str(t) for t in tail) + ")"
             raise EpisodeFileError(f"{source}: {key} must have shape {want}, found {arr.shape}")

@@ -90,7 +90,6 @@ from tensordict import TensorDict
 from tensordict.nn import TensorDictModuleBase
 from torchrl.collectors import BaseCollector, Collector
 from torchrl.envs import EnvBase
-from torchrl.envs.utils import ExplorationType
 from torchrl.weight_update import SharedMemWeightSyncScheme
 
 #: The ``backend`` values of ``make_collector``.
@@ -99,8 +98,7 @@ BACKENDS = ("direct", "process", "distributed", "ray", "rpc")
 
 def make_collector(create_env: Callable[[], EnvBase], policy: TensorDictModuleBase, *, frames_per_batch: int,
                    total_frames: int, backend: str = "direct", num_collectors: int = 1,
-                   backend_options: dict | None = None, exploration_type: ExplorationType | None = None,
-                   seed: int | None = None) -> BaseCollector:
+                   backend_options: dict | None = None, seed: int | None = None) -> BaseCollector:
     """A synchronous TorchRL collector of ``policy`` in ``create_env()`` envs, yielding ``total_frames //
     frames_per_batch`` batches of exactly ``frames_per_batch`` frames (``batch.numel()``).
 
@@ -116,7 +114,6 @@ def make_collector(create_env: Callable[[], EnvBase], policy: TensorDictModuleBa
         num_collectors: collectors, each with its own env; 1 for ``"direct"``.
         backend_options: keyword arguments of TorchRL's collector class for that backend (``MultiSyncCollector``,
             ``DistributedCollector``, ``RayCollector``, ``RPCCollector``); none for ``"direct"``.
-        exploration_type: how the policy acts while collecting; ``None``: TorchRL's default (``RANDOM``).
         seed: seeds collector i's env with ``seed + i`` (TorchRL derives the seeds of a ``ParallelEnv``'s
             workers from it); ``None``: unseeded.
     """
@@ -149,9 +146,7 @@ def make_collector(create_env: Callable[[], EnvBase], policy: TensorDictModuleBa
         raise ValueError(f"frames_per_batch ({frames_per_batch}) / num_collectors ({num_collectors}) = {share} frames "
                          f"per collector is not a multiple of the env's batch size ({n_env} envs): TorchRL would "
                          f"collect more; use frames_per_batch={-(-share // n_env) * n_env * num_collectors}")
-    kwargs = {"frames_per_batch": frames_per_batch, "total_frames": total_frames}
-    if exploration_type is not None:
-        kwargs["exploration_type"] = exploration_type
+    kwargs = {"frames_per_batch": frames_per_batch, "total_frames": total_frames}  # exploring: TorchRL's RANDOM
     if backend == "direct":
         if seed is not None:
             env.set_seed(seed)

@@ -67,8 +67,11 @@ class BaseActionTransform(Transform):
                                                      device=observation_spec.device)
         return observation_spec
 
+    @torch.no_grad()
     def _plan(self, tensordict: TensorDictBase, rows: torch.Tensor) -> None:
-        """Predict a chunk for the envs ``rows`` from their observations in ``tensordict``."""
+        """Predict a chunk for the envs ``rows`` (R,; maybe none) from their observations in ``tensordict``."""
+        if not rows.numel():
+            return
         obs = {k: tensordict.get(k).reshape(-1, *tensordict.get(k).shape[tensordict.batch_dims:])[rows]
                for k in self.in_keys}  # (R, ...) each
         chunk = self.policy.predict_chunk(obs)[:, : self.n_action_steps]  # (R, n, A)
@@ -91,20 +94,14 @@ class BaseActionTransform(Transform):
             n, device = reset.numel(), next(self.policy.parameters()).device  # where its chunks are predicted
             self.chunk = torch.zeros(n, self.n_action_steps, self.policy.config.action_dim, device=device)
             self.index = torch.zeros(n, dtype=torch.int64, device=device)
-        rows = reset.nonzero().squeeze(-1)
-        if rows.numel():
-            with torch.no_grad():
-                self._plan(tensordict_reset, rows)
+        self._plan(tensordict_reset, reset.nonzero().squeeze(-1))
         return self._write(tensordict_reset)
 
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
         if self.index is None or next_tensordict.batch_size != self.batch_shape:
             raise RuntimeError("BaseActionTransform: reset the env before stepping it")
         self.index += 1
-        rows = (self.index >= self.n_action_steps).nonzero().squeeze(-1)
-        if rows.numel():
-            with torch.no_grad():
-                self._plan(next_tensordict, rows)
+        self._plan(next_tensordict, (self.index >= self.n_action_steps).nonzero().squeeze(-1))
         return self._write(next_tensordict)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
