@@ -7,6 +7,7 @@ the preset gives and any flag overrides them. Fields without a default are requi
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import sys
 from collections.abc import Sequence
@@ -22,13 +23,11 @@ T = TypeVar("T")
 
 def _preset_name(cls, argv: Sequence[str]) -> str | None:
     """The ``--preset`` value on the command line, else the ``preset`` field's default (None if ``cls`` has none)."""
-    for i, arg in enumerate(argv):
-        if arg == "--preset" and i + 1 < len(argv):
-            return argv[i + 1]
-        if arg.startswith("--preset="):
-            return arg.split("=", 1)[1]
     field = {f.name: f for f in dataclasses.fields(cls)}.get("preset")
-    return None if field is None or field.default is dataclasses.MISSING else field.default
+    default = None if field is None or field.default is dataclasses.MISSING else field.default
+    parser = argparse.ArgumentParser(add_help=False, allow_abbrev=False)  # reads --preset alone; tyro the rest
+    parser.add_argument("--preset", default=default)
+    return parser.parse_known_args(argv)[0].preset
 
 
 def parse_args(cls: type[T], argv: Sequence[str] | None = None, description: str | None = None) -> T:
