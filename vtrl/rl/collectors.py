@@ -146,7 +146,7 @@ def make_collector(create_env: Callable[[], EnvBase], policy: TensorDictModuleBa
         raise ValueError(f"frames_per_batch ({frames_per_batch}) / num_collectors ({num_collectors}) = {share} frames "
                          f"per collector is not a multiple of the env's batch size ({n_env} envs): TorchRL would "
                          f"collect more; use frames_per_batch={-(-share // n_env) * n_env * num_collectors}")
-    kwargs = {"frames_per_batch": frames_per_batch, "total_frames": total_frames}  # exploring: TorchRL's RANDOM
+    kwargs = {"frames_per_batch": frames_per_batch, "total_frames": total_frames}
     if backend == "direct":
         if seed is not None:
             env.set_seed(seed)

@@ -46,15 +46,17 @@ class TorchRLVecEnv(VecEnv):
     observation; the final observation is in ``infos[i]["terminal_observation"]``. At an episode's end
     ``infos[i]`` also holds ``"TimeLimit.truncated"`` (truncated and not terminated: SB3 then bootstraps from
     the terminal observation's value), ``"is_success"`` (terminated: the tasks terminate only on success)
-    and ``"episode"`` = {"r": return, "l": length}, as SB3's ``Monitor`` writes it, for ``ep_rew_mean``.
+    and ``"episode"`` = {"r": return, "l": length} (the env's ``RewardSum`` and ``StepCounter``), as SB3's
+    ``Monitor`` writes it, for ``ep_rew_mean``.
 
     Seeding: ``seed(s)`` (SB3 calls it from ``PPO(seed=s)``) makes the next ``reset`` reset env i with
     TorchRL's ``reset(seed=s + i)``, i.e. the Gymnasium env's ``reset(seed=s + i)``; later resets continue
     each env's seeded generator.
 
     Args:
-        env: a TorchRL env of batch size (num_envs,) whose observations hold ``OBSERVATION_KEYS`` and whose
-            action spec is bounded; it is closed by ``close``.
+        env: a TorchRL env of batch size (num_envs,) whose observations hold ``OBSERVATION_KEYS``,
+            ``episode_reward`` and ``step_count`` (``make_rl_env``'s) and whose action spec is bounded; it is
+            closed by ``close``.
     """
 
     def __init__(self, env: EnvBase):
@@ -62,10 +64,11 @@ class TorchRLVecEnv(VecEnv):
             raise ValueError(f"env: expected a batched env of batch size (num_envs,), found {tuple(env.batch_size)}; "
                              f"build it with make_rl_env")
         spec = env.observation_spec
-        missing = [k for k in OBSERVATION_KEYS if k not in spec.keys()]
+        missing = [k for k in (*OBSERVATION_KEYS, "episode_reward", "step_count") if k not in spec.keys()]
         if missing:
-            raise KeyError(f"env: the SB3 baseline observes {list(OBSERVATION_KEYS)}; its observation spec lacks "
-                           f"{missing}: build it with make_rl_env(task, encoder=...)")
+            raise KeyError(f"env: the SB3 baseline observes {list(OBSERVATION_KEYS)} and reads the episodes' return "
+                           f"and length; its observation spec lacks {missing}: build it with make_rl_env(task, "
+                           f"encoder=...)")
         self.observation_dims = tuple(int(spec[k].shape[-1]) for k in OBSERVATION_KEYS)
         action_spec = env.action_spec
         if not hasattr(action_spec, "space") or not hasattr(action_spec.space, "low"):
@@ -75,8 +78,6 @@ class TorchRLVecEnv(VecEnv):
         self._td: TensorDictBase | None = None  # the current observations (the envs' root tensordict)
         self._actions: torch.Tensor | None = None  # (num_envs, A) float32, set by step_async
         num_envs = int(env.batch_size[0])
-        self._returns = np.zeros(num_envs, dtype=np.float64)  # (num_envs,) running episode returns
-        self._lengths = np.zeros(num_envs, dtype=np.int64)  # (num_envs,) running episode lengths
         observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(sum(self.observation_dims),), dtype=np.float32)
         action_space = gym.spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
         super().__init__(num_envs, observation_space, action_space)
@@ -88,8 +89,6 @@ class TorchRLVecEnv(VecEnv):
         self._td = self.env.reset(list_of_kwargs=per_env) if any(per_env) else self.env.reset()
         self._reset_seeds()
         self._reset_options()
-        self._returns[:] = 0.0
-        self._lengths[:] = 0
         self.reset_infos = [{} for _ in range(self.num_envs)]
         return observation_vector(self._td).numpy()  # (num_envs, D)
 
@@ -117,17 +116,15 @@ class TorchRLVecEnv(VecEnv):
         done = following["done"].reshape(n).numpy().copy()  # (n,) bool
         final_obs = observation_vector(following).numpy()  # (n, D): before any reset
         obs = observation_vector(self._td).numpy()  # (n, D): the reset observation where done
-        self._returns += reward
-        self._lengths += 1
+        returns, lengths = following["episode_reward"].reshape(n), following["step_count"].reshape(n)  # (n,) each
         infos: list[dict[str, Any]] = [{} for _ in range(n)]
         for i in np.flatnonzero(done):
             infos[i] = {
                 "terminal_observation": final_obs[i],
                 "TimeLimit.truncated": bool(truncated[i] and not terminated[i]),
                 "is_success": bool(terminated[i]),
-                "episode": {"r": float(self._returns[i]), "l": int(self._lengths[i])},
+                "episode": {"r": float(returns[i]), "l": int(lengths[i])},
             }
-            self._returns[i], self._lengths[i] = 0.0, 0
         return obs, reward, done, infos
 
     def close(self) -> None:
