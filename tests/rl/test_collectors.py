@@ -1,6 +1,7 @@
 """make_collector / sync_weights on every local backend: batch sizes and keys, weight sync (workers use
 new weights after sync_weights and only then), seeding, and the argument errors."""
 
+import copy
 import functools
 import importlib.util
 
@@ -132,3 +133,21 @@ def test_ray_missing_says_how_to_install(env_keys):
     with pytest.raises(ImportError, match=r"pip install ray"):
         make_collector(CREATE_ENV, tiny_policy(env_keys[0]), frames_per_batch=20, total_frames=60, backend="ray",
                        num_collectors=2)
+
+
+def test_sync_weights_first_copies_the_learners_weights_into_the_collectors_copy():
+    """A learner on another device than the envs (``--device cuda``): the collector acts with a copy, which
+    ``sync_weights(collector, copy, learner=...)`` brings up to date, in place, before sending it."""
+    learner = tiny_policy(3)
+    collectors_copy = copy.deepcopy(learner)
+    with torch.no_grad():
+        learner.module[0].weight.add_(1.0)
+    weight = collectors_copy.module[0].weight  # updated in place: the collector keeps running the same tensors
+    sent = []
+
+    class Collector:  # what sync_weights calls on a collector
+        update_policy_weights_ = staticmethod(sent.append)
+
+    sync_weights(Collector(), collectors_copy, learner=learner)
+    assert collectors_copy.module[0].weight is weight and torch.equal(weight, learner.module[0].weight)
+    assert torch.equal(sent[0]["module", "0", "weight"], learner.module[0].weight)
