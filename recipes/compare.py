@@ -14,6 +14,8 @@ and task under ``<out>/results/``, reused when present); the table, the paired c
 act-vt-muse, the verdicts and the learning curves are all computed from those files and from the RL run's
 own per-episode evaluation files. Writes ``report.md``, ``results.json``, ``success.png``,
 ``curves_<task>.png`` and rollout videos of BC-only and RL-tuned act-vt-muse under ``<out>/videos/``.
+Each of the ``--workers`` evaluation processes runs torch on ``--threads`` threads and the policies on
+``--device``. It writes result files and a report, not metrics, so it takes no ``--logger``.
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ from vtrl.evaluation import POLICY_KINDS, evaluate, initial_conditions, write_re
 from vtrl.report import load_results, summarize, write_report
 from vtrl.run_info import RunInfo
 from vtrl.run_lock import locks_out
-from vtrl.training.cli import parse_args
+from vtrl.training.cli import EvaluationArgs, parse_args, torch_device
 
 OURS, TUNED, SB3 = "act-vt-muse (BC)", "act-vt-muse + residual PPO", "SB3 PPO from scratch"
 #: method -> its run folder under <root>/<task>/
@@ -44,7 +46,7 @@ METHODS = {
 
 
 @dataclass
-class Args:
+class Args(EvaluationArgs):
     """Which runs to compare, on how many initial conditions."""
 
     root: str
@@ -53,16 +55,13 @@ class Args:
     """Tasks to compare on."""
     out: str
     """Report folder."""
-    episodes: int = 100
-    """Initial conditions per task (the paper: 100)."""
     videos: int = 2
     """Rollout videos per task of BC-only and RL-tuned ours."""
-    workers: int = 2
-    """Evaluation processes (1: in this process)."""
 
 
 @locks_out
 def main(args: Args) -> Path:
+    torch_device(args)  # --device cuda without a GPU: refused here, before any evaluation
     root, out = Path(args.root), Path(args.out)
 
     # ---------------------------------------------------------------- evaluate every method on the same seeds
@@ -77,7 +76,8 @@ def main(args: Args) -> Path:
             path = out / "results" / task / f"{method.split(' ')[0]}{'-tuned' if method == TUNED else ''}.json"
             if not _is_current(path, args.episodes):
                 videos = args.videos if method in (OURS, TUNED) else 0
-                result = evaluate(folder, task, args.episodes, args.workers, videos, out / "videos" / path.stem)
+                result = evaluate(folder, task, args.episodes, args.workers, videos, out / "videos" / path.stem,
+                                  threads=args.threads, device=args.device)
                 write_result(result, path)
             files.append(path)
             labels[str(path)] = method
@@ -130,10 +130,12 @@ def main(args: Args) -> Path:
 
 
 def _is_current(path: Path, episodes: int) -> bool:
-    """A result file already evaluated on exactly these initial conditions (a resumed comparison)."""
+    """A result file already evaluated on exactly these initial conditions, in the current format (a resumed
+    comparison)."""
     if not path.exists():
         return False
-    return json.loads(path.read_text()).get("seeds") == initial_conditions(episodes)
+    record = json.loads(path.read_text())
+    return "method" in record and record.get("seeds") == initial_conditions(episodes)
 
 
 if __name__ == "__main__":

@@ -5,6 +5,7 @@ import dataclasses
 import importlib
 import json
 import os
+import runpy
 import subprocess
 import sys
 from pathlib import Path
@@ -13,28 +14,38 @@ import pytest
 import torch
 
 from encoders.presets import CONFIG_DIR, load_preset
-from vtrl.training.cli import TorchArgs, parse_args, torch_device
+from vtrl.training.cli import EvaluationArgs, PPOArgs, TorchArgs, parse_args, torch_device
 
 ROOT = Path(__file__).resolve().parents[2]
-#: every recipe with its own Args (rl and sb3_baseline are rewritten on another branch)
-RECIPES = ("bc", "pretrain", "collect", "evaluate", "compare", "pipeline", "demo", "blind_ceiling", "report",
-           "import_episodes")
+#: every recipe with its own Args
+RECIPES = ("bc", "pretrain", "collect", "rl", "sb3_baseline", "evaluate", "compare", "pipeline", "demo",
+           "blind_ceiling", "report", "import_episodes")
 #: recipe -> the presets that are its Args
-PRESETS = {"bc": "bc_*.toml", "pretrain": "pretrain_*.toml", "pipeline": "pipeline_*.toml"}
-TRAINERS = ("bc", "pretrain", "pipeline")
+PRESETS = {"bc": "bc_*.toml", "pretrain": "pretrain_*.toml", "rl": "rl_*.toml", "sb3_baseline": "sb3_*.toml",
+           "pipeline": "pipeline_*.toml"}
+BENCHMARKS = sorted(p.stem for p in (ROOT / "benchmarks").glob("*.py"))
+TRAINERS = ("bc", "pretrain", "rl", "sb3_baseline", "pipeline")
+#: recipes that run policies but log no metrics (they write result files)
+EVALUATORS = ("evaluate", "compare")
+#: what ``--help`` is run on: the recipes' modules and the benchmarks' scripts
+COMMANDS = [f"recipes.{n}" for n in RECIPES] + [f"benchmarks/{n}.py" for n in BENCHMARKS]
 
 
-#: Runs every recipe as ``python -m recipes.<name> --help`` does (its ``__main__`` block, through runpy), in one
-#: interpreter: one start-up and one torch import for all of them. Prints {name: [exit code, stdout, stderr]}.
+#: Runs every recipe as ``python -m recipes.<name> --help`` does, and every benchmark as ``python benchmarks/<name>.py
+#: --help`` does (its ``__main__`` block, through runpy), in one interpreter: one start-up and one torch import for
+#: all of them. Prints {name: [exit code, stdout, stderr]}.
 HELP_ALL = """
 import contextlib, io, json, runpy, sys
 found = {}
 for name in sys.argv[1:]:
-    sys.argv = [f"recipes.{name}", "--help"]
+    sys.argv = [name, "--help"]
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         try:
-            runpy.run_module(f"recipes.{name}", run_name="__main__", alter_sys=True)
+            if name.endswith(".py"):
+                runpy.run_path(name, run_name="__main__")
+            else:
+                runpy.run_module(name, run_name="__main__", alter_sys=True)
             code = 0
         except SystemExit as exit:
             code = exit.code or 0
@@ -46,18 +57,19 @@ print(json.dumps(found))
 @pytest.fixture(scope="module")
 def helps() -> dict:
     env = {**os.environ, "COLUMNS": "200", "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
-    proc = subprocess.run([sys.executable, "-c", HELP_ALL, *RECIPES], cwd=ROOT, env=env, capture_output=True,
+    proc = subprocess.run([sys.executable, "-c", HELP_ALL, *COMMANDS], cwd=ROOT, env=env, capture_output=True,
                           text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", RECIPES)
+@pytest.mark.parametrize("name", COMMANDS)
 def test_help_lists_every_field_of_its_args(name, helps):
     code, stdout, stderr = helps[name]
     assert code == 0, stderr
-    args = importlib.import_module(f"recipes.{name}").Args
+    # a benchmark is a script, not a module of a package
+    args = runpy.run_path(str(ROOT / name))["Args"] if name.endswith(".py") else importlib.import_module(name).Args
     for field in dataclasses.fields(args):
         assert f"--{field.name.replace('_', '-')}" in stdout, f"{name}: --help lacks {field.name}"
 
@@ -79,6 +91,11 @@ def test_the_vocabulary_is_one():
     for name in TRAINERS:
         assert issubclass(importlib.import_module(f"recipes.{name}").Args, TorchArgs), name
         assert {"threads", "device", "logger"} <= fields[name]
+    for name in EVALUATORS:
+        assert issubclass(importlib.import_module(f"recipes.{name}").Args, EvaluationArgs), name
+        assert {"threads", "device", "episodes", "workers"} <= fields[name] and "logger" not in fields[name]
+    from recipes import rl, sb3_baseline
+    assert issubclass(rl.Args, PPOArgs) and issubclass(sb3_baseline.Args, PPOArgs)  # one set of PPO settings
     assert "variant" in fields["bc"] and "policy" in fields["evaluate"]
     banned = {"seed_start", "seed_base", "seeds", "init"}  # the old names of seed and encoder
     for name, names in fields.items():
@@ -96,3 +113,14 @@ def test_bc_flags_override_its_preset():
 def test_device_cuda_without_a_gpu_is_a_clear_error():
     with pytest.raises(SystemExit, match="--device cuda: expected a CUDA device, found none.*pass --device cpu"):
         torch_device(TorchArgs(device="cuda"))
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="the machine has a GPU")
+@pytest.mark.parametrize("name", ("rl", "sb3_baseline", "evaluate", "compare"))
+def test_every_recipe_refuses_device_cuda_without_a_gpu_before_it_starts(name, tmp_path):
+    recipe = importlib.import_module(f"recipes.{name}")
+    values = {"frames": 8, "tasks": ["LiftBottle"]}  # the other required fields: paths that do not exist
+    required = {f.name: values.get(f.name, str(tmp_path / "none")) for f in dataclasses.fields(recipe.Args)
+                if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING}
+    with pytest.raises(SystemExit, match="--device cuda: expected a CUDA device, found none"):
+        recipe.main(recipe.Args(**required, device="cuda"))

@@ -249,7 +249,7 @@ def test_train_writes_a_pickle_free_policy_folder_that_evaluation_can_run(traine
 
 def test_evaluation_runs_the_policy_folder_deterministically(trained, tmp_path):
     first = evaluate(trained, episodes=1, workers=1)  # loads it by config.json's kind, builds the env from run.json
-    assert first["policy"] == "sb3-ppo" and first["episodes"][0]["length"] == HORIZON  # no success: truncated
+    assert first["method"] == "sb3-ppo" and first["episodes"][0]["length"] == HORIZON  # no success: truncated
     # On the dense reward the record carries the trajectory (tests/vtrl/dense_reward.py), so equal is a check.
     dense = save_dense(SB3Policy.from_pretrained(trained), tmp_path / "dense", RunInfo.read(trained))
     once = evaluate(dense, episodes=1, workers=1)

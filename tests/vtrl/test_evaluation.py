@@ -39,7 +39,7 @@ def test_initial_conditions_are_a_fixed_list():
 
 def test_evaluation_is_deterministic_and_records_every_episode(policy_dir, tmp_path):
     first = evaluate(policy_dir, episodes=2, workers=1, videos=1, video_dir=tmp_path / "videos")
-    assert first["task"] == "InsertHDMI" and first["policy"] == "act-vision"
+    assert first["task"] == "InsertHDMI" and first["method"] == "act-vision"
     assert first["seeds"] == initial_conditions(2) == [e["seed"] for e in first["episodes"]]
     assert all(1 <= e["length"] <= envs.TASKS["InsertHDMI"][2] for e in first["episodes"])
     assert (tmp_path / "videos" / first["videos"][0]).stat().st_size > 0
@@ -83,7 +83,7 @@ def test_vt_muse_policies_read_the_transform_feature(tmp_path, monkeypatch):
     monkeypatch.setattr(ACTPolicy, "select_action",
                         lambda self, obs: features.append(obs["vt_feature"].clone()) or select(self, obs))
     first = evaluate(ckpt, episodes=1, workers=1)  # one worker: in this process
-    assert first["policy"] == "act-vt-muse" and len(features) == first["episodes"][0]["length"] == len(frames)
+    assert first["method"] == "act-vt-muse" and len(features) == first["episodes"][0]["length"] == len(frames)
     recorded = {k: torch.stack([torch.as_tensor(f[k]) for f in frames])[None] for k in FRAME_KEYS}  # (1, T, ...)
     task = torch.tensor([encoder_task_id(encoder, "InsertHDMI")])
     expected = offline_features(load_encoder(encoder), recorded, task)[0]  # (T, Z)

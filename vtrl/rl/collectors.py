@@ -85,11 +85,11 @@ import importlib.util
 import socket
 from collections.abc import Callable
 
+import torch
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModuleBase
 from torchrl.collectors import BaseCollector, Collector
 from torchrl.envs import EnvBase
-from torchrl.envs.utils import ExplorationType
 from torchrl.weight_update import SharedMemWeightSyncScheme
 
 #: The ``backend`` values of ``make_collector``.
@@ -98,8 +98,7 @@ BACKENDS = ("direct", "process", "distributed", "ray", "rpc")
 
 def make_collector(create_env: Callable[[], EnvBase], policy: TensorDictModuleBase, *, frames_per_batch: int,
                    total_frames: int, backend: str = "direct", num_collectors: int = 1,
-                   backend_options: dict | None = None, exploration_type: ExplorationType | None = None,
-                   seed: int | None = None) -> BaseCollector:
+                   backend_options: dict | None = None, seed: int | None = None) -> BaseCollector:
     """A synchronous TorchRL collector of ``policy`` in ``create_env()`` envs, yielding ``total_frames //
     frames_per_batch`` batches of exactly ``frames_per_batch`` frames (``batch.numel()``).
 
@@ -115,7 +114,6 @@ def make_collector(create_env: Callable[[], EnvBase], policy: TensorDictModuleBa
         num_collectors: collectors, each with its own env; 1 for ``"direct"``.
         backend_options: keyword arguments of TorchRL's collector class for that backend (``MultiSyncCollector``,
             ``DistributedCollector``, ``RayCollector``, ``RPCCollector``); none for ``"direct"``.
-        exploration_type: how the policy acts while collecting; ``None``: TorchRL's default (``RANDOM``).
         seed: seeds collector i's env with ``seed + i`` (TorchRL derives the seeds of a ``ParallelEnv``'s
             workers from it); ``None``: unseeded.
     """
@@ -149,8 +147,6 @@ def make_collector(create_env: Callable[[], EnvBase], policy: TensorDictModuleBa
                          f"per collector is not a multiple of the env's batch size ({n_env} envs): TorchRL would "
                          f"collect more; use frames_per_batch={-(-share // n_env) * n_env * num_collectors}")
     kwargs = {"frames_per_batch": frames_per_batch, "total_frames": total_frames}
-    if exploration_type is not None:
-        kwargs["exploration_type"] = exploration_type
     if backend == "direct":
         if seed is not None:
             env.set_seed(seed)
@@ -172,13 +168,18 @@ def make_collector(create_env: Callable[[], EnvBase], policy: TensorDictModuleBa
                      backend_options=options, **kwargs)
 
 
-def sync_weights(collector: BaseCollector, policy: TensorDictModuleBase) -> None:
+def sync_weights(collector: BaseCollector, policy: TensorDictModuleBase,
+                 learner: TensorDictModuleBase | None = None) -> None:
     """Make every collector of ``collector`` act with ``policy``'s current weights from its next batch on
-    (the policy given to ``make_collector``, after in-place updates).
+    (the policy given to ``make_collector``, after in-place updates). With ``learner``, the policy being trained
+    on another device (``policy`` is its copy on the envs' device), its weights are first copied into ``policy``.
 
     The weights go as a ``TensorDict``: TorchRL 0.15's direct ``Collector.update_policy_weights_(module)``
     fails (``'Sequential' object has no attribute 'data'``); on the direct backend this copies the weights
     onto themselves, since that collector runs ``policy`` itself."""
+    if learner is not None and learner is not policy:
+        with torch.no_grad():
+            TensorDict.from_module(policy).update_(TensorDict.from_module(learner))
     collector.update_policy_weights_(TensorDict.from_module(policy))
 
 
