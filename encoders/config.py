@@ -90,6 +90,14 @@ class VTMuseConfig:
     """lambda_D, weight of the tactile depth-change prediction (paper: 1)."""
     beta: float = 1e-3
     """Weight of KL(q || p) (paper: 1e-3)."""
+    depth_change_in_contact: bool = True
+    """True: L_depth sums only over the pixels in contact (depth > 0) in both slots of each change, leaving
+    out contact made or lost between them; False: every pixel (the paper). Departure (vtrl issue 11,
+    LiftBottle, quick preset): over every pixel, 98 % of the target's energy is contact made or lost in the
+    masked slots (4235 mm^2 a window, against 32 while the grasped bottle turns), which the visible tactile
+    slots show and which says nothing of the hidden centre of mass (ridge R^2 -0.08); the changes within the
+    contact do (R^2 0.94), and the decoder trained on every pixel missed them (squared error 12 x their
+    energy). In contact only, those windows hold 16 % of the energy and the target keeps its R^2 (0.54)."""
 
     # --- ablations of the paper's tables ---------------------------------------------------------------
     temporal_contrast: bool = True

@@ -4,10 +4,11 @@ and the reconstruction heads, trained by
     L_Stage2 = lambda_I L_rgb + lambda_D L_depth + beta KL(q || p),
 
     L_rgb   = 1/|M| sum_{j in M} || I^_j - I_j ||^2          (pixels in [0, 1], summed over the frame)
-    L_depth = 1/|M| sum_{j in M} || dD^_j - dD_j ||^2        (mm, summed over both pads' pixels)
+    L_depth = 1/|M| sum_{j in M} || m_j (dD^_j - dD_j) ||^2  (mm, summed over both pads' pixels)
 
-each also averaged over the batch; M the K masked slots. The frame encoders (ViTs and projections) are
-frozen from Stage I and stay in eval mode; everything else trains (and, in ``recipes/pretrain``'s last
+each also averaged over the batch; M the K masked slots; m_j = 1 where both D_{j-1} and D_j are in contact
+(> 0), the change of an existing contact (``depth_change_in_contact``, a departure; m_j = 1 everywhere in
+the paper). The frame encoders (ViTs and projections) are frozen from Stage I and stay in eval mode; everything else trains (and, in ``recipes/pretrain``'s last
 ``prior_fit_fraction`` of the steps, only the prior: :func:`prior_fit_loss`). The posterior sees
 U_q = [Q, C, r_c, Y], Y = the true visual tokens (with embeddings and r_c) of the masked slots; it
 shares the memory and readout with the prior and has its own latent Transformer of the same shape.
@@ -54,7 +55,10 @@ class Stage2Model(nn.Module):
 
     def batch_keys(self) -> tuple[str, ...]:
         keys = ("rgb", "tactile_left", "tactile_right", "task_id")
-        return keys + (("delta_depth_left", "delta_depth_right") if self.cfg.depth_prediction else ())
+        if not self.cfg.depth_prediction:
+            return keys
+        depth = ("tactile_depth_left", "tactile_depth_right") if self.cfg.depth_change_in_contact else ()
+        return keys + depth + ("delta_depth_left", "delta_depth_right")
 
     def _latents(self, w: dict, prior_only: bool = False) -> dict:
         """A checked window -> the prior's and the posterior's Gaussians, each (B, Z). ``prior_only``:
@@ -104,6 +108,9 @@ class Stage2Model(nn.Module):
             # delta_depth[:, i - 1] = D_i - D_{i-1}: the masked slots n..L-1 are entries n-1..L-2
             out["depth_target"] = torch.stack([w["delta_depth_left"][:, n - 1:], w["delta_depth_right"][:, n - 1:]],
                                               dim=2)  # (B, K, 2, h, w)
+            if cfg.depth_change_in_contact:
+                d = torch.stack([w["tactile_depth_left"], w["tactile_depth_right"]], dim=2)  # (B, L, 2, h, w)
+                out["depth_in_contact"] = ((d[:, n - 1:-1] > 0) & (d[:, n:] > 0)).float()  # (B, K, 2, h, w): m_j
         return out
 
 
@@ -129,7 +136,8 @@ def stage2_loss(model, batch, generator: torch.Generator | None = None) -> tuple
         loss, logs["rgb"] = loss + cfg.lambda_rgb * rgb, rgb.item()
         logs["rgb_pixel_mse"] = (out["rgb"] - out["rgb_target"]).pow(2).mean().item()
     if "depth" in out:
-        depth = frame_squared_error(out["depth"], out["depth_target"])
+        m = out.get("depth_in_contact", 1.0)  # m_j: the pixels in contact in both slots, or all of them
+        depth = frame_squared_error(m * out["depth"], m * out["depth_target"])
         loss, logs["depth"] = loss + cfg.lambda_depth * depth, depth.item()
         logs["depth_pixel_mse"] = (out["depth"] - out["depth_target"]).pow(2).mean().item()
     logs["loss"] = loss.item()

@@ -19,6 +19,8 @@ def expected_shapes(cfg: VTMuseConfig) -> dict[str, tuple[tuple[int, ...], torch
         "rgb": ((L, S, S, 3), torch.uint8),
         "tactile_left": ((L, h, w, 3), torch.uint8),
         "tactile_right": ((L, h, w, 3), torch.uint8),
+        "tactile_depth_left": ((L, h, w), torch.float32),
+        "tactile_depth_right": ((L, h, w), torch.float32),
         "delta_depth_left": ((L - 1, h, w), torch.float32),
         "delta_depth_right": ((L - 1, h, w), torch.float32),
         "task_id": ((), torch.int64),

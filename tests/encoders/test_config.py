@@ -17,6 +17,7 @@ def test_paper_constants_are_the_defaults():
     assert cfg.trainable_blocks == 3
     assert cfg.lambda_cross == cfg.lambda_temp == cfg.lambda_cons == cfg.lambda_rgb == cfg.lambda_depth == 1.0
     assert cfg.pretrained_visual is None and cfg.pretrained_tactile is None
+    assert cfg.depth_change_in_contact  # the measured departure (vtrl issue 11); False is the paper's L_depth
 
 
 @pytest.mark.parametrize("name", ["encoder_cpu_quick", "encoder_paper"])

@@ -67,6 +67,41 @@ def test_stage2_loss_is_the_weighted_sum(cfg):
     assert abs(rgb.item() - logs["rgb"]) < 1e-3
 
 
+def _depth_loss_by_loops(out, batch, n, in_contact):
+    """1/(B K) sum_{b, j} sum_{pad, pixel} m (dD^ - dD)^2, m from the depth maps pixel by pixel."""
+    total = 0.0
+    for b in range(4):
+        for j in range(2):
+            for pad, side in enumerate(("left", "right")):
+                before, after = batch[f"tactile_depth_{side}"][b, n + j - 1], batch[f"tactile_depth_{side}"][b, n + j]
+                for r in range(before.shape[0]):
+                    for c in range(before.shape[1]):
+                        if in_contact and not (before[r, c] > 0 and after[r, c] > 0):
+                            continue
+                        target = float(after[r, c] - before[r, c])
+                        total += (out["depth"][b, j, pad, r, c].item() - target) ** 2
+    return total / 8
+
+
+@pytest.mark.parametrize("in_contact", [True, False])
+def test_depth_loss_sums_the_change_of_an_existing_contact(in_contact):
+    """Default: only pixels in contact in both slots of a change count (contact made or lost does not);
+    depth_change_in_contact=False is the paper's sum over every pixel."""
+    cfg = tiny_config(depth_change_in_contact=in_contact)
+    batch = make_batch(cfg)
+    for side in ("left", "right"):  # contact made, lost and absent on some pixels
+        d = batch[f"tactile_depth_{side}"]
+        d[d < 0.4] = 0.0
+        batch[f"delta_depth_{side}"] = d[:, 1:] - d[:, :-1]
+    model = Stage2Model(cfg)
+    _, logs = stage2_loss(model, batch, generator=torch.Generator().manual_seed(1))
+    out = model(batch, generator=torch.Generator().manual_seed(1))
+    expected = _depth_loss_by_loops(out, batch, cfg.num_visible, in_contact)
+    assert abs(logs["depth"] - expected) < 1e-4 * expected
+    everywhere = _depth_loss_by_loops(out, batch, cfg.num_visible, False)
+    assert (expected < 0.9 * everywhere) if in_contact else expected == pytest.approx(everywhere)
+
+
 def test_stage2_gradients_skip_the_frozen_frame_encoders(cfg):
     model = Stage2Model(cfg).train()
     assert not model.encoder.visual.training and model.posterior.training

@@ -39,6 +39,7 @@ def contact_windows(cfg, n: int, seed: int) -> tuple[dict, torch.Tensor]:
     rgb[:, :, :3] = torch.where(squeeze[:, :, None, :, None], 250, rgb[:, :, :3]).to(torch.uint8)
     delta = depth[:, 1:] - depth[:, :-1]  # (n, L-1, h, w)
     batch = {"rgb": rgb, "tactile_left": gel(depth, [1.0, 0.6, 0.3]), "tactile_right": gel(depth.flip(-1), [0.3, 0.6, 1.0]),
+             "tactile_depth_left": depth, "tactile_depth_right": depth.flip(-1),
              "delta_depth_left": delta, "delta_depth_right": delta.flip(-1), "task_id": torch.zeros(n, dtype=torch.int64)}
     return batch, d[:, -1]
 
