@@ -36,11 +36,13 @@ log_every = 50
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason=(
-    "suite v1 regression (2026-12-15): ACT's L1 on one LiftBottle demonstration plateaus at 0.07 (4,000 steps; "
-    "a 2x256 MLP on proprio alone reaches 0.025), rounding the short motion segments (the probe lift) to the "
-    "holds around them, so the replay never lifts. Not the cause: the commanded pose (now in proprio), the "
-    "grip waits (now end when the fingers stop), the CVAE, the learning rate, image standardisation, the "
-    "chunk sampler, train/eval mode. strict: fails as soon as the replay works, so the marker goes."))
+    "suite v1 regression (2026-12-15): ACT's L1 on one LiftBottle demonstration plateaus at 0.07-0.10 (lr 1e-3 "
+    "and 3e-4, 1,500-4,000 steps; a 2x256 MLP on proprio alone reaches 0.017 and its replay lifts the bottle), "
+    "rounding the short motion segments (the probe lift) to the holds around them, so the replay never lifts. "
+    "Not the cause: the commanded pose (now in proprio), the grip waits (now end when the fingers stop), the "
+    "CVAE, image standardisation, the chunk sampler, train/eval mode. On 40 demos lr 1e-3 collapses the "
+    "encoder's tokens to one vector (std across tokens 1e-5 after 4 layers): a post-norm stability limit. "
+    "strict: fails as soon as the replay works, so the marker goes."))
 def test_bc_replays_its_demonstration(tmp_path):
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
 
