@@ -33,7 +33,9 @@ from torch import nn
 
 from encoders.atomic import file_sha256, publish_folder
 
-FORMAT, FORMAT_VERSION = "vtrl-checkpoint", 2
+FORMAT, FORMAT_VERSION = "vtrl-checkpoint", 3
+#: The weights file's one metadata key: JSON (sorted keys) of the format, the kind and the config.
+HEADER_KEY = "vtrl"
 CONFIG_FILE, WEIGHTS_FILE, TRAINER_FILE = "config.json", "model.safetensors", "trainer.json"
 OPTIMIZER_TENSORS, OPTIMIZER_META = "optimizer.safetensors", "optimizer.json"
 #: Where a run folder keeps its checkpoint, in the order they are tried: the final policy of an RL or SB3
@@ -73,8 +75,11 @@ def write_checkpoint(folder: str | Path, kind: str, config: Mapping[str, Any], t
     folder = Path(folder)
     config_text = json.dumps(config, sort_keys=True)
     with publish_folder(folder) as tmp:
+        # One header key: safetensors writes its metadata map in a per-process order, so several keys would
+        # make the same weights a different file (and sha256) in each process.
+        header = json.dumps({"format": FORMAT, "kind": kind, "config": json.loads(config_text)}, sort_keys=True)
         _save_tensors({name: t.detach().cpu().contiguous().clone() for name, t in tensors.items()}, tmp / WEIGHTS_FILE,
-                      metadata={"format": FORMAT, "kind": kind, "config": config_text})
+                      metadata={HEADER_KEY: header})
         if optimizer is not None:
             _save_optimizer(tmp, optimizer)
         if trainer is not None:
@@ -110,15 +115,16 @@ def read_checkpoint(folder: str | Path, kind: str | Collection[str]) -> Checkpoi
                              f"found {found[:16]}...; use another checkpoint or save again")
     try:
         with safe_open(str(weights_file), framework="pt") as f:
-            header = f.metadata() or {}
+            metadata = f.metadata() or {}
             tensors = {name: f.get_tensor(name) for name in f.keys()}
+        header = json.loads(metadata[HEADER_KEY]) if HEADER_KEY in metadata else {}
     except (SafetensorError, OSError, ValueError) as err:
         raise ValueError(f"{weights_file} cannot be read as safetensors ({err}): the file is corrupted or "
                          f"truncated; use another checkpoint or save again") from None
     if header.get("format") != FORMAT or header.get("kind") != document["kind"] or "config" not in header:
-        raise ValueError(f"{weights_file} has no {document['kind']!r} config in its header (found "
-                         f"{sorted(header)}): it was not written by write_checkpoint; save again")
-    check_same_config(json.loads(header["config"]), document["config"],
+        raise ValueError(f"{weights_file} has no {document['kind']!r} config in its header (found metadata "
+                         f"{sorted(metadata)}): it was not written by write_checkpoint; save again")
+    check_same_config(header["config"], document["config"],
                       f"{config_file} and {weights_file} come from different saves (the weights' header is expected)",
                       "Restore the matching config.json, or save again")
     trainer = json.loads((folder / TRAINER_FILE).read_text()) if TRAINER_FILE in document["files"] else None
@@ -249,7 +255,7 @@ def _read_document(config_file: Path) -> dict[str, Any]:
     if found != (FORMAT, FORMAT_VERSION):
         raise ValueError(f"{config_file}: expected a checkpoint of format {FORMAT!r} version {FORMAT_VERSION}, found "
                          f"format {found[0]!r} version {found[1]!r}. Checkpoints of the earlier formats "
-                         f"('vtmuse-checkpoint' 1, policy format_version 1) are not converted: rerun the recipe "
+                         f"('vtmuse-checkpoint' 1, policy format_version 1, format_version 2 with its metadata in three keys) are not converted: rerun the recipe "
                          f"that wrote it, into a fresh --out")
     lacking = sorted({"kind", "config", "files"} - set(document))
     if lacking:

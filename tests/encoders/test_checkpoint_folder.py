@@ -2,6 +2,7 @@
 trips, refusal of tampered, mixed, missing and old-format files, crashes mid-publish, and run folders."""
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -123,11 +124,12 @@ def test_wrong_kind_and_corrupted_config(tmp_path):
 @pytest.mark.parametrize("document", [
     {"kind": "act", "format_version": 1, "config": {}},  # the policy folders before issue 12
     {"format": "vtmuse-checkpoint", "version": 1, "stage": 2, "config": {}, "files": {}, "extra": {}},  # the encoder's
+    {"format": "vtrl-checkpoint", "format_version": 2, "kind": "act", "config": {}, "files": {}},  # header in 3 keys
 ])
 def test_an_old_format_folder_says_what_to_do(tmp_path, document):
     (tmp_path / "old").mkdir()
     (tmp_path / "old" / "config.json").write_text(json.dumps(document))
-    with pytest.raises(ValueError, match=r"expected a checkpoint of format 'vtrl-checkpoint' version 2, found .*"
+    with pytest.raises(ValueError, match=r"expected a checkpoint of format 'vtrl-checkpoint' version 3, found .*"
                                          r"rerun the recipe that wrote it"):
         read_checkpoint(tmp_path / "old", ("act", "vt-muse-stage2"))
 
@@ -231,3 +233,22 @@ def test_the_writer_loads_no_torch():
     code = "import sys, encoders.atomic, vtrl.data.episode_file; print('torch' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"
+
+
+SAVE_IN_A_PROCESS = """
+import sys, torch
+from encoders.checkpoint import write_checkpoint
+torch.manual_seed(0)
+write_checkpoint(sys.argv[1], "act", {"b": 1, "a": [2, 3]}, {"w": torch.randn(3, 2), "b": torch.zeros(2)})
+"""
+
+
+def test_the_same_save_in_two_processes_gives_the_same_bytes(tmp_path):
+    """A checkpoint is a function of what is saved: processes (each with its own hash seed) write identical
+    files, so their sha256 agree and runs can be compared by them."""
+    saves = [tmp_path / str(seed) for seed in range(4)]  # safetensors' map order is random: 4 saves, not 2
+    for folder in saves:
+        subprocess.run([sys.executable, "-c", SAVE_IN_A_PROCESS, str(folder)], check=True,
+                       env={**os.environ, "PYTHONHASHSEED": folder.name}, timeout=120)
+    for file in ("config.json", "model.safetensors"):
+        assert len({(folder / file).read_bytes() for folder in saves}) == 1, file

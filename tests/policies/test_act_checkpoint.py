@@ -49,7 +49,8 @@ def test_files_are_json_and_safetensors_not_pickle(tmp_path):
     assert document["kind"] == "act" and document["config"]["variant"] == "act-vt-muse"
     raw = (folder / "model.safetensors").read_bytes()
     header_length = int.from_bytes(raw[:8], "little")
-    assert raw[8:9] == b"{" and json.loads(raw[8 : 8 + header_length])["__metadata__"]["kind"] == "act"
+    metadata = json.loads(raw[8 : 8 + header_length])["__metadata__"]
+    assert raw[8:9] == b"{" and list(metadata) == ["vtrl"] and json.loads(metadata["vtrl"])["kind"] == "act"
     for path in SOURCES.glob("*.py"):
         text = path.read_text()
         assert "torch.save" not in text and "torch.load" not in text and "import pickle" not in text, path.name
