@@ -33,6 +33,7 @@ from vtrl.policies import VARIANTS, ACTConfig, ACTPolicy
 from vtrl.run_info import RunInfo
 from vtrl.run_lock import locks_out
 from vtrl.training.cli import TorchArgs, parse_args, torch_device
+from vtrl.training.device import autocast, compile_modules
 from vtrl.training.logging import make_logger
 from vtrl.transforms import encoder_task_id
 
@@ -123,6 +124,7 @@ def main(args: Args) -> Path:
     else:
         policy = ACTPolicy(cfg, stats).to(device).train()
         optimizer = policy.make_optimizer()
+    compile_modules(args.compile, policy)  # in place: the checkpoint's keys are unchanged
     logger = make_logger(args.logger, out / "logs", f"bc_{args.variant}")
     run = dataclasses.replace(run, resumed_at=start)
     run.write(out)
@@ -137,7 +139,8 @@ def main(args: Args) -> Path:
         if features is not None:
             batch["vt_feature"] = features[position[batch["index"]]]  # (B, D)
         batch = batch.to(device)
-        loss, logs = policy(batch)
+        with autocast(device, args.amp):
+            loss, logs = policy(batch)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         grad_norm = torch.nn.utils.clip_grad_norm_(policy.parameters(), args.grad_clip)

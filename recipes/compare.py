@@ -61,7 +61,7 @@ class Args(EvaluationArgs):
 
 @locks_out
 def main(args: Args) -> Path:
-    torch_device(args)  # --device cuda without a GPU: refused here, before any evaluation
+    device = torch_device(args)  # --device cuda without a GPU: refused here, before any evaluation
     root, out = Path(args.root), Path(args.out)
 
     # ---------------------------------------------------------------- evaluate every method on the same seeds
@@ -77,7 +77,7 @@ def main(args: Args) -> Path:
             if not _is_current(path, args.episodes):
                 videos = args.videos if method in (OURS, TUNED) else 0
                 result = evaluate(folder, task, args.episodes, args.workers, videos, out / "videos" / path.stem,
-                                  threads=args.threads, device=args.device)
+                                  threads=args.threads, device=str(device), amp=args.amp)
                 write_result(result, path)
             files.append(path)
             labels[str(path)] = method

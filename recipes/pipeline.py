@@ -18,7 +18,8 @@ where its recipe can (collection, pretraining, BC and residual PPO and SB3 check
 whose preset or flags give a finished stage other settings is refused before anything runs or is written,
 naming the stage and the fields: a stage rerun silently would leave the later stages (trained on its old
 output) and the report mismatched, and a skipped one would leave ``pipeline.json`` describing budgets that
-never ran. How a stage runs (``RUNTIME_FIELDS``: threads, device, logger, workers) may change between runs.
+never ran. How a stage runs (``RUNTIME_FIELDS``: threads, device, amp, tf32, compile, logger, workers) may change
+between runs.
 """
 
 from __future__ import annotations
@@ -39,14 +40,14 @@ from vtrl.run_lock import locks_out
 from vtrl.training.cli import TorchArgs, parse_args
 
 #: Stage settings that change how a stage runs, not what it computes: a rerun may change them.
-RUNTIME_FIELDS = ("threads", "device", "logger", "workers")
+RUNTIME_FIELDS = ("threads", "device", "amp", "tf32", "compile", "logger", "workers")
 
 
 @dataclass
 class Args(TorchArgs):
-    """What the main job runs; the stages' own settings live in the presets named here. ``device`` and ``logger``
-    go to every training stage and ``device`` to the final evaluations; ``threads`` to pretraining, BC and residual
-    PPO (None: one learner thread there) but not SB3 (its preset's)."""
+    """What the main job runs; the stages' own settings live in the presets named here. ``device``, ``amp`` and
+    ``tf32`` go to every stage that runs torch, ``compile`` and ``logger`` to every training stage, ``threads`` to
+    pretraining, BC and residual PPO (None: one learner thread there) but not SB3 (its preset's)."""
 
     preset: str = "pipeline_cpu_quick"
     """Pipeline preset (``recipes/configs/<name>.toml``) or path; the flags override it."""
@@ -97,29 +98,31 @@ def main(args: Args) -> Path:
     out = Path(args.out)
     data, stage1, stage2 = out / "data", out / "encoder" / "stage1", out / "encoder" / "stage2"
     encoder = str(stage2)
+    device = {"device": args.device, "amp": args.amp, "tf32": args.tf32}  # every stage that runs torch
+    trains = {**device, "compile": args.compile, "logger": args.logger}  # every training stage
     stages = [("collect", collect.main, collect.Args(
         tasks=args.tasks, episodes=args.episodes, out=str(data), image_size=args.image_size,
         tactile_shape=args.tactile_shape, bc_per_task=args.bc_per_task, heldout_per_task=args.heldout_per_task))]
     for n, folder, init, steps in ((1, stage1, None, args.stage1_steps), (2, stage2, str(stage1), args.stage2_steps)):
         stages.append((f"stage{n}", pretrain.main, load_preset(
             pretrain.Args, args.pretrain_preset, preset=args.pretrain_preset, stage=n, data=str(data), out=str(folder),
-            encoder=init, steps=steps, threads=args.threads, device=args.device, logger=args.logger)))
+            encoder=init, steps=steps, threads=args.threads, **trains)))
     for task in args.tasks:
         for variant in args.variants:
             stages.append((f"bc-{task}-{variant}", bc.main, load_preset(
                 bc.Args, args.bc_preset, preset=args.bc_preset, variant=variant, task=task, data=str(data),
                 out=str(out / task / "bc" / variant), encoder=encoder if variant == "act-vt-muse" else None,
-                steps=args.bc_steps, threads=args.threads, device=args.device, logger=args.logger)))
+                steps=args.bc_steps, threads=args.threads, **trains)))
         stages.append((f"rl-{task}", rl.main, load_preset(rl.Args, args.rl_preset, base={
             "policy": str(out / task / "bc" / "act-vt-muse"), "task": task, "frames": args.rl_frames,
             "out": str(out / task / "rl"), "preset": args.rl_preset},
-            episodes=args.rl_eval_episodes, threads=args.threads, device=args.device, logger=args.logger)))
+            episodes=args.rl_eval_episodes, threads=args.threads, **trains)))
         stages.append((f"sb3-{task}", sb3_baseline.main, load_preset(sb3_baseline.Args, sb3_baseline.Args.preset, base={
             "task": task, "encoder": encoder, "frames": args.sb3_frames, "out": str(out / task / "sb3"),
-            "image_size": args.image_size, "tactile_shape": args.tactile_shape}, device=args.device, logger=args.logger)))
+            "image_size": args.image_size, "tactile_shape": args.tactile_shape}, **trains)))
     stages.append(("compare", compare.main, compare.Args(
         root=str(out), tasks=args.tasks, out=str(out / "report"), episodes=args.eval_episodes, videos=args.videos,
-        workers=args.eval_workers, device=args.device)))
+        workers=args.eval_workers, **device)))
 
     # Every finished stage must have run with the settings it gets now: checked before anything is written.
     done = set()

@@ -37,6 +37,7 @@ from vtrl.run_info import RunInfo
 from encoders.presets import load_preset
 from vtrl.run_lock import locks_out
 from vtrl.training.cli import TorchArgs, parse_args, torch_device
+from vtrl.training.device import autocast, compile_modules
 from vtrl.training.distributed import close_world, init_world
 from vtrl.training.logging import make_logger
 from vtrl.training.schedule import warmup_cosine
@@ -154,6 +155,7 @@ def main(args: Args) -> Path:
     else:
         model = build_stage1(cfg) if args.stage == 1 else stage2_from_stage1(init, cfg)
     model = model.to(world.device).train()
+    compile_modules(args.compile, model)  # in place, before DDP wraps it: the checkpoint's keys are unchanged
     params = [p for p in model.parameters() if p.requires_grad]
     optimizer = torch.optim.AdamW(params, lr=args.lr, weight_decay=args.weight_decay)
     if start:
@@ -204,10 +206,11 @@ def main(args: Args) -> Path:
         fit_prior = step >= prior_fit_start
         if fit_prior and step == prior_fit_start and world.is_main:
             bar.write(f"stage 2: steps {prior_fit_start + 1}-{args.steps} fit only the conditional prior (prior_fit_fraction)")
-        if fit_prior:  # the unwrapped model: DDP would wait for gradients of the frozen parts
-            loss, logs = prior_fit_loss(model, batch)
-        else:
-            loss, logs = loss_fn(net, batch, generator=masks_gen, **loss_kwargs)
+        with autocast(world.device, args.amp):
+            if fit_prior:  # the unwrapped model: DDP would wait for gradients of the frozen parts
+                loss, logs = prior_fit_loss(model, batch)
+            else:
+                loss, logs = loss_fn(net, batch, generator=masks_gen, **loss_kwargs)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         if fit_prior and world.size > 1:

@@ -5,8 +5,10 @@
 The frozen BC policy (``--policy``: its checkpoint or run folder, any variant) proposes each action; a
 residual Gaussian actor reading the VT-MUSE feature, proprioception and the base action adds
 a = a_base + 0.1 r (zero at the start, so the first evaluation is the BC policy's). ``--encoder`` gives the
-feature for bases without one (act-vision, act-visuotactile). ``--device cuda`` puts the learner on the GPU;
-the envs, their transforms and the collector's copy of the policy stay on the CPU (``PPOArgs``).
+feature for bases without one (act-vision, act-visuotactile). ``--device cuda`` (or "auto" on a GPU machine) puts
+the learner and the envs' frozen encoder and base policy on the GPU; the envs and the collector's copy of the
+residual actor stay on the CPU (``PPOArgs``). ``--amp bf16`` autocasts the learner's loss and the frozen
+networks, ``--compile`` compiles the encoder's frame ViTs (``vtrl.training.device``).
 
 Reads top to bottom: config -> envs (``make_rl_env``: ``ParallelEnv`` workers, ``VTMuseTransform`` and
 ``BaseActionTransform``) -> models (``ResidualAgent``) -> loss (``GAE``, ``ClipPPOLoss``) -> collector
@@ -45,7 +47,7 @@ from encoders.checkpoint import check_same_config, find_checkpoint, load_optimiz
 from vtrl.evaluation import evaluate, write_result
 from vtrl.policies import ACTPolicy
 from vtrl.policies.act_policy import CHECKPOINT_KIND as ACT_KIND
-from vtrl.rl.collectors import BACKENDS, make_collector, sync_weights
+from vtrl.rl.collectors import BACKENDS, THREADED_BACKENDS, make_collector, sync_weights
 from vtrl.rl.env import make_rl_env
 from vtrl.rl.residual import (AGENT_KIND, LOG_PROB_KEY, OBSERVATION_KEYS, RESIDUAL_KEY, ResidualAgent,
                               ResidualConfig, ResidualPolicy)
@@ -53,6 +55,7 @@ from vtrl.rl.return_scaler import ReturnScaler
 from vtrl.run_info import RunInfo
 from vtrl.run_lock import locks_out
 from vtrl.training.cli import PPOArgs, parse_args, torch_device
+from vtrl.training.device import autocast
 from vtrl.training.logging import make_logger
 
 #: Training episodes draw their initial conditions from here on (demos use 0, 1, ...; evaluation 100000 on).
@@ -140,7 +143,7 @@ def keep_rows_until(episodes_file: Path, frames: int) -> None:
 def main(args: Args) -> Path:
     """Train; returns the final policy folder ``<out>/policy``."""
     # ---------------------------------------------------------------- config
-    device = torch_device(args)  # the learner's; the envs, their transforms and the collector's policy: the CPU
+    device = torch_device(args)  # the learner's and the env transforms'; the envs and the collector's actor: the CPU
     out = Path(args.out)
     policy_dir = find_checkpoint(args.policy, ACT_KIND).resolve()
     bc_run = RunInfo.read(policy_dir)
@@ -157,9 +160,12 @@ def main(args: Args) -> Path:
 
     # ---------------------------------------------------------------- envs
     base = ACTPolicy.from_pretrained(policy_dir)
-    # One env per collector steps in the collector's own process (a ParallelEnv of one only adds a round trip).
+    # One env per collector steps in the collector's own process (a ParallelEnv of one only adds a round trip),
+    # except with the backends that step it in another thread, where it must render in a worker.
+    parallel = args.num_envs > 1 or args.backend in THREADED_BACKENDS
     make_env = functools.partial(make_rl_env, task, encoder, args.num_envs,
-                                 {**bc_run.env, "reward_type": args.reward_type}, base, parallel=args.num_envs > 1)
+                                 {**bc_run.env, "reward_type": args.reward_type}, base, parallel=parallel,
+                                 device=device, amp=args.amp, compile=args.compile)
 
     # ---------------------------------------------------------------- models
     torch.manual_seed(args.seed)
@@ -246,7 +252,8 @@ def main(args: Args) -> Path:
                 sums: dict[str, float] = {}
                 steps = args.epochs * (args.frames_per_batch // args.minibatch_size)
                 for _ in range(steps):
-                    losses = loss_module(buffer.sample())
+                    with autocast(device, args.amp):
+                        losses = loss_module(buffer.sample())
                     total = losses["loss_objective"] + losses["loss_critic"] + losses.get("loss_entropy", 0.0)
                     optimizer.zero_grad(set_to_none=True)
                     total.backward()

@@ -6,8 +6,9 @@ SB3's PPO learns in the same batched TorchRL env stack as residual PPO (``make_r
 in a ``ParallelEnv``, the frozen VT-MUSE transform; ``TorchRLVecEnv`` puts SB3's interface on it),
 observing ``concat(vt_feature, proprio)``, with no BC policy. The settings it shares with residual PPO
 (``vtrl.training.cli.PPOArgs``: the same names and defaults) map onto SB3's ``PPO`` arguments. ``--device
-cuda`` trains and collects with SB3's networks on the GPU; a 64 x 64 MLP is faster on the CPU than behind
-GPU transfers.
+cuda`` (or "auto" on a GPU machine) trains and collects with SB3's networks and runs the frozen encoder on the GPU;
+a 64 x 64 MLP alone is faster on the CPU than behind GPU transfers. ``--amp bf16`` and ``--compile`` apply to the
+frozen encoder (``VTMuseTransform``); SB3's own PPO trains in float32, eagerly.
 
 Reads top to bottom: config -> envs -> model (SB3 ``PPO("MlpPolicy")``) -> resume -> ``model.learn``
 with a callback that logs each finished episode and checkpoints after every update -> the policy.
@@ -160,7 +161,8 @@ def main(args: Args) -> Path:
 
     # ---------------------------------------------------------------- envs
     vec_env = TorchRLVecEnv(make_rl_env(args.task, str(encoder), args.num_envs,
-                                        {**env_kwargs, "reward_type": args.reward_type}, parallel=args.parallel))
+                                        {**env_kwargs, "reward_type": args.reward_type}, parallel=args.parallel,
+                                        device=device, amp=args.amp, compile=args.compile))
 
     # ---------------------------------------------------------------- model
     model = PPO("MlpPolicy", vec_env, seed=args.seed, n_steps=args.frames_per_batch // args.num_envs,

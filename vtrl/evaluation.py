@@ -31,6 +31,7 @@ import envs
 from encoders.atomic import write_atomic
 from encoders.checkpoint import CONFIG_FILE, find_checkpoint
 from vtrl.run_info import RunInfo
+from vtrl.training.device import autocast
 from vtrl.transforms import VTMuseTransform
 from vtrl.video import write_video
 from vtrl.worker_process import worker_pool
@@ -72,12 +73,13 @@ class PolicyActor:
     They are called as a ``TransformedEnv`` calls them (``_reset`` at an episode's first observation,
     ``_call`` at every later one), so the policy reads what it would read in the TorchRL env it trained in.
     ``reset()`` starts an episode (pass it as ``run_episode``'s ``reset``). The policy and the transforms run on
-    ``device``; the actions come back as NumPy arrays.
+    ``device``, under ``amp`` (``vtrl.training.device.autocast``); the actions come back as float32 NumPy arrays.
     """
 
-    def __init__(self, policy, task: str, encoder: str | None = None, device: str | torch.device = "cpu"):
-        self.policy, self.device = policy.to(device), torch.device(device)
-        chain = [VTMuseTransform.from_checkpoint(encoder, task)] if encoder is not None else []
+    def __init__(self, policy, task: str, encoder: str | None = None, device: str | torch.device = "cpu",
+                 amp: str = "none"):
+        self.policy, self.device, self.amp = policy.to(device), torch.device(device), amp
+        chain = [VTMuseTransform.from_checkpoint(encoder, task, device=device)] if encoder is not None else []
         self.transforms = Compose(*chain, *policy.env_transforms()).to(device)
         self.first = True
 
@@ -93,18 +95,20 @@ class PolicyActor:
         return td
 
     def __call__(self, obs: dict) -> np.ndarray:
-        td = self.observe(obs)
-        action = self.policy.select_action({k: td[k] for k in self.policy.observation_keys})
+        with autocast(self.device, self.amp):  # the env transforms' networks and the policy's
+            td = self.observe(obs)
+            action = self.policy.select_action({k: td[k] for k in self.policy.observation_keys})
         return action.to(torch.float32).cpu().numpy()
 
 
 def _evaluate_seeds(policy_dir: str, task: str, seeds: list[int], video_seeds: list[int], video_dir: str | None,
-                    threads: int | None, device: str) -> list[dict]:
-    """Worker: load the policy (on ``device``) and its env once, run the seeds on ``threads`` torch threads."""
+                    threads: int | None, device: str, amp: str) -> list[dict]:
+    """Worker: load the policy (on ``device``, under ``amp``) and its env once, run the seeds on ``threads`` torch
+    threads."""
     if threads:
         torch.set_num_threads(threads)
     run = RunInfo.read(policy_dir)
-    actor = PolicyActor(load_policy(policy_dir), task, run.encoder, device)
+    actor = PolicyActor(load_policy(policy_dir), task, run.encoder, device, amp)
     env = envs.make_env(task, **(run.env or {}))
     records = []
     for seed in seeds:
@@ -119,10 +123,11 @@ def _evaluate_seeds(policy_dir: str, task: str, seeds: list[int], video_seeds: l
 
 def evaluate(policy_dir: str | Path, task: str | None = None, episodes: int = 100, workers: int = 2,
              videos: int = 0, video_dir: str | Path | None = None, seed_base: int = EVAL_SEED_BASE, *,
-             threads: int | None = 1, device: str = "cpu") -> dict:
+             threads: int | None = 1, device: str = "cpu", amp: str = "none") -> dict:
     """Evaluate the policy checkpoint ``policy_dir`` (BC, RL-tuned, SB3; or the run folder that holds it) on
     ``episodes`` fixed initial conditions, in ``workers`` processes (1: this one), each running torch on
-    ``threads`` threads (None: torch's default; one per worker shares the cores) and the policy on ``device``.
+    ``threads`` threads (None: torch's default; one per worker shares the cores) and the policy on ``device``
+    under ``amp`` ("none" or "bf16": ``vtrl.training.device.autocast``).
 
     Returns the result record: ``task``, ``method`` (``RunInfo.method``), ``checkpoint``, ``seeds``,
     ``episodes`` (per-episode ``envs.Episode.record()``: seed, success, return, length) and ``videos`` (files of
@@ -139,7 +144,8 @@ def evaluate(policy_dir: str | Path, task: str | None = None, episodes: int = 10
         raise ValueError("videos > 0 needs a video_dir")
     chunks = [seeds[i::workers] for i in range(workers) if seeds[i::workers]]
     job = functools.partial(_evaluate_seeds, str(policy_dir), task, video_seeds=video_seeds,
-                            video_dir=str(video_dir) if video_dir else None, threads=threads, device=device)
+                            video_dir=str(video_dir) if video_dir else None, threads=threads, device=device,
+                            amp=amp)
     if workers == 1:
         parts = [job(chunks[0])]
     else:

@@ -32,12 +32,14 @@ training process is rank 0 of a ``gloo`` process group and each collector is one
 default ``launcher="mp"`` (the collectors are local processes: how it is tested here) and a free local
 ``tcp_port``.
 
-``"ray"`` (several machines, Ray cluster): TorchRL's ``RayCollector``; Ray is not a vtrl dependency
-(``pip install ray``) and this backend is untested here. ``"rpc"``: TorchRL's ``RPCCollector``
-(torch.distributed.rpc; the launchers and defaults of ``"distributed"``, one port), tested with
-``make_rl_env``'s ``ParallelEnv`` inside. RPC steps the collector in its thread pool, where an env that
-renders with EGL in that process fails (EGL_BAD_ACCESS): with ``"rpc"``, keep the ``ParallelEnv``
-(``parallel=True``), whose workers render.
+``"ray"`` (several machines, Ray cluster): TorchRL's ``RayCollector``, one Ray actor per collector; Ray is
+an optional dependency (``pip install -e .[ray]``). Tested on a local 2-CPU cluster (``ray.init(num_cpus=2)``,
+``tests/rl/test_ray_collector.py``); without a running cluster TorchRL starts a local one (``ray.init()``, or
+``backend_options={"ray_init_config": {...}}``). ``"rpc"``: TorchRL's ``RPCCollector`` (torch.distributed.rpc;
+the launchers and defaults of ``"distributed"``, one port). Both step the collector in a thread pool (Ray:
+TorchRL gives its actors concurrency groups), where an env that renders with EGL in that process fails
+(EGL_BAD_ACCESS): with ``THREADED_BACKENDS``, keep ``make_rl_env``'s ``ParallelEnv`` (``parallel=True``),
+whose workers render; both are tested so.
 
 Launching on several machines (what TorchRL 0.15 needs, from its code)
 ---------------------------------------------------------------------
@@ -57,8 +59,12 @@ Launching on several machines (what TorchRL 0.15 needs, from its code)
   without an error). Without SLURM, TorchRL has no public way to start torch.distributed collector
   nodes: use Ray.
 - ``"ray"``: ``ray start --head --port=6379`` on one node, ``ray start --address=<head>:6379`` on the
-  others, then ``backend_options={"ray_init_config": {"address": "auto"}, "remote_configs":
-  {"num_cpus": num_envs + 1, "memory": ...}}`` (TorchRL's default per collector: 1 CPU, 2 GiB).
+  others, then in the training process ``ray.init(address="<head>:6379")`` (or ``"auto"`` on a cluster node)
+  before ``make_collector``, which then uses that cluster (TorchRL calls ``ray.init`` only when Ray is not
+  initialised), or ``backend_options={"ray_init_config": {"address": "auto"}}``. ``backend_options=
+  {"remote_configs": {"num_cpus": num_envs + 1, "memory": ...}}`` sizes each collector actor (TorchRL's
+  default: 1 CPU, 2 GiB, and 0.2 GPU when the training process sees CUDA). Every node needs this repository
+  installed (``pip install -e .[ray]``): the actors unpickle ``create_env`` and the policy.
 
 Every backend but ``"direct"`` gets a copy of the policy: TorchRL's ``"mp"`` launcher pickles the policy
 through torch.multiprocessing, which moves the caller's parameters into shared memory, so that on one
@@ -94,6 +100,9 @@ from torchrl.weight_update import SharedMemWeightSyncScheme
 
 #: The ``backend`` values of ``make_collector``.
 BACKENDS = ("direct", "process", "distributed", "ray", "rpc")
+#: Backends that step each collector's env in another thread than the one that built it: the env must render in
+#: worker processes (``make_rl_env(..., parallel=True)``), since an EGL context is bound to its thread.
+THREADED_BACKENDS = ("ray", "rpc")
 
 
 def make_collector(create_env: Callable[[], EnvBase], policy: TensorDictModuleBase, *, frames_per_batch: int,
@@ -135,8 +144,8 @@ def make_collector(create_env: Callable[[], EnvBase], policy: TensorDictModuleBa
         raise ValueError(f"frames_per_batch ({frames_per_batch}) is not a multiple of num_collectors "
                          f"({num_collectors}): each collector collects an equal share")
     if backend == "ray" and importlib.util.find_spec("ray") is None:
-        raise ImportError("backend='ray' needs Ray, which is not installed: pip install ray (on every node), or "
-                          "use backend='distributed', which needs only torch")
+        raise ImportError("backend='ray' needs Ray, which is not installed: pip install ray (pip install -e .[ray], "
+                          "on every node), or use backend='distributed', which needs only torch")
 
     env = create_env()
     n_env = env.batch_size.numel()

@@ -10,6 +10,7 @@ observation), ``InitTracker`` (``is_init``), ``RewardSum`` (``episode_reward``) 
 
 from __future__ import annotations
 
+import copy
 import functools
 
 import torch
@@ -32,9 +33,14 @@ def make_task_env(task: str, env_kwargs: dict | None = None) -> GymWrapper:
 
 
 def make_rl_env(task: str, encoder: str | None, num_envs: int = 2, env_kwargs: dict | None = None,
-                base: ACTPolicy | None = None, parallel: bool = True) -> EnvBase:
+                base: ACTPolicy | None = None, parallel: bool = True, *, device: torch.device | str = "cpu",
+                amp: str = "none", compile: bool = False) -> EnvBase:
     """``num_envs`` copies of ``task`` (``ParallelEnv`` workers, or a ``SerialEnv`` with ``parallel=False``)
-    with the VT-MUSE transform of the encoder checkpoint ``encoder`` and, given ``base``, its base actions."""
+    with the VT-MUSE transform of the encoder checkpoint ``encoder`` and, given ``base``, its base actions.
+
+    The envs step on the CPU; the encoder and a copy of ``base`` run on ``device``, with ``amp`` (and the
+    encoder's frame ViTs compiled with ``compile``: ``vtrl.training.device``); their outputs come back float32
+    on the CPU."""
     if num_envs < 1:
         raise ValueError(f"num_envs must be >= 1, got {num_envs}")
     die_with_parent()  # in a collector process (make_collector's backends but "direct"); in the trainer, nothing
@@ -42,8 +48,9 @@ def make_rl_env(task: str, encoder: str | None, num_envs: int = 2, env_kwargs: d
     batched = (ParallelEnv if parallel else SerialEnv)(num_envs, factory)
     transforms = []
     if encoder is not None:
-        transforms.append(VTMuseTransform.from_checkpoint(encoder, task))
+        transforms.append(VTMuseTransform.from_checkpoint(encoder, task, device=device, amp=amp, compile=compile))
     if base is not None:
-        transforms.append(BaseActionTransform(base))
+        on_device = base if next(base.parameters()).device == torch.device(device) else copy.deepcopy(base).to(device)
+        transforms.append(BaseActionTransform(on_device, amp=amp))
     transforms += [InitTracker(), RewardSum(), StepCounter()]
     return TransformedEnv(batched, Compose(*transforms))

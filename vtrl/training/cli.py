@@ -19,6 +19,10 @@ import envs
 from encoders.presets import load_preset
 
 T = TypeVar("T")
+#: ``--device`` values (``vtrl.training.device.resolve_device``): "auto" is CUDA when torch sees a GPU, else the CPU.
+Device = Literal["auto", "cpu", "cuda"]
+#: ``--amp`` values (``vtrl.training.device.autocast``): "bf16" autocasts forward passes to bfloat16.
+Amp = Literal["none", "bf16"]
 
 
 def _preset_name(cls, argv: Sequence[str]) -> str | None:
@@ -42,12 +46,18 @@ def parse_args(cls: type[T], argv: Sequence[str] | None = None, description: str
 
 @dataclasses.dataclass(kw_only=True)
 class DeviceArgs:
-    """The settings of every recipe that runs torch models: threads and device (a base of its ``Args``)."""
+    """The settings of every recipe that runs torch models: threads, device and precision (a base of its
+    ``Args``; ``vtrl.training.device``)."""
 
     threads: int | None = None
     """torch threads (None: torch's default; pretraining under torchrun: cores / processes)."""
-    device: Literal["cpu", "cuda"] = "cpu"
-    """Where the model trains."""
+    device: Device = "auto"
+    """Where the model trains ("auto": CUDA when torch sees a GPU, else the CPU)."""
+    amp: Amp = "none"
+    """Forward passes under bfloat16 autocast ("bf16"; also on the CPU, where its speed depends on the CPU's
+    bf16 support) or in float32 ("none")."""
+    tf32: bool = False
+    """CUDA float32 matmuls and convolutions in TF32 (no effect on the CPU)."""
 
 
 @dataclasses.dataclass(kw_only=True)
@@ -56,6 +66,9 @@ class TorchArgs(DeviceArgs):
 
     logger: Literal["csv", "tensorboard"] = "csv"
     """Metrics logger, writing under ``<out>/logs/``."""
+    compile: bool = False
+    """``torch.compile`` the networks that run every step (in place: checkpoints are unaffected); the first
+    steps compile. On the CPU it did not pay: ``BENCHMARKS.md``, "Device path"."""
 
 
 @dataclasses.dataclass(kw_only=True)
@@ -69,20 +82,22 @@ class EvaluationArgs(DeviceArgs):
     """Evaluation processes (1: in this process)."""
     threads: int | None = 1
     """Torch threads of each evaluation process (None: torch's default)."""
-    device: Literal["cpu", "cuda"] = "cpu"
-    """Where the policy and its encoder run (the envs step on the CPU)."""
+    device: Device = "auto"
+    """Where the policy and its encoder run ("auto": CUDA when torch sees a GPU; the envs step on the CPU)."""
 
 
 def torch_device(args: DeviceArgs):
-    """Set ``args.threads`` (when given) and return ``args.device`` (a ``torch.device``), checked to exist."""
+    """Set ``args.threads`` (when given) and ``args.tf32``, and return the ``torch.device`` of ``args.device``
+    ("auto" resolved; "cuda" checked to exist: ``vtrl.training.device.resolve_device``)."""
     import torch  # here: the collection and expert workers that import this module stay torch-free
+
+    from vtrl.training.device import resolve_device, set_tf32
 
     if args.threads:
         torch.set_num_threads(args.threads)
-    if args.device == "cuda" and not torch.cuda.is_available():
-        raise SystemExit("--device cuda: expected a CUDA device, found none (torch.cuda.is_available() is False): "
-                         "pass --device cpu or run on a machine with a GPU")
-    return torch.device(args.device)
+    device = resolve_device(args.device)
+    set_tf32(args.tf32)
+    return device
 
 
 @dataclasses.dataclass(kw_only=True)
@@ -91,17 +106,19 @@ class PPOArgs(TorchArgs):
     defaults, for 10^4 - 10^5 frames on a CPU; SB3's argument in brackets (a base of their ``Args``)."""
 
     #: Fields a resumed run may change (they do not change what it learns); each recipe adds its own.
-    RESUMABLE: ClassVar[tuple[str, ...]] = ("frames", "preset", "threads", "device", "logger")
+    RESUMABLE: ClassVar[tuple[str, ...]] = ("frames", "preset", "threads", "device", "amp", "tf32", "compile",
+                                            "logger")
 
     frames: int
     """Environment steps in all (a resumed run counts what it did), rounded up to whole batches."""
     seed: int = 0
     threads: int | None = 1
     """Torch threads of the learner (the env workers use 1)."""
-    device: Literal["cpu", "cuda"] = "cpu"
-    """Where the learner trains. Residual PPO's collectors act with a copy of the policy on the CPU, beside the
-    envs and their transforms (a CUDA learner with CPU collectors: the usual split); SB3 collects with its one
-    policy on this device, the observations moved there every step."""
+    device: Device = "auto"
+    """Where the learner trains and the envs' frozen networks (the encoder's ``VTMuseTransform``, residual PPO's
+    base policy) run ("auto": CUDA when torch sees a GPU). The envs step on the CPU, and residual PPO's collectors
+    act with a CPU copy of the small residual actor; SB3 collects with its one policy on this device, the
+    observations moved there every step."""
 
     # --- envs and collection
     num_envs: int = 2

@@ -21,6 +21,7 @@ from torchrl.envs.transforms import Transform
 from torchrl.envs.transforms.utils import _get_reset
 
 from vtrl.policies import ACTPolicy
+from vtrl.training.device import autocast
 
 OUT_KEY = "base_action"
 
@@ -32,12 +33,14 @@ class BaseActionTransform(Transform):
         policy: an ``ACTPolicy`` executing ``n_action_steps`` of each predicted chunk (no temporal
             ensembling: its ensembler state is not per env). Put in ``eval()`` mode and frozen.
         out_key: where the action goes.
+        amp: "bf16" predicts the chunks under bfloat16 autocast (``vtrl.training.device.autocast``); the actions
+            stay float32. The policy runs where its parameters are (move it first to run it elsewhere).
 
     Place it after every transform that writes an observation the policy reads (``VTMuseTransform`` for
     ``act-vt-muse``).
     """
 
-    def __init__(self, policy: ACTPolicy, out_key: str = OUT_KEY):
+    def __init__(self, policy: ACTPolicy, out_key: str = OUT_KEY, amp: str = "none"):
         if not isinstance(policy, ACTPolicy):
             raise TypeError(f"policy: expected an ACTPolicy, found {type(policy).__name__}")
         if policy.config.temporal_ensembling:
@@ -47,6 +50,8 @@ class BaseActionTransform(Transform):
         super().__init__(in_keys=keys, out_keys=[out_key])
         self.policy = policy.eval().requires_grad_(False)
         self.n_action_steps = policy.config.n_action_steps
+        autocast("cpu", amp)  # checks amp now, not at the first step
+        self.amp = amp
         self.register_buffer("chunk", None, persistent=False)  # (B, n_action_steps, A)
         self.register_buffer("index", None, persistent=False)  # (B,) position of the current action
         self.batch_shape: torch.Size | None = None
@@ -74,7 +79,8 @@ class BaseActionTransform(Transform):
             return
         obs = {k: tensordict.get(k).reshape(-1, *tensordict.get(k).shape[tensordict.batch_dims:])[rows]
                for k in self.in_keys}  # (R, ...) each
-        chunk = self.policy.predict_chunk(obs)[:, : self.n_action_steps]  # (R, n, A)
+        with autocast(self.chunk.device, self.amp):
+            chunk = self.policy.predict_chunk(obs)[:, : self.n_action_steps]  # (R, n, A)
         self.chunk[rows] = chunk.to(self.chunk.dtype).clamp(-1.0, 1.0)
         self.index[rows] = 0
 

@@ -35,6 +35,7 @@ from torchrl.envs.transforms.utils import _get_reset
 
 from encoders import load_encoder, read_model
 from vtrl.data.samplers import window_rows
+from vtrl.training.device import autocast, compile_modules
 
 OUT_KEY = "vt_feature"
 
@@ -83,6 +84,11 @@ def encoder_task_id(path: str | Path, task: str) -> int:
     return tasks.index(task)
 
 
+def encoder_device(encoder: nn.Module) -> torch.device:
+    """Where ``encoder``'s parameters are."""
+    return next(encoder.parameters()).device
+
+
 class VTMuseTransform(Transform):
     """Writes ``vt_feature`` (*batch, Z) float32, the frozen encoder's feature of the window ending at
     the current step, into every reset and step output.
@@ -95,6 +101,11 @@ class VTMuseTransform(Transform):
             envs do not emit it): an int for every env, or a tensor of the env's batch shape.
         rgb_key, tactile_left_key, tactile_right_key: the observation keys read.
         out_key: where the feature goes.
+        device: where the encoder runs and the history lives (None: where the encoder is); the frames move there
+            and the features come back to the env's device, float32.
+        amp: "bf16" runs the encoder under bfloat16 autocast (``vtrl.training.device.autocast``); the history
+            and the features stay float32. "none": float32 throughout.
+        compile: ``torch.compile`` the encoder's frame ViTs, the per-step cost (``compile_modules``; in place).
 
     Use it on the batched side of a ``SerialEnv``/``ParallelEnv`` so that each step's frames of all
     envs are encoded in one batch: ``TransformedEnv(ParallelEnv(n, make_env), VTMuseTransform(...))``.
@@ -103,7 +114,8 @@ class VTMuseTransform(Transform):
 
     def __init__(self, encoder: nn.Module, task_id: int | torch.Tensor = 0, *, rgb_key: str = "rgb",
                  tactile_left_key: str = "tactile_left", tactile_right_key: str = "tactile_right",
-                 out_key: str = OUT_KEY):
+                 out_key: str = OUT_KEY, device: torch.device | str | None = None, amp: str = "none",
+                 compile: bool = False):
         missing = [a for a in ("cfg", "feature_dim", "encode_frames", "encode_tokens") if not hasattr(encoder, a)]
         if not isinstance(encoder, nn.Module) or missing:
             raise TypeError(f"encoder: expected a deployable encoder module (encoders.load_encoder(path)), found "
@@ -120,12 +132,16 @@ class VTMuseTransform(Transform):
             raise ValueError(f"task_id: expected values in [0, num_tasks={cfg.num_tasks}), found {task_id.tolist()}; "
                              f"use the task's index in the checkpoint's task list (VTMuseTransform.from_checkpoint)")
         self.register_buffer("task_id", task_id.long(), persistent=False)
+        autocast(encoder_device(encoder), amp)  # checks amp now, not at the first step
+        self.amp = amp
         # The history, allocated at the first full reset: tokens (B, N, D) x 2 and each env's step t in its
         # episode (the newest frame's), (B,).
         self.register_buffer("visual_history", None, persistent=False)
         self.register_buffer("tactile_history", None, persistent=False)
         self.register_buffer("steps", None, persistent=False)
         self.batch_shape: torch.Size | None = None
+        self.to(device if device is not None else encoder_device(encoder))
+        compile_modules(compile, encoder.visual, encoder.tactile)
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, task: str, **kwargs) -> VTMuseTransform:
@@ -186,13 +202,20 @@ class VTMuseTransform(Transform):
                              f"found shape {tuple(self.task_id.shape)}")
         return self.task_id.expand(batch_shape).reshape(-1)  # (B,)
 
+    def _encode_frames(self, frames: list[torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+        """Visual and tactile tokens of single frames, (B, D) each, float32 whatever ``amp``."""
+        with autocast(self.task_id.device, self.amp):
+            v, h = self.encoder.encode_frames(*frames)
+        return v.float(), h.float()
+
     def _features(self) -> torch.Tensor:
-        """mu_p of every env's current window, (B, Z)."""
+        """mu_p of every env's current window, (B, Z) float32."""
         frames = window_rows(self.steps, torch.zeros_like(self.steps), self.window_length, self.stride)  # (B, L)
         envs = torch.arange(len(self.steps), device=frames.device)[:, None]  # (B, 1)
         slots = frames % self.history_length  # (B, L) ring slots, oldest first
         V, H = self.visual_history[envs, slots], self.tactile_history[envs, slots]  # (B, L, D) each
-        return self.encoder.encode_tokens(V, H, self._task_ids(self.batch_shape))  # (B, Z)
+        with autocast(self.task_id.device, self.amp):
+            return self.encoder.encode_tokens(V, H, self._task_ids(self.batch_shape)).float()  # (B, Z)
 
     def _write(self, tensordict: TensorDictBase, features: torch.Tensor) -> TensorDictBase:
         out = features.reshape(*tensordict.batch_size, -1).to(tensordict.device or features.device)  # (*batch, Z)
@@ -215,7 +238,7 @@ class VTMuseTransform(Transform):
             self.visual_history = self.tactile_history = None
         if rows.numel():
             frames = [x[rows] for x in self._frames(tensordict_reset)]  # only the envs that reset
-            v, h = self.encoder.encode_frames(*frames)  # (R, D) each
+            v, h = self._encode_frames(frames)  # (R, D) each
             if self.visual_history is None:
                 shape = (reset.numel(), self.history_length, v.shape[-1])  # (B, N, D)
                 self.visual_history = v.new_zeros(shape)
@@ -237,7 +260,7 @@ class VTMuseTransform(Transform):
         if self.visual_history is None or next_tensordict.batch_size != self.batch_shape:
             raise RuntimeError(f"VTMuseTransform: no history for batch shape {tuple(next_tensordict.batch_size)}; "
                                f"reset the env before stepping it")
-        v, h = self.encoder.encode_frames(*self._frames(next_tensordict))  # (B, D) each
+        v, h = self._encode_frames(self._frames(next_tensordict))  # (B, D) each
         self.steps += 1
         envs, slots = torch.arange(len(self.steps), device=self.steps.device), self.steps % self.history_length
         self.visual_history[envs, slots] = v
@@ -273,7 +296,8 @@ class VTMuseTransform(Transform):
         next_frames = all(("next", key) in td.keys(True, True) for key in self.in_keys)
         out_key = self.out_keys[0]
         keys = dict(zip(("rgb_key", "tactile_left_key", "tactile_right_key"), self.in_keys), out_key=out_key)
-        replay = VTMuseTransform(self.encoder, self._task_ids(torch.Size(batch[:-1])), **keys)  # (R,) task ids
+        replay = VTMuseTransform(self.encoder, self._task_ids(torch.Size(batch[:-1])), **keys,  # (R,) task ids
+                                 amp=self.amp)
         root, nxt = [], []
         for i in range(T):
             step = td[:, i].select(*self.in_keys)  # (R,)
