@@ -77,7 +77,8 @@ def main(args: Args) -> Path:
             if not _is_current(path, args.episodes):
                 videos = args.videos if method in (OURS, TUNED) else 0
                 result = evaluate(folder, task, args.episodes, args.workers, videos, out / "videos" / path.stem,
-                                  threads=args.threads, device=str(device), amp=args.amp)
+                                  threads=args.threads, device=str(device), amp=args.amp,
+                                  tf32=args.tf32)
                 write_result(result, path)
             files.append(path)
             labels[str(path)] = method

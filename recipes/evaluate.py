@@ -38,7 +38,8 @@ def main(args: Args) -> Path:
     device = torch_device(args)  # --device cuda without a GPU: refused here, before the workers start
     out = Path(args.out)
     result = evaluate(args.policy, args.task, args.episodes, args.workers, args.videos, out.parent / "videos",
-                      args.seed, threads=args.threads, device=str(device), amp=args.amp)
+                      args.seed, threads=args.threads, device=str(device), amp=args.amp,
+                      tf32=args.tf32)
     write_result(result, out)
     row = summarize([{**result, "file": str(out)}], lambda r: r["method"])["methods"][result["method"]]["tasks"][result["task"]]
     print(f"{result['method']} on {result['task']}: success {100 * row['rate']:.0f}% "

@@ -31,7 +31,7 @@ import envs
 from encoders.atomic import write_atomic
 from encoders.checkpoint import CONFIG_FILE, find_checkpoint
 from vtrl.run_info import RunInfo
-from vtrl.training.device import autocast
+from vtrl.training.device import autocast, set_tf32
 from vtrl.transforms import VTMuseTransform
 from vtrl.video import write_video
 from vtrl.worker_process import worker_pool
@@ -102,11 +102,12 @@ class PolicyActor:
 
 
 def _evaluate_seeds(policy_dir: str, task: str, seeds: list[int], video_seeds: list[int], video_dir: str | None,
-                    threads: int | None, device: str, amp: str) -> list[dict]:
-    """Worker: load the policy (on ``device``, under ``amp``) and its env once, run the seeds on ``threads`` torch
-    threads."""
+                    threads: int | None, device: str, amp: str, tf32: bool) -> list[dict]:
+    """Worker: load the policy (on ``device``, under ``amp``, TF32 if ``tf32``) and its env once, run the seeds on
+    ``threads`` torch threads."""
     if threads:
         torch.set_num_threads(threads)
+    set_tf32(tf32)  # process-wide flags: a spawned worker starts with torch's defaults
     run = RunInfo.read(policy_dir)
     actor = PolicyActor(load_policy(policy_dir), task, run.encoder, device, amp)
     env = envs.make_env(task, **(run.env or {}))
@@ -123,11 +124,11 @@ def _evaluate_seeds(policy_dir: str, task: str, seeds: list[int], video_seeds: l
 
 def evaluate(policy_dir: str | Path, task: str | None = None, episodes: int = 100, workers: int = 2,
              videos: int = 0, video_dir: str | Path | None = None, seed_base: int = EVAL_SEED_BASE, *,
-             threads: int | None = 1, device: str = "cpu", amp: str = "none") -> dict:
+             threads: int | None = 1, device: str = "cpu", amp: str = "none", tf32: bool = False) -> dict:
     """Evaluate the policy checkpoint ``policy_dir`` (BC, RL-tuned, SB3; or the run folder that holds it) on
     ``episodes`` fixed initial conditions, in ``workers`` processes (1: this one), each running torch on
     ``threads`` threads (None: torch's default; one per worker shares the cores) and the policy on ``device``
-    under ``amp`` ("none" or "bf16": ``vtrl.training.device.autocast``).
+    under ``amp`` ("none" or "bf16": ``vtrl.training.device.autocast``), with CUDA's TF32 if ``tf32``.
 
     Returns the result record: ``task``, ``method`` (``RunInfo.method``), ``checkpoint``, ``seeds``,
     ``episodes`` (per-episode ``envs.Episode.record()``: seed, success, return, length) and ``videos`` (files of
@@ -145,7 +146,7 @@ def evaluate(policy_dir: str | Path, task: str | None = None, episodes: int = 10
     chunks = [seeds[i::workers] for i in range(workers) if seeds[i::workers]]
     job = functools.partial(_evaluate_seeds, str(policy_dir), task, video_seeds=video_seeds,
                             video_dir=str(video_dir) if video_dir else None, threads=threads, device=device,
-                            amp=amp)
+                            amp=amp, tf32=tf32)
     if workers == 1:
         parts = [job(chunks[0])]
     else:

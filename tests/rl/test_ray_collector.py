@@ -3,6 +3,7 @@ last sync_weights and only those, the cluster the caller started reused and left
 (an optional extra: ``pip install -e .[ray]``)."""
 
 import importlib.util
+import os
 
 import pytest
 import torch
@@ -16,9 +17,13 @@ pytestmark = pytest.mark.skipif(importlib.util.find_spec("ray") is None,
 
 @pytest.fixture(scope="module")
 def ray_cluster():
-    """A local Ray cluster of 2 CPUs, as ``ray.init(address=...)`` would join a real one."""
+    """A local Ray cluster of 2 CPUs; with ``RAY_ADDRESS`` set, the running cluster there (``ray start --head
+    --num-cpus 2``, or a real one), which ``ray.init()`` joins."""
     import ray
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    if os.environ.get("RAY_ADDRESS"):
+        ray.init(log_to_driver=False)
+    else:
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
         yield ray
     finally:

@@ -43,7 +43,7 @@ def test_compile_compiles_the_frame_vits_and_only_them(encoder, monkeypatch):
     monkeypatch.setattr(vt_muse, "compile_modules", lambda enabled, *modules: calls.append((enabled, modules)))
     VTMuseTransform(encoder)
     VTMuseTransform(encoder, compile=True)
-    assert calls == [(False, (encoder.visual, encoder.tactile)), (True, (encoder.visual, encoder.tactile))]
+    assert calls == [(True, (encoder.visual, encoder.tactile))]  # once: the first transform compiles nothing
 
 
 def test_a_bad_amp_is_refused_at_construction(encoder):

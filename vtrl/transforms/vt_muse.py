@@ -24,6 +24,7 @@ never call it); and the transform is stateful, like ``CatFrames``, because the f
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import torch
@@ -85,8 +86,8 @@ def encoder_task_id(path: str | Path, task: str) -> int:
 
 
 def encoder_device(encoder: nn.Module) -> torch.device:
-    """Where ``encoder``'s parameters are."""
-    return next(encoder.parameters()).device
+    """Where ``encoder``'s parameters (else its buffers) are; the CPU for a module with neither."""
+    return next(itertools.chain(encoder.parameters(), encoder.buffers()), torch.empty(0)).device
 
 
 class VTMuseTransform(Transform):
@@ -105,7 +106,8 @@ class VTMuseTransform(Transform):
             and the features come back to the env's device, float32.
         amp: "bf16" runs the encoder under bfloat16 autocast (``vtrl.training.device.autocast``); the history
             and the features stay float32. "none": float32 throughout.
-        compile: ``torch.compile`` the encoder's frame ViTs, the per-step cost (``compile_modules``; in place).
+        compile: ``torch.compile`` the encoder's frame ViTs (``visual``, ``tactile``), the per-step cost
+            (``compile_modules``; in place).
 
     Use it on the batched side of a ``SerialEnv``/``ParallelEnv`` so that each step's frames of all
     envs are encoded in one batch: ``TransformedEnv(ParallelEnv(n, make_env), VTMuseTransform(...))``.
@@ -141,7 +143,8 @@ class VTMuseTransform(Transform):
         self.register_buffer("steps", None, persistent=False)
         self.batch_shape: torch.Size | None = None
         self.to(device if device is not None else encoder_device(encoder))
-        compile_modules(compile, encoder.visual, encoder.tactile)
+        if compile:  # the frame ViTs of a deployable encoder, the per-step cost
+            compile_modules(True, encoder.visual, encoder.tactile)
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, task: str, **kwargs) -> VTMuseTransform:
