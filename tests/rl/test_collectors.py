@@ -46,6 +46,22 @@ def set_constant(policy: TensorDictModule, bias: float) -> None:
         linear.bias.fill_(bias)
 
 
+def three_batches(collector, policy: TensorDictModule) -> list:
+    """Collect 3 batches and shut down: a constant policy set in place after batch 0 (so batch 1 is collected
+    before any sync), ``sync_weights`` after batch 1 (batch 2 after it)."""
+    try:
+        batches = []
+        for i, batch in enumerate(collector):
+            batches.append(batch)
+            if i == 0:
+                set_constant(policy, BIAS)
+            elif i == 1:
+                sync_weights(collector, policy)
+    finally:
+        collector.shutdown()
+    return batches
+
+
 CASES = {  # backend -> env factory, num_collectors, whether in-place changes reach it without sync_weights
     "direct": (CREATE_PARALLEL_ENV, 1, True),
     "process": (CREATE_ENV, 2, False),
@@ -66,16 +82,7 @@ def test_batches_and_weight_sync(backend, env_keys):
     collector = make_collector(create_env, policy, frames_per_batch=20, total_frames=60, backend=backend,
                                num_collectors=num_collectors, seed=0)
     constant = torch.tanh(torch.tensor(BIAS))
-    try:
-        batches = []
-        for i, batch in enumerate(collector):
-            batches.append(batch)
-            if i == 0:
-                set_constant(policy, BIAS)  # batch 1: collected before any sync
-            elif i == 1:
-                sync_weights(collector, policy)  # batch 2: after the sync
-    finally:
-        collector.shutdown()
+    batches = three_batches(collector, policy)
     assert not torch.distributed.is_initialized()  # the next distributed collector of this process can start
     assert [b.numel() for b in batches] == [20, 20, 20]
     assert keys | {"action", "done", "terminated", "truncated"} <= set(batches[0].keys())

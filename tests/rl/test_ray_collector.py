@@ -8,8 +8,8 @@ import os
 import pytest
 import torch
 
-from tests.rl.test_collectors import BIAS, CREATE_ENV, CREATE_PARALLEL_ENV, set_constant, tiny_policy
-from vtrl.rl.collectors import THREADED_BACKENDS, make_collector, sync_weights
+from tests.rl.test_collectors import BIAS, CREATE_ENV, CREATE_PARALLEL_ENV, three_batches, tiny_policy
+from vtrl.rl.collectors import THREADED_BACKENDS, make_collector
 
 pytestmark = pytest.mark.skipif(importlib.util.find_spec("ray") is None,
                                 reason="ray is not installed (optional: pip install -e .[ray])")
@@ -44,16 +44,7 @@ def test_ray_collectors_on_a_local_cluster(ray_cluster):
                                num_collectors=2, seed=0,
                                backend_options={"remote_configs": {"num_cpus": 1, "memory": 1024**3}})
     constant = torch.tanh(torch.tensor(BIAS))
-    try:
-        batches = []
-        for i, batch in enumerate(collector):
-            batches.append(batch)
-            if i == 0:
-                set_constant(policy, BIAS)  # batch 1: collected before any sync
-            elif i == 1:
-                sync_weights(collector, policy)  # batch 2: after the sync
-    finally:
-        collector.shutdown()
+    batches = three_batches(collector, policy)
     assert ray_cluster.is_initialized()  # the caller's cluster: TorchRL did not start it, so it leaves it up
     assert [b.numel() for b in batches] == [20, 20, 20]
     assert {"proprio", "rgb", "action"} <= set(batches[0].keys())
