@@ -11,7 +11,7 @@ copies of the same random weights:
   preset (``benchmarks/policy.py``'s synthetic batch); ``compile`` compiles the policy, as ``recipes/bc.py`` does.
 
 The modes take turns within each repeat (so a change in the machine's load hits them alike); the best repeat
-counts. The first calls, which compile, are timed apart. Prints Markdown: ms per step and the ratio to eager
+counts. The set-up and first calls, which compile, are timed apart. Prints Markdown: ms per step and the ratio to eager
 float32 (below 1: faster).
 """
 
@@ -104,8 +104,8 @@ def main(args: Args):
     for name, build in (workloads[w] for w in args.workloads):
         steps, first = {}, {}
         for mode, (compiled, amp) in MODES.items():
-            steps[mode] = build(compiled, amp)
             start = time.perf_counter()
+            steps[mode] = build(compiled, amp)  # the transform's reset: its first encoder call
             steps[mode]()  # compiles when compiled
             steps[mode]()  # a second shape-alike call: some graphs compile again on it
             first[mode] = time.perf_counter() - start
@@ -119,7 +119,8 @@ def main(args: Args):
         reference = best["eager float32"]
         rows += [f"| {name} | {mode} | {best[mode]:.1f} | {best[mode] / reference:.2f} | {first[mode]:.1f} |"
                  for mode in MODES]
-    header = ["| workload | mode | ms / step | ratio to eager float32 | first 2 calls (s) |", "|---|---|---|---|---|"]
+    header = ["| workload | mode | ms / step | ratio to eager float32 | set-up and first calls (s) |",
+              "|---|---|---|---|---|"]
     print(f"CPU, torch {torch.__version__}, {args.threads} torch thread(s), {args.steps} steps x best of "
           f"{args.repeats}, modes interleaved\n\n" + "\n".join(header + rows))
 

@@ -22,7 +22,7 @@ def test_auto_is_cuda_exactly_when_torch_sees_a_gpu(monkeypatch):
 
 def test_cuda_without_a_gpu_and_unknown_names_are_refused(monkeypatch):
     monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
-    with pytest.raises(SystemExit, match=r"--device cuda: expected a CUDA device, found none.*--device cpu \(or auto\)"):
+    with pytest.raises(SystemExit, match=r"--device cuda: expected a CUDA device, found none.*--device cpu \(or auto"):
         resolve_device("cuda")
     with pytest.raises(ValueError, match=r"--device: expected one of \('auto', 'cpu', 'cuda'\), found 'gpu'"):
         resolve_device("gpu")

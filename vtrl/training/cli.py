@@ -68,7 +68,7 @@ class TorchArgs(DeviceArgs):
     """Metrics logger, writing under ``<out>/logs/``."""
     compile: bool = False
     """``torch.compile`` the networks that run every step (in place: checkpoints are unaffected); the first
-    steps compile. On the CPU it did not pay: ``BENCHMARKS.md``, "Device path"."""
+    steps compile. Its effect on the CPU: ``BENCHMARKS.md``, "Device path"."""
 
 
 @dataclasses.dataclass(kw_only=True)

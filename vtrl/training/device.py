@@ -11,8 +11,8 @@ The choices are functions, not branches at the call sites, so the CPU tests run 
 
 bf16 on the CPU is allowed, not refused: torch's CPU autocast runs the same casts (matmuls, convolutions and
 attention in bfloat16, reductions and losses in float32) as on CUDA, which is what lets the tests exercise the
-bf16 path here. Its speed depends on the CPU: fast with AMX or AVX-512 BF16, slower than float32 without them
-(``BENCHMARKS.md``, "Device path"). TF32 has no CPU counterpart: ``set_tf32`` sets CUDA's backend flags, which the
+bf16 path here. Its speed depends on the CPU: on this one (AVX-512 BF16, AMX) it halved the encoder's step
+(``BENCHMARKS.md``, "Device path"); a CPU without bf16 units may run it slower than float32. TF32 has no CPU counterpart: ``set_tf32`` sets CUDA's backend flags, which the
 CPU kernels do not read.
 """
 
