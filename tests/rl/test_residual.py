@@ -1,16 +1,21 @@
 """The residual policy: it is the BC policy at initialisation, its base actions are ACT's own, and it saves
 and loads exactly (no pickle)."""
 
+import functools
+
 import pytest
 import torch
+from torchrl.envs import SerialEnv, TransformedEnv
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
 from vtrl.evaluation import evaluate, load_policy
 from vtrl.policies import ACTPolicy
 from vtrl.rl import ResidualAgent, ResidualConfig, ResidualPolicy, make_rl_env
+from vtrl.rl.env import make_task_env
 from vtrl.rl.residual import BASE_FOLDER
 from vtrl.run_info import RunInfo
 from vtrl.transforms import BaseActionTransform
+from vtrl.transforms.episode_state import EpisodeStateTransform
 
 from ..vtrl.dense_reward import returns_vary, save_dense
 from .conftest import TASK
@@ -66,6 +71,36 @@ def test_an_env_that_resets_alone_replans_alone(bc_dir, tiny_encoder, env_kwargs
     nxt = env.step(out.set("action", env.action_spec.rand()))["next"]
     assert torch.equal(nxt[1]["base_action"], chunk_1[4])  # env 1 goes on with its chunk's next action
     assert torch.equal(nxt[0]["base_action"], transform.chunk[0, 1])
+
+
+def test_a_cloned_residual_env_transform_leaves_the_training_env_alone(bc_dir, tiny_encoder, env_kwargs):
+    """``TransformedEnv(eval_env, train_env.transform.clone())`` on the residual env (VT-MUSE features, base
+    actions): stepping the eval env changes none of the training env's features or base actions (against
+    a twin training env that no eval env ran beside)."""
+    actions = torch.rand(7, 2, 7, generator=torch.Generator().manual_seed(0)) * 2 - 1  # (T, B, A)
+
+    def steps(env, td, ts):
+        out = []
+        for t in ts:
+            td = env.step(td.set("action", actions[t]))
+            out.append(td["next"].select("vt_feature", "base_action").clone())
+            td = step_mdp(td)
+        return td, out
+
+    (train, _), (twin, _) = _env(bc_dir, tiny_encoder, env_kwargs), _env(bc_dir, tiny_encoder, env_kwargs)
+    train.set_seed(0), twin.set_seed(0)
+    td, first = steps(train, train.reset(), range(3))
+    eval_env = TransformedEnv(SerialEnv(2, functools.partial(make_task_env, TASK, env_kwargs)), train.transform.clone())
+    assert all(getattr(t, name) is None for t in eval_env.transform if isinstance(t, EpisodeStateTransform)
+               for name in t.STATE)
+    eval_env.rollout(4)
+    _, second = steps(train, td, range(3, 7))
+    _, reference = steps(twin, twin.reset(), range(7))
+    for got, expected in zip(first + second, reference):
+        assert torch.equal(got["vt_feature"], expected["vt_feature"])
+        assert torch.equal(got["base_action"], expected["base_action"])
+    for env in (train, twin, eval_env):
+        env.close()
 
 
 def test_the_base_must_execute_chunks():

@@ -243,6 +243,28 @@ def test_partial_reset_keeps_other_env_history(encoder):
     assert torch.equal(after["next", "vt_feature"][1], old[1, -3:])
 
 
+def test_a_clone_starts_fresh_and_leaves_the_original_alone(encoder):
+    """TorchRL's evaluation pattern, ``TransformedEnv(eval_env, train_env.transform.clone())``: the clone of a
+    transform that has run has no history, and stepping the eval env leaves the training env's features as
+    they would be without it (against offline ``encode`` of the training env's frames)."""
+    train_env = serial_env(encoder)
+    before = train_env.rollout(4)  # the env stays where the rollout left it
+    eval_env = TransformedEnv(SerialEnv(2, functools.partial(make_env, "PullOutKey")), train_env.transform.clone())
+    assert eval_env.transform.visual_history is None and eval_env.transform.steps is None
+    evaluated = eval_env.rollout(6)
+    close(eval_env)
+    torch.testing.assert_close(evaluated["next", "vt_feature"],
+                               offline_features(encoder, recorded_frames(evaluated), torch.zeros(2, dtype=torch.long))[:, 1:],
+                               rtol=0, atol=1e-6)
+    current = before[:, -1]["next"].exclude("reward", "done", "terminated", "truncated")  # (2,)
+    after = train_env.rollout(3, auto_reset=False, tensordict=current)
+    close(train_env)
+    frames = {k: torch.cat([recorded_frames(before)[k], after["next", k]], 1) for k in FRAME_KEYS}  # (2, 8, ...)
+    reference = offline_features(encoder, frames, torch.zeros(2, dtype=torch.long))  # (2, 8, Z)
+    assert train_env.transform.steps.tolist() == [7, 7]
+    assert torch.equal(after["next", "vt_feature"], reference[:, -3:])
+
+
 # --- the token cache -------------------------------------------------------------------------------------------
 
 

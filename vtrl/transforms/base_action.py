@@ -17,15 +17,15 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDictBase
 from torchrl.data.tensor_specs import Bounded, TensorSpec
-from torchrl.envs.transforms import Transform
 from torchrl.envs.transforms.utils import _get_reset
 
 from vtrl.policies import ACTPolicy
+from vtrl.transforms.episode_state import EpisodeStateTransform
 
 OUT_KEY = "base_action"
 
 
-class BaseActionTransform(Transform):
+class BaseActionTransform(EpisodeStateTransform):
     """Writes ``base_action`` (*batch, A) float32: the frozen ``policy``'s action for the current observation.
 
     Args:
@@ -34,8 +34,11 @@ class BaseActionTransform(Transform):
         out_key: where the action goes.
 
     Place it after every transform that writes an observation the policy reads (``VTMuseTransform`` for
-    ``act-vt-muse``).
+    ``act-vt-muse``). A ``clone()`` starts with no chunks (``EpisodeStateTransform``).
     """
+
+    #: Per env: the chunk being executed (B, n_action_steps, A) and the position of the current action (B,).
+    STATE = ("chunk", "index")
 
     def __init__(self, policy: ACTPolicy, out_key: str = OUT_KEY):
         if not isinstance(policy, ACTPolicy):
@@ -47,9 +50,6 @@ class BaseActionTransform(Transform):
         super().__init__(in_keys=keys, out_keys=[out_key])
         self.policy = policy.eval().requires_grad_(False)
         self.n_action_steps = policy.config.n_action_steps
-        self.register_buffer("chunk", None, persistent=False)  # (B, n_action_steps, A)
-        self.register_buffer("index", None, persistent=False)  # (B,) position of the current action
-        self.batch_shape: torch.Size | None = None
 
     def train(self, mode: bool = True) -> BaseActionTransform:
         """The transform may switch modes; the frozen policy stays in eval mode (no dropout)."""

@@ -30,11 +30,11 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torch import nn
 from torchrl.data.tensor_specs import Composite, TensorSpec, Unbounded
-from torchrl.envs.transforms import Transform
 from torchrl.envs.transforms.utils import _get_reset
 
 from encoders import load_encoder, read_model
 from vtrl.data.samplers import window_rows
+from vtrl.transforms.episode_state import EpisodeStateTransform
 
 OUT_KEY = "vt_feature"
 
@@ -83,7 +83,7 @@ def encoder_task_id(path: str | Path, task: str) -> int:
     return tasks.index(task)
 
 
-class VTMuseTransform(Transform):
+class VTMuseTransform(EpisodeStateTransform):
     """Writes ``vt_feature`` (*batch, Z) float32, the frozen encoder's feature of the window ending at
     the current step, into every reset and step output.
 
@@ -98,8 +98,14 @@ class VTMuseTransform(Transform):
 
     Use it on the batched side of a ``SerialEnv``/``ParallelEnv`` so that each step's frames of all
     envs are encoded in one batch: ``TransformedEnv(ParallelEnv(n, make_env), VTMuseTransform(...))``.
-    Outside an env, ``forward`` computes the same features from recorded trajectories.
+    Outside an env, ``forward`` computes the same features from recorded trajectories. A ``clone()`` starts
+    with no history (``EpisodeStateTransform``), so ``TransformedEnv(eval_env, train_env.transform.clone())``
+    leaves the training env's features alone.
     """
+
+    #: The history, allocated at the first full reset: tokens (B, N, D) x 2 and each env's step t in its
+    #: episode (the newest frame's), (B,).
+    STATE = ("visual_history", "tactile_history", "steps")
 
     def __init__(self, encoder: nn.Module, task_id: int | torch.Tensor = 0, *, rgb_key: str = "rgb",
                  tactile_left_key: str = "tactile_left", tactile_right_key: str = "tactile_right",
@@ -120,12 +126,6 @@ class VTMuseTransform(Transform):
             raise ValueError(f"task_id: expected values in [0, num_tasks={cfg.num_tasks}), found {task_id.tolist()}; "
                              f"use the task's index in the checkpoint's task list (VTMuseTransform.from_checkpoint)")
         self.register_buffer("task_id", task_id.long(), persistent=False)
-        # The history, allocated at the first full reset: tokens (B, N, D) x 2 and each env's step t in its
-        # episode (the newest frame's), (B,).
-        self.register_buffer("visual_history", None, persistent=False)
-        self.register_buffer("tactile_history", None, persistent=False)
-        self.register_buffer("steps", None, persistent=False)
-        self.batch_shape: torch.Size | None = None
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, task: str, **kwargs) -> VTMuseTransform:
