@@ -156,6 +156,7 @@ def main(args: Args) -> Path:
                        "torch_rng": torch.get_rng_state().tolist()}
             save_training_state(ckpt_dir, policy.eval(), optimizer, run, trainer)
             policy.train()
+    logger.close()
     print(f"policy: {ckpt_dir}")
     return ckpt_dir
 

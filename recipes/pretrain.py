@@ -261,6 +261,7 @@ def main(args: Args) -> Path:
               + ", ".join(f"{k} {report['latent'][k]:.4g}" for k in LATENT_SCALARS)
               + f" of {cfg.latent_dim} dimensions")
     if world.is_main:
+        logger.close()
         print(f"checkpoint: {ckpt_dir}")
     close_world(world)
     return ckpt_dir

@@ -292,6 +292,7 @@ def main(args: Args) -> Path:
         finally:
             collector.shutdown()
             bar.close()
+    logger.close()
     policy = save_policy(out / "policy")
     print(f"policy: {policy}")
     return policy

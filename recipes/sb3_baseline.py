@@ -14,9 +14,10 @@ with a callback that logs each finished episode and checkpoints after every upda
 
 Writes ``<out>/policy/`` (safetensors + JSON, evaluable with recipes/evaluate.py), ``<out>/episodes.csv``
 (training episodes), ``<out>/checkpoint/`` (the policy's weights, the optimiser, the step counts and RNG
-state, after every update, atomically) and ``<out>/logs/from_<frames>/progress.csv`` (SB3's log, one
-folder per invocation). The same command resumes after a kill, from the last update: the envs restart
-their episodes on fresh initial conditions. No pickle anywhere (SB3's own ``save`` pickles; not used).
+state, after every update, atomically), ``<out>/logs/from_<frames>/progress.csv`` (SB3's log, one folder
+per invocation) and the same scalars through the ``--logger`` under ``<out>/logs/sb3_ppo``. The same
+command resumes after a kill, from the last update: the envs restart their episodes on fresh initial
+conditions. No pickle anywhere (SB3's own ``save`` pickles; not used).
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ import numpy as np
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.logger import configure
+from stable_baselines3.common.logger import CSVOutputFormat, Logger
 
 import envs
 from encoders.build import ENCODER_KINDS
@@ -42,6 +43,7 @@ from vtrl.rl.sb3_vec_env import TorchRLVecEnv
 from vtrl.run_info import RunInfo
 from vtrl.run_lock import locks_out
 from vtrl.training.cli import PPOArgs, parse_args, torch_device
+from vtrl.training.logging import SB3LoggerOutput, make_logger
 
 #: Columns of ``episodes.csv``: one row per finished episode (``frames``: env steps of all envs so far).
 EPISODE_COLUMNS = ("frames", "env", "success", "return", "length")
@@ -185,8 +187,10 @@ def main(args: Args) -> Path:
     start = model.num_timesteps
     run = dataclasses.replace(run, resumed_at=start)
     run.write(out)
-    model.set_logger(configure(str(out / "logs" / f"from_{start:08d}"), ["csv", *(["tensorboard"] * (
-        args.logger == "tensorboard"))]))
+    log_dir = out / "logs" / f"from_{start:08d}"
+    log_dir.mkdir(parents=True, exist_ok=True)
+    model.set_logger(Logger(str(log_dir), [CSVOutputFormat(str(log_dir / "progress.csv")),
+                                           SB3LoggerOutput(make_logger(args.logger, out / "logs", "sb3_ppo"))]))
     print(f"SB3 PPO on {args.task}: {start} of {args.frames} frames done")
 
     def save() -> None:

@@ -17,6 +17,7 @@ from vtrl.transforms import encoder_task_id
 
 from ..data.conftest import make_steps
 from ..encoders.conftest import assert_same_state
+from ..vtrl.test_logging import read_tensorboard
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY_ACT = """
@@ -92,6 +93,16 @@ def test_every_variant_trains_and_stores_its_statistics(setup, tmp_path, variant
     (val,) = (tmp_path / "logs").rglob("val/l1_loss.csv")  # the held-out episode, at the last step
     step, value = val.read_text().split()[-1].split(",")
     assert int(step) == 2 and float(value) > 0.0
+
+
+def test_logger_tensorboard_writes_the_same_scalars(setup, tmp_path):
+    root, data, _ = setup
+    bc("--variant", "act-vision", "--task", "InsertHole", "--data", str(data), "--out", str(tmp_path),
+       "--preset", str(bc_preset(root, 2)), "--logger", "tensorboard")
+    scalars = read_tensorboard(tmp_path / "logs", "bc_act-vision")
+    assert {"train/l1_loss", "train/grad_norm", "val/l1_loss"} <= set(scalars)
+    assert [step for step, _ in scalars["val/l1_loss"]] == [2] and scalars["val/l1_loss"][0][1] > 0.0
+    assert not list((tmp_path / "logs").rglob("*.csv"))
 
 
 def test_image_statistics_are_per_channel_in_unit_range(setup):

@@ -5,6 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import av
 import cv2
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -18,8 +19,9 @@ def test_demo_writes_video_and_summary(tmp_path):
     task = summary["tasks"]["LiftBottle"]
     episode = task["episodes"][0]
     assert episode["seed"] == 0 and episode["success"] is True and task["success_rate"] == 1.0
-    video = cv2.VideoCapture(str(out / "LiftBottle.mp4"))
-    frames = int(video.get(cv2.CAP_PROP_FRAME_COUNT))
+    with av.open(str(out / "LiftBottle.mp4")) as video:
+        assert video.streams.video[0].codec_context.name == "h264"
+        frames = sum(1 for _ in video.decode(video=0))
     assert frames == episode["length"] + 1  # the reset frame and one per step
     assert not list(out.glob(".*partial*"))
     grid = cv2.imread(str(out / "LiftBottle_touch.png"))

@@ -204,7 +204,8 @@ def test_trained_policy_round_trips_to_the_same_deterministic_actions(encoder, e
 
 def test_train_writes_a_pickle_free_policy_folder_that_evaluation_can_run(trained, encoder, env_kwargs):
     out = trained.parent
-    files = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
+    forwarded = out / "logs" / "sb3_ppo"  # the --logger's copy of SB3's scalars (TorchRL's CSV logger)
+    files = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file() and forwarded not in p.parents)
     assert files == ["checkpoint/config.json", "checkpoint/model.safetensors", "checkpoint/optimizer.json",
                      "checkpoint/optimizer.safetensors", "checkpoint/run.json", "checkpoint/trainer.json",
                      "episodes.csv", "logs/from_00000000/progress.csv", "policy/config.json",
@@ -232,6 +233,8 @@ def test_train_writes_a_pickle_free_policy_folder_that_evaluation_can_run(traine
     assert [int(r["time/total_timesteps"]) for r in progress] == [128, 256]
     # SB3 writes a row before each rollout's update: the second row holds the first update's 4 epochs.
     assert float(progress[-1]["train/n_updates"]) == 4
+    for key, rows in {"time/total_timesteps": ["128,128.0", "256,256.0"], "train/n_updates": ["256,4.0"]}.items():
+        assert (forwarded / "scalars" / f"{key}.csv").read_text().split() == rows, key
 
     policy = SB3Policy.from_pretrained(trained)
     assert policy.eval() is policy and not policy.policy.training

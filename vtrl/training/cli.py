@@ -19,6 +19,8 @@ import envs
 from encoders.presets import load_preset
 
 T = TypeVar("T")
+#: The metric loggers ``--logger`` chooses from (``vtrl.training.logging.make_logger``: TorchRL's).
+LoggerKind = Literal["csv", "tensorboard", "wandb"]
 
 
 def _preset_name(cls, argv: Sequence[str]) -> str | None:
@@ -54,8 +56,9 @@ class DeviceArgs:
 class TorchArgs(DeviceArgs):
     """The settings of every recipe that trains: torch threads, device and logger (a base of its ``Args``)."""
 
-    logger: Literal["csv", "tensorboard"] = "csv"
-    """Metrics logger, writing under ``<out>/logs/``."""
+    logger: LoggerKind = "csv"
+    """Metrics logger (TorchRL's), writing under ``<out>/logs/``: csv, tensorboard (the [tensorboard] extra) or
+    wandb (offline; the [wandb] extra; ``wandb sync`` uploads it later)."""
 
 
 @dataclasses.dataclass(kw_only=True)
