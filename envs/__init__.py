@@ -8,6 +8,7 @@ Importing ``envs`` registers the tasks::
     env = envs.make_env("InsertHole")               # EnvConfig fields as keyword overrides
     expert = envs.make_expert(env)                  # gym.make("vtrl/InsertHole-v1") works too
     episode = envs.run_expert(env, seed=0)          # the episode loop (envs.episode)
+    envs.register_task("Reach", "mypkg.envs:mypkg/Reach-v0")   # any Gymnasium task, by name in the recipes
 
 Rendering uses MuJoCo's offscreen renderer; set ``MUJOCO_GL=egl`` (the default chosen here when
 unset) or ``osmesa`` on machines without EGL. MuJoCo reads the variable when it is first imported:
@@ -24,10 +25,11 @@ from envs.base import PROPRIO_DIM, VisuoTactileEnv, compose_frame  # noqa: E402
 from envs.config import EnvConfig  # noqa: E402
 from envs.episode import Episode, run_episode, run_expert  # noqa: E402
 from envs.experts import ScriptedExpert, make_expert  # noqa: E402
-from envs.registry import TASKS, make_env, register_envs  # noqa: E402
+from envs.registry import TASKS, Task, make_env, register_envs, register_task, resolve_task  # noqa: E402
 from envs.touch import blank_touch  # noqa: E402
 
 register_envs()
 
-__all__ = ["PROPRIO_DIM", "TASKS", "EnvConfig", "Episode", "blank_touch", "ScriptedExpert", "VisuoTactileEnv",
-           "compose_frame", "make_env", "make_expert", "register_envs", "run_episode", "run_expert"]
+__all__ = ["PROPRIO_DIM", "TASKS", "EnvConfig", "Episode", "blank_touch", "ScriptedExpert", "Task", "VisuoTactileEnv",
+           "compose_frame", "make_env", "make_expert", "register_envs", "register_task", "resolve_task", "run_episode",
+           "run_expert"]

@@ -15,7 +15,7 @@ import gymnasium as gym
 import numpy as np
 
 from envs.experts import make_expert
-from envs.registry import process_env
+from envs.registry import Task, process_env
 
 #: Observation keys ``record_expert_episode`` records per step.
 OBS_KEYS = (
@@ -36,7 +36,7 @@ class Episode:
     sim_unstable: bool
     """The episode was truncated because the simulation diverged."""
     hidden: dict = field(default_factory=dict, repr=False)
-    """``info["hidden"]`` at reset: what only touch reveals (never an observation)."""
+    """``info["hidden"]`` at reset: what only touch reveals (never an observation); {} for a task without it."""
     observations: list = field(default_factory=list, repr=False)
     """With ``keep``: the T + 1 observations, reset's first."""
     actions: list = field(default_factory=list, repr=False)
@@ -59,10 +59,13 @@ def run_episode(env: gym.Env, act: Callable[[dict], np.ndarray], seed: int,
     obs, info = env.reset(seed=seed)
     if reset is not None:
         reset()
-    episode = Episode(int(seed), False, 0, 0.0, False, dict(info["hidden"]), [obs] if keep else [])
+    episode = Episode(int(seed), False, 0, 0.0, False, dict(info.get("hidden", {})), [obs] if keep else [])
     while True:
         action = act(obs)
         obs, reward, terminated, truncated, info = env.step(action)
+        if "is_success" not in info:
+            raise KeyError(f"the env's step info has no 'is_success' (found {sorted(info)}): a task must report whether "
+                           f"the episode succeeded in info['is_success'] at every step")
         episode.ret += float(reward)
         episode.length += 1
         if keep:
@@ -75,10 +78,11 @@ def run_episode(env: gym.Env, act: Callable[[dict], np.ndarray], seed: int,
             return episode
 
 
-def run_expert(env: gym.Env, seed: int, noise: float = 0.1, keep: bool = False) -> Episode:
-    """One episode of the task's scripted expert; the expert's noise is seeded with ``seed`` too. With
-    ``keep``, ``labels`` holds the expert's actions before the noise (``ScriptedExpert.intended``)."""
-    expert = make_expert(env, noise=noise, seed=seed)
+def run_expert(env: gym.Env, seed: int, noise: float = 0.1, keep: bool = False, task: str | Task | None = None) -> Episode:
+    """One episode of the task's scripted expert (``make_expert(env, task=task)``); the expert's noise is seeded
+    with ``seed`` too. With ``keep``, ``labels`` holds the expert's actions before the noise
+    (``ScriptedExpert.intended``)."""
+    expert = make_expert(env, noise=noise, seed=seed, task=task)
     labels = []
 
     def act(obs):
@@ -91,7 +95,7 @@ def run_expert(env: gym.Env, seed: int, noise: float = 0.1, keep: bool = False) 
     return episode
 
 
-def record_expert_episode(task: str, seed: int, env_kwargs: dict, noise: float) -> tuple[dict[str, np.ndarray], dict]:
+def record_expert_episode(task: str | Task, seed: int, env_kwargs: dict, noise: float) -> tuple[dict[str, np.ndarray], dict]:
     """One episode of the task's expert (``run_expert``) as arrays, what dataset collection stores.
 
     Returns ``(steps, hidden)``: arrays with one row per step (the observation keys, the observation
@@ -100,7 +104,7 @@ def record_expert_episode(task: str, seed: int, env_kwargs: dict, noise: float) 
     the seed); ``success`` (T,), the task's success after the executed action), and the episode's
     hidden variables.
     """
-    episode = run_expert(process_env(task, env_kwargs), seed, noise, keep=True)
+    episode = run_expert(process_env(task, env_kwargs), seed, noise, keep=True, task=task)
     steps = {k: np.stack([obs[k] for obs in episode.observations[:-1]]) for k in OBS_KEYS}
     steps.update(action=np.stack(episode.labels), success=np.array(episode.successes))
     return steps, episode.hidden

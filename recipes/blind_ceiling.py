@@ -80,7 +80,7 @@ def main(args: Args) -> dict:
             cells.append(f"{100 * k / n:.0f} [{100 * lo:.0f}, {100 * hi:.0f}]")
         print(f"| {task} | {' | '.join(cells)} |")
     if args.out is not None:
-        record = {"seeds": list(seeds), "noise": args.noise, "env_ids": {t: envs.TASKS[t][0] for t in args.tasks},
+        record = {"seeds": list(seeds), "noise": args.noise, "env_ids": {t: envs.TASKS[t].env_id for t in args.tasks},
                   "outcomes": results}
         write_atomic(args.out, json.dumps(record, indent=1))
     return results

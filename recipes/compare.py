@@ -23,9 +23,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
 
-import envs
 from encoders import find_checkpoint
 from vtrl.comparison import evaluation_curve, plot_curves, training_curve, verdicts
 from vtrl.evaluation import POLICY_KINDS, evaluate, initial_conditions, write_result
@@ -51,8 +49,8 @@ class Args(EvaluationArgs):
 
     root: str
     """The main job's run folder (recipes/pipeline.py)."""
-    tasks: list[Literal[tuple(envs.TASKS)]]
-    """Tasks to compare on."""
+    tasks: list[str]
+    """Tasks to compare on (registered names, ``envs.TASKS``)."""
     out: str
     """Report folder."""
     videos: int = 2

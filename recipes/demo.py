@@ -37,7 +37,7 @@ def main(args: Args) -> Path:
     args.out.mkdir(parents=True, exist_ok=True)
     summary = {"config": {**asdict(args), "out": str(args.out)}, "tasks": {}}
     for task in args.tasks:
-        env_id = envs.TASKS[task][0]
+        env_id = envs.TASKS[task].env_id
         env = envs.make_env(task)
         start = time.perf_counter()
         episodes = [envs.run_expert(env, args.seed + i, args.noise, keep=True) for i in range(args.episodes)]

@@ -52,8 +52,8 @@ class Args(TorchArgs):
     """Pipeline preset (``recipes/configs/<name>.toml``) or path; the flags override it."""
     out: str = "runs/main"
     """The job's run folder."""
-    tasks: list[Literal[tuple(envs.TASKS)]] = field(default_factory=lambda: ["LiftBottle"])
-    """Tasks, each one end to end."""
+    tasks: list[str] = field(default_factory=lambda: ["LiftBottle"])
+    """Tasks, each one end to end: the built-ins or any registered with an expert (``envs.register_task``)."""
     episodes: int = 60
     """Demonstrations per task: the BC split (``bc_per_task``) plus the held-out split and the rest for pretraining."""
     bc_per_task: int = 50

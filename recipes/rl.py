@@ -39,6 +39,7 @@ from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 from tqdm import tqdm
 
+import envs
 from encoders import ENCODER_KINDS, load_encoder
 from encoders.atomic import write_atomic
 from encoders.checkpoint import check_same_config, find_checkpoint, load_optimizer, read_checkpoint, write_checkpoint
@@ -158,7 +159,8 @@ def main(args: Args) -> Path:
     # ---------------------------------------------------------------- envs
     base = ACTPolicy.from_pretrained(policy_dir)
     # One env per collector steps in the collector's own process (a ParallelEnv of one only adds a round trip).
-    make_env = functools.partial(make_rl_env, task, encoder, args.num_envs,
+    # The Task itself, not its name: collector processes know no envs.register_task of this one.
+    make_env = functools.partial(make_rl_env, envs.resolve_task(task), encoder, args.num_envs,
                                  {**bc_run.env, "reward_type": args.reward_type}, base, parallel=args.num_envs > 1)
 
     # ---------------------------------------------------------------- models
@@ -264,7 +266,7 @@ def main(args: Args) -> Path:
 
                 # log: one row per finished episode, then the scalars
                 done = data.get(("next", "done"))[..., 0]  # (E, T)
-                success = data.get(("next", "terminated"))[..., 0][done]
+                success = data.get(("next", "is_success"))[..., 0][done]
                 returns = data.get(("next", "episode_reward"))[..., 0][done]
                 lengths = data.get(("next", "step_count"))[..., 0][done]
                 episodes_file = out / "episodes.csv"

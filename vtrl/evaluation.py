@@ -75,9 +75,9 @@ class PolicyActor:
     ``device``; the actions come back as NumPy arrays.
     """
 
-    def __init__(self, policy, task: str, encoder: str | None = None, device: str | torch.device = "cpu"):
+    def __init__(self, policy, task: str | envs.Task, encoder: str | None = None, device: str | torch.device = "cpu"):
         self.policy, self.device = policy.to(device), torch.device(device)
-        chain = [VTMuseTransform.from_checkpoint(encoder, task)] if encoder is not None else []
+        chain = [VTMuseTransform.from_checkpoint(encoder, envs.resolve_task(task).name)] if encoder is not None else []
         self.transforms = Compose(*chain, *policy.env_transforms()).to(device)
         self.first = True
 
@@ -98,7 +98,7 @@ class PolicyActor:
         return action.to(torch.float32).cpu().numpy()
 
 
-def _evaluate_seeds(policy_dir: str, task: str, seeds: list[int], video_seeds: list[int], video_dir: str | None,
+def _evaluate_seeds(policy_dir: str, task: envs.Task, seeds: list[int], video_seeds: list[int], video_dir: str | None,
                     threads: int | None, device: str) -> list[dict]:
     """Worker: load the policy (on ``device``) and its env once, run the seeds on ``threads`` torch threads."""
     if threads:
@@ -110,7 +110,7 @@ def _evaluate_seeds(policy_dir: str, task: str, seeds: list[int], video_seeds: l
     for seed in seeds:
         episode = envs.run_episode(env, actor, seed, reset=actor.reset, keep=seed in video_seeds)
         if episode.observations:
-            write_video(Path(video_dir) / f"{task}_{seed}.mp4", [envs.compose_frame(o) for o in episode.observations],
+            write_video(Path(video_dir) / f"{task.name}_{seed}.mp4", [envs.compose_frame(o) for o in episode.observations],
                         fps=envs.EnvConfig().control_hz)
         records.append(episode.record())
     env.close()
@@ -130,15 +130,14 @@ def evaluate(policy_dir: str | Path, task: str | None = None, episodes: int = 10
     """
     policy_dir = find_checkpoint(policy_dir, POLICY_KINDS)
     run = RunInfo.read(policy_dir)
-    task = task or run.task
-    if task not in envs.TASKS:
-        raise ValueError(f"unknown task {task!r}; choose from {sorted(envs.TASKS)}")
+    spec = envs.resolve_task(task or run.task)  # the Task goes to the workers: they know no register_task of ours
+    task = spec.name
     seeds = initial_conditions(episodes, seed_base)
     video_seeds = seeds[:videos]
     if videos and video_dir is None:
         raise ValueError("videos > 0 needs a video_dir")
     chunks = [seeds[i::workers] for i in range(workers) if seeds[i::workers]]
-    job = functools.partial(_evaluate_seeds, str(policy_dir), task, video_seeds=video_seeds,
+    job = functools.partial(_evaluate_seeds, str(policy_dir), spec, video_seeds=video_seeds,
                             video_dir=str(video_dir) if video_dir else None, threads=threads, device=device)
     if workers == 1:
         parts = [job(chunks[0])]

@@ -12,7 +12,7 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 
 import envs
 
-TASK_IDS = [spec[0] for spec in envs.TASKS.values()]
+TASK_IDS = [task.env_id for task in envs.TASKS.values()]
 
 
 def sb3_check_env(env):

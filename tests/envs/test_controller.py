@@ -17,7 +17,7 @@ def tracking_error(env):
 
 
 def test_the_target_integrates_the_actions():
-    env = gym.make(envs.TASKS["LiftBottle"][0])
+    env = gym.make(envs.TASKS["LiftBottle"].env_id)
     env.reset(seed=0)
     u = env.unwrapped
     start_pos, start_quat = u.target_pos, u.target_quat
@@ -41,7 +41,7 @@ def test_the_target_integrates_the_actions():
 def test_a_heavy_off_centre_load_does_not_drag_the_hand_off_its_target():
     """The heaviest load of any task: LiftBottle's heaviest bottle, grasped at its visible centre
     (the touch-blind grasp) with the ballast at the end, so that it pulls and twists the hand."""
-    env = gym.make(envs.TASKS["LiftBottle"][0])
+    env = gym.make(envs.TASKS["LiftBottle"].env_id)
     space = env.unwrapped.hidden_space
     heavy = {k: float(space[k].high) for k in space.spaces}
     obs, _ = env.reset(seed=2, options={"hidden": heavy})
@@ -71,7 +71,7 @@ def test_a_heavy_off_centre_load_does_not_drag_the_hand_off_its_target():
 
 
 def test_a_blocked_hand_keeps_its_target_within_the_error_limit():
-    env = gym.make(envs.TASKS["LiftBottle"][0])
+    env = gym.make(envs.TASKS["LiftBottle"].env_id)
     env.reset(seed=0)
     u = env.unwrapped
     down = np.array([0, 0, -1, 0, 0, 0, -1], np.float32)

@@ -7,7 +7,7 @@ import pytest
 
 import envs
 
-TASK_IDS = [spec[0] for spec in envs.TASKS.values()]
+TASK_IDS = [task.env_id for task in envs.TASKS.values()]
 
 
 def rollout(env_id, seed, steps=15, env=None):

@@ -8,7 +8,7 @@ import envs
 from envs.episode import record_expert_episode, run_expert
 from envs.experts.base import FINGERS_SETTLED
 
-TASK_IDS = [spec[0] for spec in envs.TASKS.values()]
+TASK_IDS = [task.env_id for task in envs.TASKS.values()]
 
 
 @pytest.mark.parametrize("env_id", TASK_IDS)
@@ -47,7 +47,7 @@ def test_make_expert_names_the_known_tasks():
     class Other:
         unwrapped = object()
 
-    with pytest.raises(ValueError, match="LiftBottleEnv"):
+    with pytest.raises(ValueError, match="no scripted expert for object.*LiftBottle"):
         envs.make_expert(Other())
 
 
@@ -89,7 +89,7 @@ def test_before_touch_the_expert_acts_the_same_whatever_the_hidden_values(task):
     """The experts feel the hidden variables; they do not read them. With the same seed and the hidden
     values at both ends of their ranges, the actions are the same until a pad first touches. (PullOutKey's
     expert reads the key's pose, where the detent's spring shows at 1e-15 before contact: atol 1e-9.)"""
-    env = gym.make(envs.TASKS[task][0])
+    env = gym.make(envs.TASKS[task].env_id)
     spaces = env.unwrapped.hidden_space.spaces
     for seed in (3, 8):
         low, high = ({k: float(getattr(space, end)) for k, space in spaces.items()} for end in ("low", "high"))

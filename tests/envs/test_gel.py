@@ -30,7 +30,7 @@ def sphere_depth(force, radius_mm):
 
 
 def task_class(task):
-    module, name = envs.TASKS[task][1].split(":")
+    module, name = envs.registry.BUILTIN_TASKS[task][1].split(":")
     return getattr(import_module(module), name)
 
 

@@ -12,7 +12,7 @@ TASKS = list(envs.TASKS)
 
 
 def make(task, **kw):
-    return gym.make(envs.TASKS[task][0], **kw)
+    return gym.make(envs.TASKS[task].env_id, **kw)
 
 
 def extremes(env, end):

@@ -35,7 +35,7 @@ from .kill import kill_after
 from envs import PROPRIO_DIM
 
 TASK = "LiftBottle"
-HORIZON = envs.TASKS[TASK][2]  # 120 steps, then truncation
+HORIZON = envs.registry.BUILTIN_TASKS[TASK][2]  # 120 steps, then truncation
 TINY = {"frames_per_batch": 128, "minibatch_size": 64, "parallel": False}  # 2 envs: 64 steps per rollout
 
 

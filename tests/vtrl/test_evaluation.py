@@ -41,7 +41,7 @@ def test_evaluation_is_deterministic_and_records_every_episode(policy_dir, tmp_p
     first = evaluate(policy_dir, episodes=2, workers=1, videos=1, video_dir=tmp_path / "videos")
     assert first["task"] == "InsertHDMI" and first["method"] == "act-vision"
     assert first["seeds"] == initial_conditions(2) == [e["seed"] for e in first["episodes"]]
-    assert all(1 <= e["length"] <= envs.TASKS["InsertHDMI"][2] for e in first["episodes"])
+    assert all(1 <= e["length"] <= envs.registry.BUILTIN_TASKS["InsertHDMI"][2] for e in first["episodes"])
     assert (tmp_path / "videos" / first["videos"][0]).stat().st_size > 0
     assert returns_vary(first)  # the records carry the trajectories, so equal records mean equal actions
     again = evaluate(policy_dir, episodes=2, workers=1)

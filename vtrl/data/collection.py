@@ -38,8 +38,8 @@ class CollectConfig:
     """Episodes per task in the dataset (successful ones unless ``keep_failures``)."""
     out: str
     """Dataset folder to publish."""
-    tasks: list[str] = field(default_factory=lambda: list(envs.TASKS))
-    """Task names (``envs.TASKS`` keys), e.g. LiftBottle InsertHole."""
+    tasks: list[str] = field(default_factory=lambda: list(envs.registry.BUILTIN_TASKS))
+    """Task names (``envs.TASKS`` keys of tasks with a scripted expert), e.g. LiftBottle InsertHole."""
     seed: int = 0
     """First reset seed; seeds are tried in increasing order."""
     max_seeds: int | None = None
@@ -63,9 +63,11 @@ class CollectConfig:
     """Further ``EnvConfig`` fields for every task."""
 
     def __post_init__(self):
-        unknown = sorted(set(self.tasks) - set(envs.TASKS))
+        unknown = sorted(set(self.tasks) - {name for name, task in envs.TASKS.items() if task.expert})
         if unknown or not self.tasks:
-            raise ValueError(f"unknown tasks {unknown or self.tasks}; choose from {sorted(envs.TASKS)}")
+            raise ValueError(f"unknown tasks {unknown or self.tasks}: collection runs scripted experts; choose from the "
+                             f"tasks that have one, {sorted(t.name for t in envs.TASKS.values() if t.expert)} "
+                             f"(envs.register_task(name, env_id, expert=...) adds one)")
         if self.episodes < 1 or self.workers < 1:
             raise ValueError(f"episodes and workers must be >= 1, got episodes={self.episodes}, workers={self.workers}")
         self.tactile_shape = tuple(int(v) for v in self.tactile_shape)
@@ -110,7 +112,8 @@ def collect(cfg: CollectConfig, progress: bool = True) -> Path:
                     next_seed[task] += 1
                     if seed in outcomes[task]:
                         continue
-                    fut = pool.submit(record_expert_episode, task, seed, cfg.env_kwargs(), cfg.noise)
+                    # the Task itself: a spawned worker knows none of this process's register_task calls
+                    fut = pool.submit(record_expert_episode, envs.TASKS[task], seed, cfg.env_kwargs(), cfg.noise)
                     in_flight[fut] = (task, seed)
             if not in_flight:
                 break
@@ -138,7 +141,7 @@ def collect(cfg: CollectConfig, progress: bool = True) -> Path:
 
     meta = {
         "collect": cfg.identity(),
-        "env_ids": {t: envs.TASKS[t][0] for t in cfg.tasks},
+        "env_ids": {t: envs.TASKS[t].env_id for t in cfg.tasks},
         "env_config": {t: envs.EnvConfig(**cfg.env_kwargs()).to_dict() for t in cfg.tasks},
         "expert": {"noise": cfg.noise, "seeded_with": "episode seed"},
         "failures": failures,

@@ -12,8 +12,11 @@ from __future__ import annotations
 
 import functools
 
+import numpy as np
 import torch
+from torchrl.data import Categorical
 from torchrl.envs import Compose, EnvBase, GymWrapper, InitTracker, ParallelEnv, RewardSum, SerialEnv, StepCounter, TransformedEnv
+from torchrl.envs.libs.gym import default_info_dict_reader
 
 import envs
 from vtrl.policies import ACTPolicy
@@ -21,28 +24,44 @@ from vtrl.transforms import BaseActionTransform, VTMuseTransform
 from vtrl.worker_process import die_with_parent
 
 
-def make_task_env(task: str, env_kwargs: dict | None = None) -> GymWrapper:
-    """``envs.make_env(task, **env_kwargs)`` as a TorchRL env (picklable through ``functools.partial``:
-    ``ParallelEnv`` workers import this module, hence ``envs`` first, which chooses MuJoCo's GL backend
-    before mujoco loads)."""
+class SuccessReader(default_info_dict_reader):
+    """Reads the step info's ``is_success`` (a Python bool for Gymnasium tasks) into ``is_success`` (1,) bool."""
+
+    def __init__(self):
+        super().__init__(["is_success"], spec={"is_success": Categorical(2, shape=(1,), dtype=torch.bool)})
+
+    def __call__(self, info: dict, tensordict):
+        if "is_success" not in info:
+            raise KeyError(f"the env's info has no 'is_success' (found {sorted(info)}): a task must report whether "
+                           f"the episode succeeded in info['is_success'], at reset and every step")
+        return super().__call__({"is_success": np.asarray([bool(info["is_success"])])}, tensordict)
+
+
+def make_task_env(task: str | envs.Task, env_kwargs: dict | None = None) -> GymWrapper:
+    """``envs.make_env(task, **env_kwargs)`` as a TorchRL env that also writes ``is_success`` (the step info's,
+    (1,) bool). Picklable through ``functools.partial``: a spawned ``ParallelEnv`` worker imports this module,
+    hence ``envs`` first (which chooses MuJoCo's GL backend before mujoco loads), and, given an ``envs.Task``,
+    ``make_env`` imports the module that registers its env id: pass ``envs.resolve_task(name)`` for a task
+    registered in this process (``envs.register_task``), which the worker's ``envs`` does not know."""
     die_with_parent()  # a ParallelEnv worker (or a collector process stepping its env itself)
     env = envs.make_env(task, **(env_kwargs or {}))
     torch.set_num_threads(1)  # a worker's torch only converts arrays; spare the core its twin needs
-    return GymWrapper(env)
+    return GymWrapper(env).set_info_dict_reader(SuccessReader())
 
 
-def make_rl_env(task: str, encoder: str | None, num_envs: int = 2, env_kwargs: dict | None = None,
+def make_rl_env(task: str | envs.Task, encoder: str | None, num_envs: int = 2, env_kwargs: dict | None = None,
                 base: ACTPolicy | None = None, parallel: bool = True) -> EnvBase:
     """``num_envs`` copies of ``task`` (``ParallelEnv`` workers, or a ``SerialEnv`` with ``parallel=False``)
     with the VT-MUSE transform of the encoder checkpoint ``encoder`` and, given ``base``, its base actions."""
     if num_envs < 1:
         raise ValueError(f"num_envs must be >= 1, got {num_envs}")
     die_with_parent()  # in a collector process (make_collector's backends but "direct"); in the trainer, nothing
+    task = envs.resolve_task(task)  # the Task, whole, to the workers
     factory = functools.partial(make_task_env, task, env_kwargs)
     batched = (ParallelEnv if parallel else SerialEnv)(num_envs, factory)
     transforms = []
     if encoder is not None:
-        transforms.append(VTMuseTransform.from_checkpoint(encoder, task))
+        transforms.append(VTMuseTransform.from_checkpoint(encoder, task.name))
     if base is not None:
         transforms.append(BaseActionTransform(base))
     transforms += [InitTracker(), RewardSum(), StepCounter()]

@@ -45,7 +45,7 @@ class TorchRLVecEnv(VecEnv):
     ``step_and_maybe_reset``: a ``"_reset"`` mask of shape (num_envs, 1)), and returns their reset
     observation; the final observation is in ``infos[i]["terminal_observation"]``. At an episode's end
     ``infos[i]`` also holds ``"TimeLimit.truncated"`` (truncated and not terminated: SB3 then bootstraps from
-    the terminal observation's value), ``"is_success"`` (terminated: the tasks terminate only on success)
+    the terminal observation's value), ``"is_success"`` (the task's ``info["is_success"]``)
     and ``"episode"`` = {"r": return, "l": length} (the env's ``RewardSum`` and ``StepCounter``), as SB3's
     ``Monitor`` writes it, for ``ep_rew_mean``.
 
@@ -114,6 +114,7 @@ class TorchRLVecEnv(VecEnv):
         terminated = following["terminated"].reshape(n).numpy()  # (n,) bool
         truncated = following["truncated"].reshape(n).numpy()  # (n,) bool
         done = following["done"].reshape(n).numpy().copy()  # (n,) bool
+        success = following["is_success"].reshape(n).numpy()  # (n,) bool: the step info's (make_task_env)
         final_obs = observation_vector(following).numpy()  # (n, D): before any reset
         obs = observation_vector(self._td).numpy()  # (n, D): the reset observation where done
         returns, lengths = following["episode_reward"].reshape(n), following["step_count"].reshape(n)  # (n,) each
@@ -122,7 +123,7 @@ class TorchRLVecEnv(VecEnv):
             infos[i] = {
                 "terminal_observation": final_obs[i],
                 "TimeLimit.truncated": bool(truncated[i] and not terminated[i]),
-                "is_success": bool(terminated[i]),
+                "is_success": bool(success[i]),
                 "episode": {"r": float(returns[i]), "l": int(lengths[i])},
             }
         return obs, reward, done, infos

@@ -150,8 +150,8 @@ class PPOArgs(TorchArgs):
 class ExpertArgs:
     """The settings of every recipe that runs the scripted experts (a base of its ``Args``)."""
 
-    tasks: list[Literal[tuple(envs.TASKS)]] = dataclasses.field(default_factory=lambda: list(envs.TASKS))
-    """Tasks to run."""
+    tasks: list[str] = dataclasses.field(default_factory=lambda: list(envs.registry.BUILTIN_TASKS))
+    """Tasks to run: the built-ins or any registered with an expert (``envs.register_task``)."""
     seed: int = 0
     """First seed; episode i of a task uses seed + i."""
     noise: float = 0.1
