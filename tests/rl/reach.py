@@ -15,6 +15,7 @@ import numpy as np
 from torchrl.envs import Compose, GymWrapper, RewardSum, SerialEnv, StepCounter, TransformedEnv
 
 import vtrl  # noqa: F401
+from vtrl.rl.env import SuccessReader
 
 SPACE = gym.spaces.Box(-np.inf, np.inf, (2,), np.float32)
 
@@ -33,17 +34,17 @@ class HiddenGoalReach(gym.Env):
         self.pos = self.np_random.uniform(-0.3, 0.3, 2)
         self.goal = self.np_random.uniform(-0.05, 0.05, 2)
         self.steps = 0
-        return self._obs(), {}
+        return self._obs(), {"is_success": False}
 
     def step(self, action):
         self.pos = self.pos + 0.1 * np.clip(action, -1, 1)
         self.steps += 1
         success = bool(np.linalg.norm(self.pos - self.goal) < 0.02)
-        return self._obs(), float(success), success, self.steps >= 40, {}
+        return self._obs(), float(success), success, self.steps >= 40, {"is_success": success}
 
 
 def make_one() -> GymWrapper:
-    return GymWrapper(HiddenGoalReach())
+    return GymWrapper(HiddenGoalReach()).set_info_dict_reader(SuccessReader())  # is_success, as make_task_env
 
 
 def make_reach_env(num_envs: int = 2) -> TransformedEnv:
