@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import importlib
 
+import gymnasium as gym
+
 from envs.experts.base import ScriptedExpert
 from envs.registry import TASKS, Task, resolve_task
 
 
 def _entry_point(task: Task) -> str | None:
     """``"module:Class"`` of the env class that ``task`` makes (its Gymnasium entry point)."""
-    import gymnasium as gym
-
     entry = gym.spec(task.env_id).entry_point
     return entry if isinstance(entry, str) or entry is None else f"{entry.__module__}:{entry.__qualname__}"
 
