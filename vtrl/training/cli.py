@@ -23,6 +23,8 @@ T = TypeVar("T")
 Device = Literal["auto", "cpu", "cuda"]
 #: ``--amp`` values (``vtrl.training.device.autocast``): "bf16" autocasts forward passes to bfloat16.
 Amp = Literal["none", "bf16"]
+#: The metric loggers ``--logger`` chooses from (``vtrl.training.logging.make_logger``: TorchRL's).
+LoggerKind = Literal["csv", "tensorboard", "wandb"]
 
 
 def _preset_name(cls, argv: Sequence[str]) -> str | None:
@@ -64,8 +66,9 @@ class DeviceArgs:
 class TorchArgs(DeviceArgs):
     """The settings of every recipe that trains: torch threads, device and logger (a base of its ``Args``)."""
 
-    logger: Literal["csv", "tensorboard"] = "csv"
-    """Metrics logger, writing under ``<out>/logs/``."""
+    logger: LoggerKind = "csv"
+    """Metrics logger (TorchRL's), writing under ``<out>/logs/``: csv, tensorboard (the [tensorboard] extra) or
+    wandb (offline; the [wandb] extra; ``wandb sync`` uploads it later)."""
     compile: bool = False
     """``torch.compile`` the networks that run every step (in place: checkpoints are unaffected); the first
     steps compile. Its effect on the CPU: ``BENCHMARKS.md``, "Device path"."""
@@ -164,8 +167,8 @@ class PPOArgs(TorchArgs):
 class ExpertArgs:
     """The settings of every recipe that runs the scripted experts (a base of its ``Args``)."""
 
-    tasks: list[Literal[tuple(envs.TASKS)]] = dataclasses.field(default_factory=lambda: list(envs.TASKS))
-    """Tasks to run."""
+    tasks: list[str] = dataclasses.field(default_factory=lambda: list(envs.registry.BUILTIN_TASKS))
+    """Tasks to run: the built-ins or any registered with an expert (``envs.register_task``)."""
     seed: int = 0
     """First seed; episode i of a task uses seed + i."""
     noise: float = 0.1

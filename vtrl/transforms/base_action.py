@@ -17,16 +17,16 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDictBase
 from torchrl.data.tensor_specs import Bounded, TensorSpec
-from torchrl.envs.transforms import Transform
 from torchrl.envs.transforms.utils import _get_reset
 
 from vtrl.policies import ACTPolicy
 from vtrl.training.device import autocast
+from vtrl.transforms.episode_state import EpisodeStateTransform
 
 OUT_KEY = "base_action"
 
 
-class BaseActionTransform(Transform):
+class BaseActionTransform(EpisodeStateTransform):
     """Writes ``base_action`` (*batch, A) float32: the frozen ``policy``'s action for the current observation.
 
     Args:
@@ -37,8 +37,11 @@ class BaseActionTransform(Transform):
             stay float32. The policy runs where its parameters are (move it first to run it elsewhere).
 
     Place it after every transform that writes an observation the policy reads (``VTMuseTransform`` for
-    ``act-vt-muse``).
+    ``act-vt-muse``). A ``clone()`` starts with no chunks (``EpisodeStateTransform``).
     """
+
+    #: Per env: the chunk being executed (B, n_action_steps, A) and the position of the current action (B,).
+    STATE = ("chunk", "index")
 
     def __init__(self, policy: ACTPolicy, out_key: str = OUT_KEY, amp: str = "none"):
         if not isinstance(policy, ACTPolicy):
@@ -52,9 +55,6 @@ class BaseActionTransform(Transform):
         self.n_action_steps = policy.config.n_action_steps
         autocast("cpu", amp)  # checks amp now, not at the first step
         self.amp = amp
-        self.register_buffer("chunk", None, persistent=False)  # (B, n_action_steps, A)
-        self.register_buffer("index", None, persistent=False)  # (B,) position of the current action
-        self.batch_shape: torch.Size | None = None
 
     def train(self, mode: bool = True) -> BaseActionTransform:
         """The transform may switch modes; the frozen policy stays in eval mode (no dropout)."""
