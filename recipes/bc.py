@@ -85,6 +85,10 @@ def main(args: Args) -> Path:
 
     # ---------------------------------------------------------------- data
     ds = open_dataset(args.data, verify="full")  # every file's sha256: about 1 s per 400 MB, against minutes of training
+    ds.require([k for k in cfg.observation_keys if k != "vt_feature"], f"--variant {args.variant}")
+    # The action and proprio sizes are the data's (a preset's 7-D actions would not fit joint-space data).
+    cfg = dataclasses.replace(cfg, action_dim=ds.features["action"]["shape"][0],
+                              proprio_dim=ds.features["proprio"]["shape"][0])
     rows = ds.rows(args.task, "bc")
     if rows.numel() == 0:
         raise SystemExit(f"{args.data} has no behaviour-cloning episodes of {args.task}")
@@ -106,8 +110,8 @@ def main(args: Args) -> Path:
     run = RunInfo(stage="bc", seed=args.seed, settings=asdict(args), task=args.task, variant=args.variant,
                   data=str(Path(args.data).resolve()), encoder=encoder_dir,
                   # The observation sizes the policy is trained on: evaluation builds its envs with them.
-                  env={"image_size": ds.meta["keys"]["rgb"]["shape"][0],
-                       "tactile_shape": ds.meta["keys"]["tactile_left"]["shape"][:2]},
+                  env={"image_size": ds.features["rgb"]["shape"][0],
+                       **({"tactile_shape": ds.features["tactile_left"]["shape"][:2]} if "tactile_left" in ds.features else {})},
                   derived={"bc_episodes": len(ds.episodes(args.task, "bc")), "bc_rows": int(rows.numel())})
 
     # ---------------------------------------------------------------- model (or resume)

@@ -268,7 +268,8 @@ def main(args: Args) -> Path:
 
 def _check_fits(cfg, ds) -> None:
     """The dataset's images must have the sizes the encoder was configured for."""
-    rgb, tac = ds.meta["keys"]["rgb"]["shape"], ds.meta["keys"]["tactile_left"]["shape"]
+    ds.require(("rgb", "tactile_left"), "pretraining")
+    rgb, tac = ds.features["rgb"]["shape"], ds.features["tactile_left"]["shape"]
     if rgb[:2] != [cfg.image_size] * 2 or tac[:2] != list(cfg.tactile_size):
         raise SystemExit(f"the dataset holds rgb {rgb[:2]} and tactile {tac[:2]} images; the encoder config expects "
                          f"{[cfg.image_size] * 2} and {list(cfg.tactile_size)}: collect with matching sizes or change the preset")

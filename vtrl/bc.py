@@ -80,7 +80,7 @@ def validation_l1(policy: ACTPolicy, ds: Dataset, rows: torch.Tensor, features: 
         targets = rows[start:start + batch_size]  # (b,)
         action_rows, is_pad = chunks.chunk_indices(targets)  # (b, K) each
         batch = {k: torch.as_tensor(ds.td[k][targets]) for k in keys}
-        batch["action"] = ds.td["action"][action_rows.reshape(-1)].reshape(*action_rows.shape, -1)  # (b, K, 7)
+        batch["action"] = ds.td["action"][action_rows.reshape(-1)].reshape(*action_rows.shape, -1)  # (b, K, A)
         batch["action_is_pad"] = is_pad
         if features is not None:
             batch["vt_feature"] = features[start:start + batch_size]  # (b, D)

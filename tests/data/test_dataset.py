@@ -8,7 +8,6 @@ import torch
 
 from encoders.atomic import unfinished
 from vtrl.data import DatasetError, EpisodeFileError, build_dataset, open_dataset, read_episode, write_episode
-from vtrl.data.dataset import ROW_KEYS
 
 from .conftest import make_steps
 
@@ -32,11 +31,14 @@ def test_episode_file_round_trip(tmp_path):
 @pytest.mark.parametrize(
     "damage, message",
     [
-        (lambda s: s.pop("proprio"), "missing keys"),
+        (lambda s: s.pop("action"), "missing keys"),
+        (lambda s: s.__setitem__("wrist", s["rgb"]), "'wrist' is not a feature"),
         (lambda s: s.__setitem__("rgb", s["rgb"].astype(np.float32)), "rgb must be uint8"),
-        (lambda s: s.__setitem__("action", s["action"][:, :6].copy()), r"action must have shape \(T, 7\)"),
+        (lambda s: s.__setitem__("action", s["action"][:, 0].copy()), r"action must have shape \(T, \*\)"),
+        (lambda s: s.__setitem__("rgb_wrist", s["tactile_depth_left"]), "rgb_wrist must be uint8"),
         (lambda s: s.__setitem__("proprio", s["proprio"][:3].copy()), "same number of steps"),
         (lambda s: s["tactile_depth_left"].__setitem__((0, 0, 0), np.nan), "NaN"),
+        (lambda s: s["tactile_shear_right"].__setitem__((0, 0, 0, 1), np.inf), "tactile_shear_right holds NaN"),
     ],
 )
 def test_bad_episodes_are_refused(tmp_path, damage, message):
@@ -166,9 +168,51 @@ def test_splits(tmp_path, episode_files):
         ds.episodes("C")
 
 
-def test_row_keys_are_the_documented_vocabulary():
-    assert set(ROW_KEYS) == {
+def test_the_suites_rows_are_the_documented_vocabulary(tmp_path, episode_files):
+    ds = open_dataset(build(tmp_path, episode_files[0]))
+    assert set(ds.features) == {
         "rgb", "tactile_left", "tactile_right", "tactile_depth_left", "tactile_depth_right",
         "tactile_shear_left", "tactile_shear_right", "proprio",
         "action", "success", "task_id", "episode", "step", "is_first", "is_last",
     }
+    assert ds.features["action"] == {"shape": [7], "dtype": "float32"} and ds.meta["format_version"] == 2
+
+
+def test_features_are_read_from_the_data(tmp_path):
+    """No depth or shear, a wrist camera and 9-D joint-space actions: the dataset declares what it holds,
+    and a consumer that needs a missing feature names it."""
+    files = []
+    for i in range(2):
+        steps = {k: v for k, v in make_steps(3, seed=i).items() if "depth" not in k and "shear" not in k}
+        steps["rgb_wrist"] = steps["rgb"][:, ::2, ::2].copy()  # (T, 4, 4, 3)
+        steps["action"] = np.random.default_rng(i).uniform(-1, 1, (3, 9)).astype(np.float32)
+        files.append(write_episode(tmp_path / f"j{i}.npz", steps, "A", i))
+    ds = open_dataset(build(tmp_path, files), verify="full")
+    assert ds.features["action"]["shape"] == [9] and ds.features["rgb_wrist"]["shape"] == [4, 4, 3]
+    assert "tactile_depth_left" not in ds.features and "tactile_depth_left" not in ds.td.keys()
+    np.testing.assert_array_equal(ds.td["action"][3:].numpy(), read_episode(files[1])[0]["action"])
+    from vtrl.data import WindowLoader
+    with pytest.raises(DatasetError, match=r"the encoder's windows needs the features \['tactile_depth_left'"):
+        WindowLoader(ds, ds.rows(), window=2, stride=1, batch_size=2)
+
+
+def test_episodes_with_different_features_are_refused(tmp_path, episode_files):
+    steps = make_steps(3, seed=9)
+    steps.pop("tactile_shear_left")
+    odd = write_episode(tmp_path / "odd.npz", steps, "A", 9)
+    with pytest.raises(DatasetError, match="every episode of a dataset must have the same"):
+        build(tmp_path, [episode_files[0][0], odd])
+
+
+def test_a_format_1_dataset_still_opens(tmp_path, episode_files):
+    """Format 1 listed its (then fixed) features under "keys"."""
+    out = build(tmp_path, episode_files[0])
+    meta = json.loads((out / "meta.json").read_text())
+    meta["format_version"], meta["keys"] = 1, meta.pop("features")
+    (out / "meta.json").write_text(json.dumps(meta))
+    ds = open_dataset(out, verify="full")
+    assert ds.features["rgb"]["shape"] == [8, 8, 3] and len(ds) == 20
+    meta["format_version"] = 0
+    (out / "meta.json").write_text(json.dumps(meta))
+    with pytest.raises(DatasetError, match=r"format_version 0, this vtrl reads \[1, 2\]: collect or import"):
+        open_dataset(out)

@@ -19,7 +19,7 @@ from vtrl.training.cli import EvaluationArgs, PPOArgs, TorchArgs, parse_args, to
 ROOT = Path(__file__).resolve().parents[2]
 #: every recipe with its own Args
 RECIPES = ("bc", "pretrain", "collect", "rl", "sb3_baseline", "evaluate", "compare", "pipeline", "demo",
-           "blind_ceiling", "report", "import_episodes")
+           "blind_ceiling", "report", "import_episodes", "export")
 #: recipe -> the presets that are its Args
 PRESETS = {"bc": "bc_*.toml", "pretrain": "pretrain_*.toml", "rl": "rl_*.toml", "sb3_baseline": "sb3_*.toml",
            "pipeline": "pipeline_*.toml"}
@@ -71,7 +71,8 @@ def test_help_lists_every_field_of_its_args(name, helps):
     # a benchmark is a script, not a module of a package
     args = runpy.run_path(str(ROOT / name))["Args"] if name.endswith(".py") else importlib.import_module(name).Args
     for field in dataclasses.fields(args):
-        assert f"--{field.name.replace('_', '-')}" in stdout, f"{name}: --help lacks {field.name}"
+        flag = field.name.upper() if "Positional" in str(field.type) else f"--{field.name.replace('_', '-')}"
+        assert flag in stdout, f"{name}: --help lacks {field.name}"
 
 
 @pytest.mark.parametrize("name, pattern", PRESETS.items())

@@ -29,6 +29,24 @@ def test_import_recipe(tmp_path):
     src.mkdir()
     for i in range(3):
         write_episode(src / f"{i}.npz", make_steps(4, seed=i), "PullOutKey", seed=-1)
-    run("recipes.import_episodes", "--src", str(src), "--out", str(tmp_path / "ds"), "--bc-per-task", "2")
+    run("recipes.import_episodes", str(src), "--out", str(tmp_path / "ds"), "--bc-per-task", "2")
     ds = open_dataset(tmp_path / "ds")
     assert ds.tasks == ["PullOutKey"] and [e.episode for e in ds.episodes(split="bc")] == [0, 1]
+
+
+def test_export_and_import_lerobot_recipes(tmp_path):
+    """The README's two commands: a dataset out to LeRobot v3.0 and back, under the recipes' flags."""
+    src = tmp_path / "rec"
+    src.mkdir()
+    for i in range(2):
+        write_episode(src / f"{i}.npz", make_steps(3, seed=i), "PullOutKey", seed=i)
+    run("recipes.import_episodes", str(src), "--out", str(tmp_path / "ds"))
+    run("recipes.export", "--format", "lerobot", "--data", str(tmp_path / "ds"), "--out", str(tmp_path / "lr"),
+        "--fps", "10", "--video.crf", "0")
+    result = run("recipes.import_episodes", "--format", "lerobot", str(tmp_path / "lr"), "--out", str(tmp_path / "back"),
+                 "--keys", "observation.images.rgb", "rgb_top")
+    back, ds = open_dataset(tmp_path / "back", verify="full"), open_dataset(tmp_path / "ds")
+    assert "rgb_top" in result.stdout and "rgb" not in back.features and back.features["rgb_top"]["shape"] == [8, 8, 3]
+    assert [e.seed for e in back.episodes()] == [0, 1]
+    for key in ("action", "proprio", "tactile_shear_left", "success"):
+        assert (back.td[key] == ds.td[key]).all(), key

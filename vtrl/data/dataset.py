@@ -2,13 +2,17 @@
 
 Layout of a dataset folder::
 
-    <name>/meta.json        what the rows are: tasks, keys with shapes and dtypes, episodes, seeds,
+    <name>/meta.json        what the rows are: tasks, features with shapes and dtypes, episodes, seeds,
                             env ids and config, expert settings, failures, splits, file checksums
-    <name>/td/              TensorDict.memmap folder: one .memmap file per key
+    <name>/td/              TensorDict.memmap folder: one .memmap file per feature
 
-Rows carry the observation keys (``rgb``, ``tactile_left``, ``tactile_right``,
-``tactile_depth_left``, ``tactile_depth_right``, ``proprio``), ``action``, ``success`` and the
-bookkeeping keys ``task_id``, ``episode``, ``step``, ``is_first``, ``is_last``.
+Rows carry the features the episodes have (``vtrl.data.episode_file.FEATURES``: ``action`` and
+``success`` always; the suite's collections also ``rgb``, ``tactile_left``/``_right``, their depth and
+shear maps and ``proprio``; imported data may lack some or add cameras ``rgb_<name>``) and the
+bookkeeping keys ``task_id``, ``episode``, ``step``, ``is_first``, ``is_last``. ``meta.json`` declares
+them, LeRobot-style, under ``features`` (key -> shape and dtype), so the action dimension and the
+cameras are read from the data. Format 1 (before features were optional, where they were listed under
+``keys``) is still read.
 
 A dataset is assembled aside (``encoders.atomic.publish_folder``) and renamed into place when complete, so
 a folder under its final name is always whole. ``open_dataset`` refuses a folder whose files or
@@ -27,11 +31,11 @@ import torch
 from tensordict import MemoryMappedTensor, TensorDict
 
 from encoders.atomic import file_sha256, publish_folder, unfinished
-from vtrl.data.episode_file import STEP_KEYS, read_episode
+from vtrl.data.episode_file import read_episode
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+READS = (1, 2)  # format 1 listed the then-fixed features under "keys"
 INDEX_KEYS = {"task_id": torch.int64, "episode": torch.int64, "step": torch.int64, "is_first": torch.bool, "is_last": torch.bool}
-ROW_KEYS = {**{k: torch.from_numpy(np.zeros(0, v)).dtype for k, v in STEP_KEYS.items()}, **INDEX_KEYS}
 SPLITS = ("bc", "pretrain", "heldout")
 
 
@@ -76,9 +80,10 @@ def build_dataset(
         raise DatasetError(f"{out} exists already; pick another --out or delete it first")
     if not episode_files:
         raise DatasetError("no episodes to write: collect or convert at least one episode")
-    # Pass 1: lengths and shapes, from the files' cheap keys and the first file's arrays.
+    # Pass 1: lengths and features, from the files' cheap keys and the first file's arrays.
     first, _, _, _ = read_episode(episode_files[0])
     tails = {k: tuple(v.shape[1:]) for k, v in first.items()}
+    row_keys = {**{k: torch.from_numpy(v[:0]).dtype for k, v in first.items()}, **INDEX_KEYS}
     lengths = []
     for path in episode_files:
         with np.load(path, allow_pickle=False) as f:
@@ -91,13 +96,16 @@ def build_dataset(
             {
                 k: MemoryMappedTensor.empty((total, *tails.get(k, ())), dtype=dtype,
                                             filename=tmp / "td" / f"{k}.memmap")
-                for k, dtype in ROW_KEYS.items()
+                for k, dtype in row_keys.items()
             },
             batch_size=[total],
         )
         episodes, start = [], 0
         for index, path in enumerate(episode_files):
             steps, task, seed, hidden = read_episode(path)
+            if set(steps) != set(tails):
+                raise DatasetError(f"{path}: has the features {sorted(steps)}, the first episode {sorted(tails)}; "
+                                   "every episode of a dataset must have the same ones")
             for key, tail in tails.items():
                 if steps[key].shape[1:] != tail:
                     raise DatasetError(f"{path}: {key} has shape {steps[key].shape[1:]} per step, the first episode "
@@ -106,7 +114,7 @@ def build_dataset(
                 raise DatasetError(f"{path}: task {task!r} is not in the task list {tasks}")
             n = len(steps["action"])
             rows = slice(start, start + n)
-            for key in STEP_KEYS:
+            for key in tails:
                 td[key][rows] = torch.from_numpy(steps[key])
             td["task_id"][rows] = tasks.index(task)
             td["episode"][rows] = index
@@ -123,11 +131,11 @@ def build_dataset(
             "tasks": list(tasks),
             "n_rows": total,
             "n_episodes": len(episodes),
-            "keys": {k: {"shape": list(tails.get(k, ())), "dtype": str(d).removeprefix("torch.")}
-                     for k, d in ROW_KEYS.items()},
+            "features": {k: {"shape": list(tails.get(k, ())), "dtype": str(d).removeprefix("torch.")}
+                         for k, d in row_keys.items()},
             "splits": {"bc_per_task": bc_per_task, "heldout_per_task": heldout_per_task},
             "episodes": episodes,
-            "checksums": {k: file_sha256(tmp / "td" / f"{k}.memmap") for k in ROW_KEYS},
+            "checksums": {k: file_sha256(tmp / "td" / f"{k}.memmap") for k in row_keys},
             **(meta or {}),
         }
         (tmp / "meta.json").write_text(json.dumps(full_meta, indent=1))
@@ -135,13 +143,15 @@ def build_dataset(
 
 
 class Dataset:
-    """An opened dataset: ``.td`` (memory-mapped rows), ``.meta`` (the metadata) and splits."""
+    """An opened dataset: ``.td`` (memory-mapped rows), ``.meta`` (the metadata), ``.features`` and splits."""
 
     def __init__(self, path: Path, td: TensorDict, meta: dict):
         self.path = path
         self.td = td
         self.meta = meta
         self.tasks: list[str] = meta["tasks"]
+        self.features: dict[str, dict] = meta["features"]
+        """Every row key (the episodes' features and the bookkeeping keys) -> {"shape": per row, "dtype"}."""
         self._episodes = [Episode(**e) for e in meta["episodes"]]
         # Per row: the first and last row of its episode (for windows and chunks).
         starts = torch.tensor([e.start for e in self._episodes], dtype=torch.int64)
@@ -152,6 +162,14 @@ class Dataset:
 
     def __len__(self) -> int:
         return self.td.batch_size[0]
+
+    def require(self, keys, purpose: str) -> None:
+        """Raise ``DatasetError`` naming the ``keys`` this dataset lacks, which ``purpose`` needs."""
+        missing = [k for k in keys if k not in self.features]
+        if missing:
+            have = sorted(k for k in self.features if k not in INDEX_KEYS)
+            raise DatasetError(f"{self.path}: {purpose} needs the features {missing}, which this dataset lacks (it has "
+                               f"{have}); collect or import data that records them")
 
     def episodes(self, task: str | None = None, split: str | None = None) -> list[Episode]:
         """Episodes of a task (or all) in a split (or all), in storage order.
@@ -201,20 +219,28 @@ def open_dataset(path: str | Path, verify: str = "quick") -> Dataset:
         raise DatasetError(f"{path}: meta.json is missing; this is not a complete vtrl dataset") from None
     except json.JSONDecodeError as e:
         raise DatasetError(f"{path}/meta.json is not valid JSON ({e}); the dataset is corrupted") from None
-    if meta.get("format_version") != FORMAT_VERSION:
-        raise DatasetError(f"{path}: format_version {meta.get('format_version')}, this vtrl reads {FORMAT_VERSION}")
-    n = meta["n_rows"]
-    for key, dtype in ROW_KEYS.items():
-        if key not in meta["keys"]:
-            raise DatasetError(f"{path}/meta.json: key {key!r} is missing from 'keys'")
+    if meta.get("format_version") not in READS:
+        raise DatasetError(f"{path}: format_version {meta.get('format_version')}, this vtrl reads {list(READS)}: "
+                           "collect or import the data again with this vtrl")
+    if meta["format_version"] == 1:
+        meta["features"] = meta.pop("keys")
+    n, features = meta["n_rows"], meta["features"]
+    missing = sorted(set(INDEX_KEYS) - set(features))
+    if missing:
+        raise DatasetError(f"{path}/meta.json: the keys {missing} are missing from 'features'")
+    row_keys = {}
+    for key, spec in features.items():
+        dtype = row_keys[key] = getattr(torch, spec["dtype"], None)
+        if not isinstance(dtype, torch.dtype):
+            raise DatasetError(f"{path}/meta.json: feature {key!r} has dtype {spec['dtype']!r}, not a torch dtype")
         file = path / "td" / f"{key}.memmap"
         if not file.is_file():
             raise DatasetError(f"{path}: {file.name} is missing (expected a memmap of {key})")
-        expected = n * int(np.prod(meta["keys"][key]["shape"], dtype=np.int64)) * torch.empty(0, dtype=dtype).element_size()
+        expected = n * int(np.prod(spec["shape"], dtype=np.int64)) * torch.empty(0, dtype=dtype).element_size()
         if file.stat().st_size != expected:
             raise DatasetError(
                 f"{path}: {file.name} holds {file.stat().st_size} bytes, meta.json says {n} rows of "
-                f"{meta['keys'][key]['shape']} {meta['keys'][key]['dtype']} = {expected} bytes: truncated or overwritten"
+                f"{spec['shape']} {spec['dtype']} = {expected} bytes: truncated or overwritten"
             )
         if verify == "full" and (found := file_sha256(file)) != meta["checksums"][key]:
             raise DatasetError(f"{path}: {file.name} does not match its checksum in meta.json (sha256 expected "
@@ -224,12 +250,12 @@ def open_dataset(path: str | Path, verify: str = "quick") -> Dataset:
         td = TensorDict.load_memmap(path / "td", allow_pickle=False)
     except Exception as e:  # tensordict raises several types for a damaged folder
         raise DatasetError(f"{path}/td cannot be loaded as a memory-mapped TensorDict: {e}") from e
-    for key in ROW_KEYS:
+    for key, dtype in row_keys.items():
         if key not in td.keys():
             raise DatasetError(f"{path}/td has no {key!r}")
-        want = (n, *meta["keys"][key]["shape"])
-        if tuple(td[key].shape) != want or td[key].dtype != ROW_KEYS[key]:
-            raise DatasetError(f"{path}: {key} is {tuple(td[key].shape)} {td[key].dtype}, expected {want} {ROW_KEYS[key]}")
+        want = (n, *features[key]["shape"])
+        if tuple(td[key].shape) != want or td[key].dtype != dtype:
+            raise DatasetError(f"{path}: {key} is {tuple(td[key].shape)} {td[key].dtype}, expected {want} {dtype}")
     _check_episode_table(path, td, meta)
     return Dataset(path, td, meta)
 

@@ -1,15 +1,18 @@
 """One episode in one ``.npz`` file: the staging format of collection and the import format.
 
-An episode file holds, for T steps (one row per action taken):
+An episode file holds, for T steps (one row per action taken), the features it has of this vocabulary
+(``FEATURES``; only ``action`` and ``success`` are required, so a dataset may lack depth or shear, or add
+a camera):
 
 | key | shape | dtype |
 |---|---|---|
-| ``rgb`` | (T, H, W, 3) | uint8 |
+| ``rgb`` | (T, H, W, 3) | uint8, the scene camera |
+| ``rgb_<name>`` | (T, H, W, 3) | uint8, a further camera (e.g. ``rgb_wrist``) |
 | ``tactile_left``, ``tactile_right`` | (T, h, w, 3) | uint8 |
 | ``tactile_depth_left``, ``tactile_depth_right`` | (T, h, w) | float32 (mm) |
 | ``tactile_shear_left``, ``tactile_shear_right`` | (T, h, w, 2) | float32 (mm, in-plane gel displacement) |
 | ``proprio`` | (T, d) | float32 |
-| ``action`` | (T, 7) | float32, the action chosen after observing row t (a scripted expert's before its execution noise) |
+| ``action`` | (T, A) | float32, the action chosen after observing row t (a scripted expert's before its execution noise); the suite's tasks take A = 7, joint-space data any A |
 | ``success`` | (T,) | bool, the task's success after that action |
 | ``task`` | () | str, the task's name (e.g. ``"InsertHole"``) |
 | ``seed`` | () | int64, the reset seed (-1 if unknown, e.g. real-robot data) |
@@ -29,8 +32,8 @@ import numpy as np
 
 from encoders.atomic import write_atomic  # the standard library only: collection stays torch-free
 
-#: Keys stored per step: dtype and trailing dimensions (None = any size).
-STEPS = {
+#: The features a step may carry: dtype and trailing dimensions (None = any size).
+FEATURES = {
     "rgb": (np.uint8, (None, None, 3)),
     "tactile_left": (np.uint8, (None, None, 3)),
     "tactile_right": (np.uint8, (None, None, 3)),
@@ -39,10 +42,30 @@ STEPS = {
     "tactile_shear_left": (np.float32, (None, None, 2)),
     "tactile_shear_right": (np.float32, (None, None, 2)),
     "proprio": (np.float32, (None,)),
-    "action": (np.float32, (7,)),
+    "action": (np.float32, (None,)),
     "success": (np.bool_, ()),
 }
-STEP_KEYS = {k: dtype for k, (dtype, _) in STEPS.items()}
+#: Further cameras: ``rgb_<name>``, uint8 (T, H, W, 3), as ``rgb``.
+CAMERA_PREFIX = "rgb_"
+#: The features every episode has.
+REQUIRED = ("action", "success")
+#: Episode-file entries that are not per-step features.
+EPISODE_FIELDS = ("task", "seed", "hidden")
+
+
+def feature_spec(key: str) -> tuple[type, tuple]:
+    """(dtype, trailing dimensions) of a feature key; ``EpisodeFileError`` for a key outside the vocabulary."""
+    if key in FEATURES:
+        return FEATURES[key]
+    if key.startswith(CAMERA_PREFIX) and len(key) > len(CAMERA_PREFIX):
+        return FEATURES["rgb"]
+    raise EpisodeFileError(f"{key!r} is not a feature; expected one of {sorted(FEATURES)} or a camera "
+                           f"{CAMERA_PREFIX}<name>: rename it (the importers take a key map)")
+
+
+def is_image(key: str) -> bool:
+    """Whether a feature is a uint8 (H, W, 3) image (the cameras and the tactile images)."""
+    return feature_spec(key) == FEATURES["rgb"]
 
 
 class EpisodeFileError(ValueError):
@@ -61,7 +84,7 @@ def write_episode(
     hidden = {} if hidden is None else {str(k): float(v) for k, v in hidden.items()}
     return write_atomic(path, lambda tmp: np.savez(
         tmp, task=np.array(task), seed=np.array(seed, np.int64), hidden=np.array(json.dumps(hidden, sort_keys=True)),
-        **{k: steps[k] for k in STEP_KEYS},
+        **steps,
     ))
 
 
@@ -71,10 +94,10 @@ def read_episode(path: str | Path) -> tuple[dict[str, np.ndarray], str, int, dic
     path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as f:
-            missing = sorted((set(STEP_KEYS) | {"task", "seed"}) - set(f.files))
+            missing = sorted((set(REQUIRED) | {"task", "seed"}) - set(f.files))
             if missing:
-                raise EpisodeFileError(f"{path}: missing keys {missing}; an episode file needs {sorted(STEP_KEYS)}, task, seed")
-            steps = {k: f[k] for k in STEP_KEYS}
+                raise EpisodeFileError(f"{path}: missing keys {missing}; an episode file needs {list(REQUIRED)}, task, seed")
+            steps = {k: f[k] for k in f.files if k not in EPISODE_FIELDS}
             task, seed = str(f["task"]), int(f["seed"])
             hidden = json.loads(str(f["hidden"])) if "hidden" in f.files else {}
     except (OSError, zipfile.BadZipFile, EOFError, ValueError) as e:
@@ -86,25 +109,30 @@ def read_episode(path: str | Path) -> tuple[dict[str, np.ndarray], str, int, dic
 
 
 def validate_steps(steps: dict[str, np.ndarray], source: str) -> int:
-    """Check keys, dtypes, ranks and a common length; return the length T."""
-    missing = sorted(set(STEP_KEYS) - set(steps))
+    """Check keys (the required ones present, every one in the vocabulary), dtypes, ranks, finite
+    values and a common length; return the length T."""
+    missing = sorted(set(REQUIRED) - set(steps))
     if missing:
         raise EpisodeFileError(f"{source}: missing keys {missing}")
-    lengths = {k: len(steps[k]) for k in STEP_KEYS}
+    specs = {}
+    for key in steps:
+        try:
+            specs[key] = feature_spec(key)
+        except EpisodeFileError as e:
+            raise EpisodeFileError(f"{source}: {e}") from None
+    lengths = {k: len(v) for k, v in steps.items()}
     if len(set(lengths.values())) != 1:
         raise EpisodeFileError(f"{source}: every key must have the same number of steps, found {lengths}")
     length = next(iter(lengths.values()))
     if length == 0:
         raise EpisodeFileError(f"{source}: an episode needs at least one step")
-    for key, dtype in STEP_KEYS.items():
+    for key, (dtype, tail) in specs.items():
         arr = steps[key]
         if arr.dtype != dtype:
             raise EpisodeFileError(f"{source}: {key} must be {np.dtype(dtype)}, found {arr.dtype}")
-        tail = STEPS[key][1]
         if arr.ndim != 1 + len(tail) or any(t is not None and t != s for t, s in zip(tail, arr.shape[1:])):
             want = "(T, " + ", ".join("*" if t is None else str(t) for t in tail) + ")"
             raise EpisodeFileError(f"{source}: {key} must have shape {want}, found {arr.shape}")
-    for key in ("tactile_depth_left", "tactile_depth_right", "proprio", "action"):
-        if not np.isfinite(steps[key]).all():
+        if dtype == np.float32 and not np.isfinite(arr).all():
             raise EpisodeFileError(f"{source}: {key} holds NaN or infinite values")
     return length

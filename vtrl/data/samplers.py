@@ -99,6 +99,7 @@ class WindowLoader:
     """
 
     def __init__(self, ds: Dataset, rows: torch.Tensor, window: int, stride: int, batch_size: int, seed: int = 0):
+        ds.require(OBS_KEYS, "the encoder's windows")
         self.window = window
         self.batch_size = batch_size
         self.sampler = WindowSampler(rows, ds.episode_start, window, stride, seed)
@@ -122,15 +123,16 @@ class WindowLoader:
 
 class ChunkLoader:
     """Batches for ACT: ``next(loader)`` -> TensorDict (B,) with the observation keys at t,
-    ``action`` (B, K, 7) = a_t ... a_{t+K-1} and ``action_is_pad`` (B, K) (True past the episode's end,
+    ``action`` (B, K, A) = a_t ... a_{t+K-1} and ``action_is_pad`` (B, K) (True past the episode's end,
     where the action repeats the episode's last one), plus ``index`` (B,), the rows t.
     """
 
     def __init__(self, ds: Dataset, rows: torch.Tensor, chunk: int, batch_size: int, seed: int = 0, keys=OBS_KEYS):
         if chunk < 1:
             raise ValueError(f"chunk must be >= 1, got {chunk}")
+        ds.require(keys, "ACT's observations")
         self.chunk = chunk
-        self.actions = ds.td["action"]  # (N, 7) memory-mapped; a chunk reads K of these rows
+        self.actions = ds.td["action"]  # (N, A) memory-mapped; a chunk reads K of these rows
         self.episode_end = ds.episode_end
         self.sampler = ChunkSampler(rows, seed)
         self.buffer = ReplayBuffer(storage=TensorStorage(ds.td.select(*keys)), sampler=self.sampler, batch_size=batch_size)
@@ -148,7 +150,7 @@ class ChunkLoader:
         out, info = self.buffer.sample(return_info=True)  # (B,)
         targets = info["index"]
         rows, is_pad = self.chunk_indices(targets)
-        out["action"] = self.actions[rows.reshape(-1)].reshape(*rows.shape, -1)  # (B, K, 7)
+        out["action"] = self.actions[rows.reshape(-1)].reshape(*rows.shape, -1)  # (B, K, A)
         out["action_is_pad"] = is_pad
         out["index"] = targets
         return out
