@@ -60,6 +60,8 @@ def main(args: Args) -> Path:
     ds = open_dataset(out)
     features = sorted(k for k in ds.features if k not in ("task_id", "episode", "step", "is_first", "is_last"))
     print(f"dataset: {ds.path} ({len(ds)} steps, {ds.meta['n_episodes']} episodes of {ds.tasks}; features {features})")
+    if ds.meta["source"].get("left_out"):
+        print(f"left out (no vtrl name; map them with --keys): {ds.meta['source']['left_out']}")
     return ds.path
 
 

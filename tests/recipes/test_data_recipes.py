@@ -34,19 +34,23 @@ def test_import_recipe(tmp_path):
     assert ds.tasks == ["PullOutKey"] and [e.episode for e in ds.episodes(split="bc")] == [0, 1]
 
 
-def test_export_and_import_lerobot_recipes(tmp_path):
-    """The README's two commands: a dataset out to LeRobot v3.0 and back, under the recipes' flags."""
+def test_export_and_import_lerobot_recipes(tmp_path, capsys):
+    """The README's two commands, through the recipes' command lines (in this process: one torch import):
+    a dataset out to LeRobot v3.0 and back."""
+    from recipes import export, import_episodes
+    from vtrl.training.cli import parse_args
+
     src = tmp_path / "rec"
     src.mkdir()
     for i in range(2):
         write_episode(src / f"{i}.npz", make_steps(3, seed=i), "PullOutKey", seed=i)
-    run("recipes.import_episodes", str(src), "--out", str(tmp_path / "ds"))
-    run("recipes.export", "--format", "lerobot", "--data", str(tmp_path / "ds"), "--out", str(tmp_path / "lr"),
-        "--fps", "10", "--video.crf", "0")
-    result = run("recipes.import_episodes", "--format", "lerobot", str(tmp_path / "lr"), "--out", str(tmp_path / "back"),
-                 "--keys", "observation.images.rgb", "rgb_top")
+    import_episodes.main(parse_args(import_episodes.Args, [str(src), "--out", str(tmp_path / "ds")]))
+    export.main(parse_args(export.Args, ["--format", "lerobot", "--data", str(tmp_path / "ds"), "--out", str(tmp_path / "lr"),
+                                         "--fps", "10", "--video.crf", "0"]))
+    import_episodes.main(parse_args(import_episodes.Args, ["--format", "lerobot", str(tmp_path / "lr"), "--out",
+                                                           str(tmp_path / "back"), "--keys", "observation.images.rgb", "rgb_top"]))
     back, ds = open_dataset(tmp_path / "back", verify="full"), open_dataset(tmp_path / "ds")
-    assert "rgb_top" in result.stdout and "rgb" not in back.features and back.features["rgb_top"]["shape"] == [8, 8, 3]
-    assert [e.seed for e in back.episodes()] == [0, 1]
+    assert "rgb_top" in capsys.readouterr().out and "rgb" not in back.features
+    assert back.features["rgb_top"]["shape"] == [8, 8, 3] and [e.seed for e in back.episodes()] == [0, 1]
     for key in ("action", "proprio", "tactile_shear_left", "success"):
         assert (back.td[key] == ds.td[key]).all(), key

@@ -151,7 +151,7 @@ def export_lerobot(data: str | Path, out: str | Path, fps: float | None = None,
             **{c: {"dtype": "int64", "shape": [1], "names": None} for c in STEP_COLUMNS[1:]},
         })
         info = {
-            "codebase_version": CODEBASE_VERSION, "robot_type": "vtrl", "fps": fps,
+            "codebase_version": CODEBASE_VERSION, "robot_type": "vtrl", "fps": int(fps) if fps.is_integer() else fps,
             "total_episodes": len(episodes), "total_frames": n, "total_tasks": len(ds.tasks),
             "chunks_size": 1000, "data_files_size_in_mb": 100, "video_files_size_in_mb": 200,
             "splits": {"train": f"0:{len(episodes)}"}, "data_path": DATA_PATH, "video_path": VIDEO_PATH if videos else None,
