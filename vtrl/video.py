@@ -8,6 +8,8 @@ even, every source pixel covers whole 2x2 colour blocks and keeps its colour.
 
 from __future__ import annotations
 
+import itertools
+from collections.abc import Iterable
 from fractions import Fraction
 from pathlib import Path
 
@@ -35,17 +37,25 @@ def write_video(path: str | Path, frames: list[np.ndarray], fps: float, scale: i
         raise ValueError(f"H.264 in {PIXEL_FORMAT} needs an even frame size, found {width}x{height} "
                          f"({w}x{h} pixels, scale {scale}): pass an even scale")
 
-    def write(tmp: Path) -> None:
-        with av.open(str(tmp), mode="w", format="mp4", options={"movflags": "+faststart"}) as container:
-            stream = container.add_stream(CODEC, rate=Fraction(fps).limit_denominator(1000),
-                                          options={"crf": str(CRF)})
-            stream.width, stream.height, stream.pix_fmt = width, height, PIXEL_FORMAT
-            for frame in frames:
-                if frame.shape != (h, w, 3) or frame.dtype != np.uint8:
-                    raise ValueError(f"every frame must be {(h, w, 3)} uint8 like the first, found {frame.shape} "
-                                     f"{frame.dtype}")
-                big = cv2.resize(frame, (width, height), interpolation=cv2.INTER_NEAREST)  # (H*scale, W*scale, 3)
-                container.mux(stream.encode(av.VideoFrame.from_ndarray(big, format="rgb24")))
-            container.mux(stream.encode())  # flush the encoder's delayed frames
+    for frame in frames:
+        if frame.shape != (h, w, 3) or frame.dtype != np.uint8:
+            raise ValueError(f"every frame must be {(h, w, 3)} uint8 like the first, found {frame.shape} {frame.dtype}")
+    big = (cv2.resize(f, (width, height), interpolation=cv2.INTER_NEAREST) for f in frames)  # (H*scale, W*scale, 3)
+    return write_atomic(path, lambda tmp: encode_h264(tmp, big, fps))
 
-    return write_atomic(path, write)
+
+def encode_h264(path: str | Path, frames: Iterable[np.ndarray], fps: float, crf: int = CRF,
+                pix_fmt: str = PIXEL_FORMAT) -> None:
+    """Encode RGB frames (H, W, 3) uint8 of one even size as an H.264 stream in an MP4 at ``path``, frame i at
+    time i / fps, with the index at the front (``+faststart``). Writes ``path`` in place: callers publish it."""
+    frames = iter(frames)
+    first = next(frames)
+    h, w = first.shape[:2]
+    with av.open(str(path), mode="w", format="mp4", options={"movflags": "+faststart"}) as container:
+        stream = container.add_stream(CODEC, rate=Fraction(fps).limit_denominator(1001), options={"crf": str(crf)})
+        stream.width, stream.height, stream.pix_fmt = w, h, pix_fmt
+        for i, frame in enumerate(itertools.chain([first], frames)):
+            picture = av.VideoFrame.from_ndarray(frame, format="rgb24")
+            picture.pts = i
+            container.mux(stream.encode(picture))
+        container.mux(stream.encode())  # flush the encoder's delayed frames
