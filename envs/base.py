@@ -33,7 +33,7 @@ wrongly shaped actions raise ``ValueError`` before the simulation is touched.
 |---|---|---|
 | 0-2 | end-effector translation, world x, y, z | ``max_translation`` m per step (1 cm) |
 | 3-5 | end-effector rotation vector, world frame | ``max_rotation`` rad per step (0.1 rad) |
-| 6 | gripper: -1 fully open (9 cm), +1 fully closed | target gap ``0.09 * (1 - a) / 2`` m |
+| 6 | gripper: -1 fully open (9 cm), +1 fully closed | target gap ``0.001 + 0.089 * (1 - a) / 2`` m (each finger stops 0.5 mm from the centre) |
 
 The arm is position-controlled, as a real arm's Cartesian controller is: the action moves a
 commanded target pose, ``target <- clip(target + delta)`` (the rotation composed in the world frame,
