@@ -235,3 +235,25 @@ def test_blind_expert_never_reads_touch_and_acts_on_the_prior(env):
     for _ in range(5):
         obs, *_ = env.step(full(envs.blank_touch(obs)))
     assert full.angle == 0.0 and full.slip == 0.0
+
+
+def test_dense_reward_follows_its_formula(env):
+    """The docstring's formula, computed from where the plug was put: the slot's axis is the nominal one
+    moved by the hidden offset, its top face at 25 mm."""
+    env.reset(seed=3)
+    h = env.hidden
+    slot = np.array([h["socket_dx"], 0.02 + h["socket_dy"], 0.025])
+    # (tip - slot top (m), tilt): above and on the axis, above and off it, half in, in and tilted,
+    # full depth, deeper than the depth scale, tilted past the upright factor's range, far off.
+    cases = [((0.0, 0.0, 0.01), 0.0), ((0.004, -0.003, 0.02), 5 * DEG), ((0.0005, 0.0, -0.0075), 2 * DEG),
+             ((0.001, 0.001, -0.01), 20 * DEG), ((0.0, 0.0, -0.015), 0.0), ((0.0, 0.0008, -0.022), 1 * DEG),
+             ((0.002, 0.0, 0.005), 40 * DEG), ((0.03, 0.02, 0.06), 10 * DEG)]
+    for offset, tilt in cases:
+        dx, dy, dz = offset
+        _place_plug(env, slot + offset, tilt)
+        align = np.exp(-np.hypot(dx, dy) / 0.01)
+        upright = max(0.0, 1.0 - tilt / (30 * DEG))
+        near = np.exp(-max(dz, 0.0) / 0.03)
+        depth_frac = np.clip(-dz / 0.015, 0.0, 1.0)
+        expected = 0.3 * align + 0.2 * align * upright + 0.2 * align * near + 0.3 * align * depth_frac
+        assert env._dense_reward() == pytest.approx(expected, abs=1e-9), (offset, tilt)

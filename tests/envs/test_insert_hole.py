@@ -271,3 +271,28 @@ def test_expert_reads_only_what_it_may():
     assert read, "the expert reads the housing's pose from privileged_state at reset"
     assert all(t == 0 for t, _ in read)
     assert set().union(*(keys for _, keys in read)) <= {"entry_pos", "peg_tip_in_hand"}
+
+
+def test_dense_reward_follows_its_formula(env):
+    """The docstring's formula, computed from where the peg was put (its tip ``depth`` along the bore
+    axis and ``lateral`` off it, its axis ``turn`` from the bore's), and 0 when the pads let go."""
+    env.reset(seed=4)
+    pads = {env.model.geom(f"pad_{side}").id for side in ("left", "right")}
+    peg = env.model.geom(env._peg_geom).id
+    # (depth, turn, lateral, gap): above the entry, partly in, aligned or not, beside the axis,
+    # past the depth scale, turned beyond the alignment factor's range, the gripper open.
+    cases = [(-0.01, 0.0, 0.0, 0.0117), (0.012, 1.5 * DEG, 0.0, 0.0117), (0.02, 0.0, 0.003, 0.0117),
+             (0.025, 10 * DEG, 0.001, 0.0117), (0.035, 0.0, 0.0, 0.0117), (0.005, 40 * DEG, 0.0, 0.0117),
+             (0.02, 0.0, 0.0, 0.09)]
+    for depth, turn, lateral, gap in cases:
+        _place_peg(env, depth=depth, turn=turn, lateral=lateral)
+        if gap != 0.0117:
+            env.set_hand_pose(env.hand_pos, env.hand_quat, gap=gap)
+            env._sync_geometry()
+        contacts = env.data.contact.geom[: env.data.ncon].tolist()
+        held = all(any({pad, peg} == set(pair) for pair in contacts) for pad in pads)  # both pads on the peg
+        assert held == (gap < 0.05), (depth, turn, lateral, gap)
+        shaped = (0.3 * (1 - np.tanh(50 * lateral))
+                  + 0.3 * np.clip((np.cos(turn) - 0.8) / (np.cos(2.5 * DEG) - 0.8), 0, 1)
+                  + 0.4 * np.clip(depth / 0.03, 0, 1))
+        assert env._dense_reward() == pytest.approx(0.99 * held * shaped, abs=1e-9), (depth, turn, lateral, gap)

@@ -294,3 +294,35 @@ def test_blind_expert_never_reads_touch_and_pulls_at_the_prior():
         assert env.key_turn == pytest.approx(0.5 * (lo + hi) * DEG, abs=3 * DEG)
     assert results == {0.5 * (lo + hi): (True, False), lo: (False, True)}
     env.close()
+
+
+def test_dense_reward_follows_its_formula(env):
+    """The docstring's formula, computed from where key and hand were put: the key's angle from the
+    keyway and its lift, the tool centre point's offset from the head's centre, the pinch."""
+    env.reset(seed=3)
+    detent = env.hidden["detent_deg"] * DEG
+    key_yaw = env.privileged_state()["key_yaw"][0] - env.key_turn  # the keyway's yaw
+    pads = {env.model.geom(f"pad_{side}").id for side in ("left", "right")}
+    # (key angle from the keyway, lift, hand offset from the head's centre, pinched): at the start,
+    # near the detent and pinched, lifted off the detent, out, beyond the lift scale, far above.
+    cases = [(0.05, 0.0, (0.0, 0.0, 0.05), False), (detent - 10 * DEG, 0.0, (0.0, 0.0, 0.0), True),
+             (detent + 3 * DEG, 0.02, (0.0, 0.0, 0.0), True), (detent, WITHDRAWN + 0.005, (0.0, 0.0, 0.0), True),
+             (detent - 40 * DEG, 0.01, (0.02, -0.01, 0.03), False), (detent + 1 * DEG, 0.03, (0.0, 0.0, 0.0), False)]
+    for angle, lift, offset, pinch in cases:
+        env.data.qpos[env._turn_qpos] = angle
+        env.data.qpos[env._lift_qpos] = lift
+        env._sync_geometry()
+        head = env.data.xpos[env.model.body("head").id].copy()
+        # A 7.4 mm gap on the 8 mm head, the pads across its thickness; open, 9 cm.
+        env.set_hand_pose(head + offset, yaw_quat(key_yaw + angle), 0.0074 if pinch else 0.09)
+        env._sync_geometry()
+        contacts = env.data.contact.geom[: env.data.ncon].tolist()
+        grasp = all(any({pad, env._bow_geom} == set(pair) for pair in contacts) for pad in pads)
+        assert grasp == pinch, (angle, lift, offset)
+        reach = np.exp(-np.linalg.norm(offset) / 0.03)
+        turn = max(0.0, 1.0 - abs(angle - detent) / (30 * DEG))
+        expected = 0.2 * reach + 0.2 * grasp + 0.3 * turn + 0.3 * grasp * np.clip(lift / 0.045, 0, 1)
+        assert env._dense_reward() == pytest.approx(expected, abs=1e-9), (angle, lift, offset, pinch)
+    env.jammed = True  # a jammed key earns nothing
+    assert env._dense_reward() == 0.0
+    env.reset(seed=3)
