@@ -27,7 +27,7 @@ def test_evaluate_then_report(tmp_path):
         info.write(tmp_path / variant)
         out = tmp_path / "eval" / f"{variant}.json"
         folder = ckpt if i == 0 else ckpt.parent  # a checkpoint folder, or the run folder holding it
-        printed = run("recipes.evaluate", "--policy", str(folder), "--episodes", "2", "--workers", "2",
+        printed = run("recipes.evaluate", "--policy", str(folder), "--episodes", "2", "--workers", "1",
                       "--out", str(out)).stdout
         assert f"{variant} on InsertHDMI: success" in printed
         assert (f"using its checkpoint {ckpt}" in printed) == (folder != ckpt)

@@ -136,3 +136,52 @@ def test_untrained_residual_evaluates_exactly_as_its_bc_policy(bc_dir, tmp_path)
     torch.nn.init.normal_(agent.actor_net.mlp[-1].weight, std=0.1)
     moved = evaluate(save_dense(ResidualPolicy(base, agent), tmp_path / "moved", run), episodes=1, workers=1)
     assert moved["episodes"] != bc["episodes"]
+
+
+def _small_agent(**changes) -> ResidualAgent:
+    torch.manual_seed(0)
+    return ResidualAgent(ResidualConfig(**{"hidden_sizes": (8,), "vt_feature_dim": 3, "proprio_dim": 2,
+                                           "action_dim": 4, **changes}))
+
+
+def test_the_action_is_the_base_plus_the_scaled_residual_clipped_to_the_box():
+    combine = _small_agent(residual_scale=0.5).policy.module[1].module  # (a_base, r) -> action
+    base = torch.tensor([[0.9, -0.9, 0.2, -1.0]])
+    residual = torch.tensor([[1.0, -1.0, 3.0, -4.0]])  # sums 1.4, -1.4, 1.7, -3.0: every one clipped but none
+    expected = torch.tensor([[1.0, -1.0, 1.0, -1.0]])
+    assert torch.equal(combine(base, residual), expected)
+    base, inside = torch.tensor([[0.2, -0.3, 0.0, 0.1]]), torch.tensor([[0.5, -0.4, 0.1, 0.6]])
+    torch.testing.assert_close(combine(base, inside), base + 0.5 * inside, rtol=0, atol=0)
+
+
+def test_the_statistics_fold_in_batches_of_any_shape_and_normalise_actor_and_critic_inputs():
+    from tensordict import TensorDict
+
+    agent = _small_agent()
+    vt, proprio = torch.randn(2, 5, 3) * 4 + 1, torch.randn(2, 5, 2) * 0.5 - 2  # (envs, T, *): a collected batch
+    agent.update_statistics(TensorDict({"vt_feature": vt, "proprio": proprio}, batch_size=[2, 5]))
+    states = torch.cat([vt, proprio], -1).reshape(10, 5).double()
+    inputs = agent.actor_net.inputs
+    torch.testing.assert_close(inputs.mean.double(), states.mean(0), rtol=1e-6, atol=1e-6)
+    torch.testing.assert_close(inputs.var.double(), states.var(0, unbiased=False), rtol=1e-6, atol=1e-6)
+    assert agent.critic_net.inputs is inputs  # one normaliser for both
+    # The critic is its MLP on the normalised state (clipped to +-10) and the base action as it is.
+    x_vt, x_p, base = torch.randn(6, 3) * 4 + 1, torch.randn(6, 2), torch.rand(6, 4) * 2 - 1
+    x_p[0] = 1e3  # far outside the statistics: clipped
+    state = (torch.cat([x_vt, x_p], -1) - inputs.mean) / (inputs.var + 1e-8).sqrt()
+    expected = agent.critic_net.mlp(torch.cat([state.clamp(-10, 10), base], -1))
+    torch.testing.assert_close(agent.critic_net(x_vt, x_p, base), expected, rtol=0, atol=0)
+
+
+def test_load_tensors_names_what_does_not_fit():
+    agent = _small_agent()
+    tensors = agent.tensors()
+    del tensors["critic.0.bias"]
+    with pytest.raises(ValueError, match=r"^the checkpoint: the weights do not fit the residual agent its config "
+                                         r"describes; missing \['critic.0.bias'\]"):
+        agent.load_tensors(tensors)
+    with pytest.raises(ValueError, match=r"^x.safetensors: the weights do not fit"):
+        agent.load_tensors(tensors, "x.safetensors")
+    other = _small_agent(hidden_sizes=(8,))
+    other.load_tensors({k: v + 1 for k, v in agent.tensors().items()})
+    assert all(torch.equal(v, agent.tensors()[k] + 1) for k, v in other.tensors().items())
