@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from safetensors.torch import load_file
 from torch import nn
 from torchrl.envs import Compose, InitTracker, RewardSum, SerialEnv, StepCounter, TransformedEnv
 
@@ -298,15 +299,63 @@ def test_the_presets_load_into_args_and_bad_settings_are_refused():
         Args(task=TASK, encoder="e", out="o", frames=8, activation="Softsign")
 
 
-@pytest.mark.timeout(300)
-def test_a_killed_run_resumes_from_its_last_update(encoder, env_kwargs, tmp_path):
+class Resumed(Exception):
+    """Raised with the state a resumed run would start learning from."""
+
+
+def state_at_learn(monkeypatch, args: Args) -> dict:
+    """Run the recipe up to ``model.learn`` and return the state it would learn from (and the env seeds set)."""
+    seeds = []
+    seed = TorchRLVecEnv.seed
+
+    def record_seed(self, s=None):
+        seeds.append(s)
+        return seed(self, s)
+
+    def stop(model, *args, **kwargs):
+        raise Resumed({"tensors": {k: v.clone() for k, v in model.policy.state_dict().items()},
+                       "optimizer": model.policy.optimizer.state_dict(), "torch_rng": torch.get_rng_state(),
+                       "numpy_rng": np.random.get_state(), "frames": model.num_timesteps,
+                       "updates": model._n_updates, "seeds": seeds})
+
+    with monkeypatch.context() as m:
+        m.setattr(TorchRLVecEnv, "seed", record_seed)
+        m.setattr(PPO, "learn", stop)
+        with pytest.raises(Resumed) as stopped:
+            sb3_baseline.main(args)
+    return stopped.value.args[0]
+
+
+@pytest.mark.timeout(900)
+def test_a_killed_run_resumes_from_its_last_update(encoder, env_kwargs, tmp_path, monkeypatch):
     out, total = tmp_path / "run", 640
     command = [sys.executable, "-m", "recipes.sb3_baseline", "--task", TASK, "--encoder", encoder, "--out", str(out),
                "--frames", str(total), "--frames-per-batch", "128", "--minibatch-size", "64", "--no-parallel",
                "--image-size", str(env_kwargs["image_size"]), "--tactile-shape", *map(str, env_kwargs["tactile_shape"])]
-    at_kill = kill_after(command, out, 256)
+    at_kill = kill_after(command, out, 256, timeout=500)  # a loaded machine imports slowly
     assert 256 <= at_kill["frames"] < total and at_kill["updates"] == at_kill["frames"] // 128 * 4
     saved = read_checkpoint(out / "checkpoint", CHECKPOINT_KIND).tensors
+
+    # What the resumed run starts learning from is what the checkpoint saved: weights (the observation
+    # statistics included), Adam's moments and step counts, torch's and numpy's RNG, the counters; and the
+    # envs are reseeded at seed + frames (fresh initial conditions).
+    start = state_at_learn(monkeypatch, tiny_args(encoder, env_kwargs, out, total))
+    assert start["tensors"].keys() == saved.keys()
+    for name, tensor in saved.items():
+        assert torch.equal(start["tensors"][name], tensor), name
+    optimizer = load_file(str(out / "checkpoint" / "optimizer.safetensors"))
+    adam = start["optimizer"]["state"]
+    assert adam and set(optimizer) == {f"state.{param}.{name}" for param, values in adam.items() for name in values}
+    for key, tensor in optimizer.items():
+        _, param, name = key.split(".", 2)
+        assert torch.equal(adam[int(param)][name], tensor), key
+    # Adam's steps: SB3's updates count epochs, each of 128 / 64 minibatches.
+    assert all(float(p["step"]) == at_kill["updates"] * 2 for p in adam.values())
+    assert torch.equal(start["torch_rng"], torch.tensor(at_kill["torch_rng"], dtype=torch.uint8))
+    _, keys, pos, has_gauss, cached = start["numpy_rng"]
+    assert [keys.tolist(), pos, has_gauss, cached] == at_kill["numpy_rng"]
+    assert (start["frames"], start["updates"]) == (at_kill["frames"], at_kill["updates"])
+    assert start["seeds"][-1] == 0 + at_kill["frames"]  # Args.seed 0
 
     policy = sb3_baseline.main(tiny_args(encoder, env_kwargs, out, total))  # the same command again
     run = RunInfo.read(out)
