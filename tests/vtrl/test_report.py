@@ -110,3 +110,15 @@ def test_a_result_file_of_the_old_format_names_the_renamed_key(tmp_path):
     old.write_text(json.dumps({"policy": record.pop("method"), **record}))
     with pytest.raises(ValueError, match="under the key 'method', found it under 'policy'.*rename that key"):
         load_results([old])
+
+
+def test_intervals_are_reproducible_whatever_the_global_rng(files):
+    """The resampling has its own fixed seed: the same results give the same intervals, bit for bit, whatever
+    torch's global generator holds."""
+    import torch
+
+    results = load_results(files[0])
+    torch.manual_seed(1)
+    first = summarize(results, lambda r: r["method"], reference="a")
+    torch.manual_seed(2)
+    assert summarize(results, lambda r: r["method"], reference="a") == first
