@@ -34,11 +34,13 @@ class Attention(nn.Module):
         self.qkv = nn.Linear(dim, 3 * dim)
         self.proj = nn.Linear(dim, dim)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, queries: int | None = None) -> torch.Tensor:
+        """(B, N, D) -> (B, N, D); with ``queries`` = n only the first n tokens attend (over all N): (B, n, D)."""
         B, N, D = x.shape
         qkv = self.qkv(x).reshape(B, N, 3, self.heads, D // self.heads).permute(2, 0, 3, 1, 4)  # (3, B, h, N, d)
-        out = F.scaled_dot_product_attention(qkv[0], qkv[1], qkv[2])  # (B, h, N, d)
-        return self.proj(out.transpose(1, 2).reshape(B, N, D))  # (B, N, D)
+        q = qkv[0] if queries is None else qkv[0][:, :, :queries]  # (B, h, n, d)
+        out = F.scaled_dot_product_attention(q, qkv[1], qkv[2])  # (B, h, n, d)
+        return self.proj(out.transpose(1, 2).reshape(B, q.shape[2], D))  # (B, n, D)
 
 
 class Mlp(nn.Module):
@@ -62,8 +64,10 @@ class Block(nn.Module):
         self.norm2 = nn.LayerNorm(dim, eps=LAYER_NORM_EPS)
         self.mlp = Mlp(dim, int(dim * mlp_ratio))
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        x = x + self.attn(self.norm1(x))
+    def forward(self, x: torch.Tensor, queries: int | None = None) -> torch.Tensor:
+        """(B, N, D) -> (B, N, D); with ``queries`` = n, the outputs of the first n tokens only, (B, n, D): each
+        token's output is the same either way (the others still serve as keys and values)."""
+        x = (x if queries is None else x[:, :queries]) + self.attn(self.norm1(x), queries)
         return x + self.mlp(self.norm2(x))
 
 

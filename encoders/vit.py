@@ -50,6 +50,8 @@ class ViT(nn.Module):
     def __init__(self, image_size: int, patch_size: int, dim: int, depth: int, heads: int, mlp_ratio: float,
                  pool: str):
         super().__init__()
+        if depth < 1:
+            raise ValueError(f"ViT depth: expected at least 1 block, found {depth}; set vit_depth >= 1")
         self.grid = image_size // patch_size
         self.pool = pool
         self.patch_embed = PatchEmbed(patch_size, dim)
@@ -69,10 +71,11 @@ class ViT(nn.Module):
             tokens = torch.gather(tokens, 1, keep[..., None].expand(-1, -1, tokens.shape[-1]))  # (B, n_keep, D)
         cls = (self.cls_token + self.pos_embed[:, :1]).expand(tokens.shape[0], -1, -1)  # (B, 1, D)
         tokens = torch.cat([cls, tokens], dim=1)  # (B, 1 + n, D)
-        for block in self.blocks:
+        for block in self.blocks[:-1]:
             tokens = block(tokens)
-        tokens = self.norm(tokens)
-        return tokens[:, 0] if self.pool == "cls" else tokens[:, 1:].mean(dim=1)  # (B, D)
+        if self.pool == "cls":  # the last block's outputs of the patches are never read: the class token's alone
+            return self.norm(self.blocks[-1](tokens, queries=1))[:, 0]  # (B, D)
+        return self.norm(self.blocks[-1](tokens))[:, 1:].mean(dim=1)  # (B, D)
 
     def train_last_blocks(self, n: int) -> None:
         """Freezes the patch embedding, the class token, the position embedding and all but the last

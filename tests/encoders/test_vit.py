@@ -24,6 +24,38 @@ def test_shapes_and_kept_patches(pool):
     assert not torch.allclose(vit(x, keep), vit(x))
 
 
+def _all_tokens_forward(vit: ViT, x: torch.Tensor) -> torch.Tensor:
+    """The ViT as written in the paper's terms: every block on every token, then the pooling (the reference)."""
+    tokens = vit.patch_embed(x) + vit.pos_embed[:, 1:]
+    tokens = torch.cat([(vit.cls_token + vit.pos_embed[:, :1]).expand(x.shape[0], -1, -1), tokens], dim=1)
+    for block in vit.blocks:
+        tokens = tokens + block.attn(block.norm1(tokens))  # attention with every token as a query
+        tokens = tokens + block.mlp(block.norm2(tokens))
+    tokens = vit.norm(tokens)
+    return tokens[:, 0] if vit.pool == "cls" else tokens[:, 1:].mean(dim=1)
+
+
+@pytest.mark.parametrize("pool", ["cls", "mean"])
+def test_the_last_block_computes_only_what_the_pooling_reads(pool):
+    """With class-token pooling the last block runs the class token alone as a query (its patches' outputs are
+    never read): the token equals the all-tokens computation, and so do its gradients (in float64, to 1e-10: the
+    same math; in float32 the kernels round differently for one query row)."""
+    torch.manual_seed(0)
+    vit, x = _vit(32, pool=pool), torch.randn(3, 3, 32, 32)
+    torch.testing.assert_close(vit(x), _all_tokens_forward(vit, x), rtol=1e-5, atol=1e-6)
+    vit, x = vit.double(), x.double()
+    torch.testing.assert_close(vit(x), _all_tokens_forward(vit, x), rtol=1e-10, atol=1e-12)
+    grads = [torch.autograd.grad(f(vit, x).square().sum(), list(vit.parameters()))
+             for f in (ViT.__call__, _all_tokens_forward)]
+    for fast, reference in zip(*grads):
+        torch.testing.assert_close(fast, reference, rtol=1e-10, atol=1e-12)
+
+
+def test_a_vit_without_blocks_is_refused():
+    with pytest.raises(ValueError, match="at least 1 block"):
+        ViT(16, 8, 32, 0, 2, 4.0, "cls")
+
+
 def _timm_file(tmp_path, grid_side=32, prefix="module."):
     """A checkpoint in timm's layout: a ViT of another patch grid, plus a classifier head and a prefix."""
     source = _vit(grid_side)
