@@ -16,6 +16,8 @@ own per-episode evaluation files. Writes ``report.md``, ``results.json``, ``succ
 ``curves_<task>.png`` and rollout videos of BC-only and RL-tuned act-vt-muse under ``<out>/videos/``.
 Each of the ``--workers`` evaluation processes runs torch on ``--threads`` threads and the policies on
 ``--device``. It writes result files and a report, not metrics, so it takes no ``--logger``.
+``--n-action-steps`` and ``--temporal-ensembling`` choose how the ACT policies (BC, and the RL-tuned policy's
+base) execute their action chunks, without retraining (``recipes/evaluate.py``); SB3's policy has no chunks.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ import envs
 from encoders import find_checkpoint
 from vtrl.comparison import evaluation_curve, plot_curves, training_curve, verdicts
 from vtrl.evaluation import POLICY_KINDS, evaluate, initial_conditions, write_result
+from vtrl.policies import Execution
 from vtrl.report import load_results, summarize, write_report
 from vtrl.run_info import RunInfo
 from vtrl.run_lock import locks_out
@@ -74,10 +77,11 @@ def main(args: Args) -> Path:
                 print(f"{task}: no {method} policy in {root / task / rel}; left out")
                 continue
             path = out / "results" / task / f"{method.split(' ')[0]}{'-tuned' if method == TUNED else ''}.json"
-            if not _is_current(path, args.episodes):
+            execution = args.execution() if method != SB3 else None  # SB3's policy has no action chunks
+            if not _is_current(path, args.episodes, execution):
                 videos = args.videos if method in (OURS, TUNED) else 0
                 result = evaluate(folder, task, args.episodes, args.workers, videos, out / "videos" / path.stem,
-                                  threads=args.threads, device=args.device)
+                                  threads=args.threads, device=args.device, execution=execution)
                 write_result(result, path)
             files.append(path)
             labels[str(path)] = method
@@ -123,19 +127,23 @@ def main(args: Args) -> Path:
     # ---------------------------------------------------------------- the report
     notes = "\n".join(lines + ["", f"Initial conditions: reset seeds {initial_conditions(args.episodes)[0]} to "
                                f"{initial_conditions(args.episodes)[-1]}, the same for every method. Result files: "
-                               "`results/<task>/*.json`."])
+                               "`results/<task>/*.json`."]
+                      + ([f"Action chunks executed with {args.execution().overrides()} instead of each "
+                          "checkpoint's setting (SB3 has no chunks)."] if args.execution() else []))
     path = write_report(summary, out, title="BC-only against RL-tuned, with baselines: success rate (%)", notes=notes)
     print(f"report: {path}")
     return path
 
 
-def _is_current(path: Path, episodes: int) -> bool:
-    """A result file already evaluated on exactly these initial conditions, in the current format (a resumed
-    comparison)."""
+def _is_current(path: Path, episodes: int, execution: Execution | None) -> bool:
+    """A result file already evaluated on exactly these initial conditions and with this execution, in the current
+    format (a resumed comparison)."""
     if not path.exists():
         return False
     record = json.loads(path.read_text())
-    return "method" in record and record.get("seeds") == initial_conditions(episodes)
+    override = execution.overrides() if execution else None
+    return ("execution_override" in record and record["execution_override"] == override
+            and record.get("seeds") == initial_conditions(episodes))
 
 
 if __name__ == "__main__":

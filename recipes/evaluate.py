@@ -6,6 +6,10 @@ Writes the result file (the seeds and each episode's success, return and length)
 ``--videos N``, rollout videos of the first N seeds (camera image beside both tactile images). Each of the
 ``--workers`` processes runs torch on ``--threads`` threads and the policy on ``--device``. It writes no
 metrics, so it takes no ``--logger``.
+
+``--n-action-steps`` and ``--temporal-ensembling`` choose how an ACT policy (BC, or an RL-tuned policy's base)
+executes its action chunks, without retraining and without changing the checkpoint; the result file records
+the execution (``execution``, and ``execution_override`` for the flags given).
 """
 
 from __future__ import annotations
@@ -38,7 +42,7 @@ def main(args: Args) -> Path:
     torch_device(args)  # --device cuda without a GPU: refused here, before the workers start
     out = Path(args.out)
     result = evaluate(args.policy, args.task, args.episodes, args.workers, args.videos, out.parent / "videos",
-                      args.seed, threads=args.threads, device=args.device)
+                      args.seed, threads=args.threads, device=args.device, execution=args.execution())
     write_result(result, out)
     row = summarize([{**result, "file": str(out)}], lambda r: r["method"])["methods"][result["method"]]["tasks"][result["task"]]
     print(f"{result['method']} on {result['task']}: success {100 * row['rate']:.0f}% "

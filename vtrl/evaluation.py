@@ -30,6 +30,7 @@ from torchrl.envs import Compose
 import envs
 from encoders.atomic import write_atomic
 from encoders.checkpoint import CONFIG_FILE, find_checkpoint
+from vtrl.policies import Execution
 from vtrl.run_info import RunInfo
 from vtrl.transforms import VTMuseTransform
 from vtrl.video import write_video
@@ -52,16 +53,23 @@ POLICY_KINDS = {
 }
 
 
-def load_policy(folder: str | Path):
+def load_policy(folder: str | Path, execution: Execution | None = None):
     """The deployable policy saved in ``folder`` (or in the run folder ``folder``), in ``eval()`` mode, whatever
-    its kind."""
+    its kind; with ``execution``, executing its action chunks that way (``with_execution``: act, residual)."""
     folder = find_checkpoint(folder, POLICY_KINDS)
     kind = json.loads((folder / CONFIG_FILE).read_text()).get("kind")
     if kind not in POLICY_KINDS:
         raise ValueError(f"{folder}: expected a policy of kind {' or '.join(POLICY_KINDS)}, found {kind!r}: pass the "
                          f"policy of a bc, rl or sb3 run")
     module, name = POLICY_KINDS[kind].split(":")
-    return getattr(importlib.import_module(module), name).from_pretrained(folder).eval()
+    policy = getattr(importlib.import_module(module), name).from_pretrained(folder).eval()
+    if execution is not None and execution.overrides():
+        if not hasattr(policy, "with_execution"):
+            raise ValueError(f"{folder}: a {kind!r} policy acts one action per step, without action chunks, so "
+                             f"n_action_steps and temporal ensembling do not apply to it (act and residual policies "
+                             f"only): leave them out for this policy")
+        policy.with_execution(execution)
+    return policy
 
 
 class PolicyActor:
@@ -99,12 +107,13 @@ class PolicyActor:
 
 
 def _evaluate_seeds(policy_dir: str, task: str, seeds: list[int], video_seeds: list[int], video_dir: str | None,
-                    threads: int | None, device: str) -> list[dict]:
-    """Worker: load the policy (on ``device``) and its env once, run the seeds on ``threads`` torch threads."""
+                    threads: int | None, device: str, execution: Execution | None) -> list[dict]:
+    """Worker: load the policy (on ``device``, executing as ``execution`` says) and its env once, run the seeds on
+    ``threads`` torch threads."""
     if threads:
         torch.set_num_threads(threads)
     run = RunInfo.read(policy_dir)
-    actor = PolicyActor(load_policy(policy_dir), task, run.encoder, device)
+    actor = PolicyActor(load_policy(policy_dir, execution), task, run.encoder, device)
     env = envs.make_env(task, **(run.env or {}))
     records = []
     for seed in seeds:
@@ -119,16 +128,20 @@ def _evaluate_seeds(policy_dir: str, task: str, seeds: list[int], video_seeds: l
 
 def evaluate(policy_dir: str | Path, task: str | None = None, episodes: int = 100, workers: int = 2,
              videos: int = 0, video_dir: str | Path | None = None, seed_base: int = EVAL_SEED_BASE, *,
-             threads: int | None = 1, device: str = "cpu") -> dict:
+             threads: int | None = 1, device: str = "cpu", execution: Execution | None = None) -> dict:
     """Evaluate the policy checkpoint ``policy_dir`` (BC, RL-tuned, SB3; or the run folder that holds it) on
     ``episodes`` fixed initial conditions, in ``workers`` processes (1: this one), each running torch on
-    ``threads`` threads (None: torch's default; one per worker shares the cores) and the policy on ``device``.
+    ``threads`` threads (None: torch's default; one per worker shares the cores) and the policy on ``device``,
+    executing its action chunks as ``execution`` says (None: as saved; the checkpoint is only read).
 
-    Returns the result record: ``task``, ``method`` (``RunInfo.method``), ``checkpoint``, ``seeds``,
-    ``episodes`` (per-episode ``envs.Episode.record()``: seed, success, return, length) and ``videos`` (files of
-    the first ``videos`` seeds).
+    Returns the result record: ``task``, ``method`` (``RunInfo.method``), ``checkpoint``, ``execution`` (how the
+    policy executed its chunks, ``with_execution``'s fields; None for a policy without chunks), ``execution_override``
+    (the fields ``execution`` set; None: as saved), ``seeds``, ``episodes`` (per-episode ``envs.Episode.record()``:
+    seed, success, return, length) and ``videos`` (files of the first ``videos`` seeds).
     """
     policy_dir = find_checkpoint(policy_dir, POLICY_KINDS)
+    policy = load_policy(policy_dir, execution)  # here too: a refused execution fails before the workers start
+    executed = policy.execution() if hasattr(policy, "execution") else None
     run = RunInfo.read(policy_dir)
     task = task or run.task
     if task not in envs.TASKS:
@@ -139,7 +152,8 @@ def evaluate(policy_dir: str | Path, task: str | None = None, episodes: int = 10
         raise ValueError("videos > 0 needs a video_dir")
     chunks = [seeds[i::workers] for i in range(workers) if seeds[i::workers]]
     job = functools.partial(_evaluate_seeds, str(policy_dir), task, video_seeds=video_seeds,
-                            video_dir=str(video_dir) if video_dir else None, threads=threads, device=device)
+                            video_dir=str(video_dir) if video_dir else None, threads=threads, device=device,
+                            execution=execution)
     if workers == 1:
         parts = [job(chunks[0])]
     else:
@@ -150,6 +164,8 @@ def evaluate(policy_dir: str | Path, task: str | None = None, episodes: int = 10
         "task": task,
         "method": run.method,
         "checkpoint": str(Path(policy_dir).resolve()),
+        "execution": executed,
+        "execution_override": execution.overrides() if execution else None,
         "seeds": seeds,
         "episodes": [by_seed[s] for s in seeds],
         "videos": [f"{task}_{s}.mp4" for s in video_seeds],

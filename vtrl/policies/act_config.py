@@ -19,6 +19,38 @@ VARIANTS = ("act-vision", "act-visuotactile", "act-vt-muse")
 ``act-vt-muse`` (ours): + the frozen VT-MUSE memory ``vt_feature`` read through gated cross-attention."""
 
 
+@dataclass(frozen=True)
+class Execution:
+    """How an action-chunking policy executes its chunks, chosen at evaluation: an execution choice, not a
+    weight, so it applies to a trained checkpoint without retraining or rewriting it (``ACTPolicy.with_execution``).
+    A field left None keeps the checkpoint's value."""
+
+    n_action_steps: int | None = None
+    """Actions taken from each predicted chunk before the next inference (``ACTConfig.n_action_steps``); 1
+    re-plans at every step."""
+    temporal_ensembling: bool | None = None
+    """Predict a chunk at every step and average every prediction made for it (``ACTConfig.temporal_ensembling``);
+    True needs n_action_steps 1, which it implies when ``n_action_steps`` is None."""
+
+    def overrides(self) -> dict[str, Any] | None:
+        """The fields this execution sets (None when it sets none: every checkpoint executes as saved)."""
+        return {k: v for k, v in dataclasses.asdict(self).items() if v is not None} or None
+
+    def apply(self, config: ACTConfig) -> ACTConfig:
+        """``config`` executing this way; the error says which value is refused and what to pass instead."""
+        ensembling = config.temporal_ensembling if self.temporal_ensembling is None else self.temporal_ensembling
+        steps = self.n_action_steps
+        if steps is None:
+            steps = 1 if self.temporal_ensembling else config.n_action_steps
+        if isinstance(steps, bool) or not isinstance(steps, int) or not 1 <= steps <= config.chunk_size:
+            raise ValueError(f"n_action_steps: expected an integer in [1, chunk_size = {config.chunk_size}] (the "
+                             f"policy predicts {config.chunk_size} actions per chunk), found {steps!r}")
+        if ensembling and steps != 1:
+            raise ValueError(f"temporal ensembling predicts a chunk at every step, so it needs n_action_steps = 1, "
+                             f"found {steps}: pass n_action_steps 1 or leave it out, or drop temporal ensembling")
+        return dataclasses.replace(config, n_action_steps=steps, temporal_ensembling=ensembling)
+
+
 @dataclass
 class ACTConfig:
     """Every field of the ACT policy; cross-field rules are checked in ``__post_init__``."""

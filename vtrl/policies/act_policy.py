@@ -21,7 +21,7 @@ import torch
 from torch import Tensor, nn
 
 from encoders.checkpoint import check_same_config, load_weights, read_checkpoint, write_checkpoint
-from vtrl.policies.act_config import ACTConfig
+from vtrl.policies.act_config import ACTConfig, Execution
 from vtrl.policies.act_network import ACTNetwork
 from vtrl.policies.normalization import Normalizer
 from vtrl.policies.temporal_ensembler import TemporalEnsembler
@@ -208,6 +208,20 @@ class ACTPolicy(nn.Module):
             )
         action = self._action_queue.popleft()  # (B, A)
         return action[0] if unbatched else action
+
+    def with_execution(self, execution: Execution) -> ACTPolicy:
+        """Execute chunks as ``execution`` says from now on (in place; returns ``self``): the config's
+        ``n_action_steps`` and ``temporal_ensembling`` change, the weights do not, and no checkpoint is touched.
+        Forgets any queued or ensembled actions."""
+        self.config = execution.apply(self.config)
+        self._ensembler = (TemporalEnsembler(self.config.temporal_ensemble_coeff, self.config.chunk_size)
+                           if self.config.temporal_ensembling else None)
+        self.reset()
+        return self
+
+    def execution(self) -> dict[str, Any]:
+        """How this policy executes its chunks (a result file records it)."""
+        return {"n_action_steps": self.config.n_action_steps, "temporal_ensembling": self.config.temporal_ensembling}
 
     # --- Save / load ------------------------------------------------------------------------------
     def save_pretrained(self, folder: str | Path, optimizer: torch.optim.Optimizer | None = None,

@@ -27,7 +27,7 @@ from torch import Tensor, nn
 from torchrl.modules import MLP, IndependentNormal, ProbabilisticActor, ValueOperator
 
 from encoders.checkpoint import check_weights_fit, read_checkpoint, write_checkpoint
-from vtrl.policies import ACTPolicy
+from vtrl.policies import ACTPolicy, Execution
 from vtrl.policies.normalization import RunningMeanStd
 from vtrl.transforms import BaseActionTransform
 
@@ -195,6 +195,19 @@ class ResidualPolicy(nn.Module):
 
     def reset(self) -> None:
         """Nothing to forget: the base policy's chunk state lives in its env transform."""
+
+    def with_execution(self, execution: Execution) -> ResidualPolicy:
+        """The base policy executes its chunks as ``execution`` says (``ACTPolicy.with_execution``; in place,
+        returns ``self``). Temporal ensembling is refused: ``BaseActionTransform`` executes chunks."""
+        if execution.temporal_ensembling:
+            raise ValueError("temporal ensembling: an RL-tuned policy's base runs in BaseActionTransform, which "
+                             "executes action chunks; choose its execution with n_action_steps instead")
+        self.base.with_execution(execution)
+        return self
+
+    def execution(self) -> dict[str, Any]:
+        """How the base policy executes its chunks (a result file records it)."""
+        return self.base.execution()
 
     @torch.no_grad()
     def select_action(self, obs: Mapping[str, Any]) -> Tensor:

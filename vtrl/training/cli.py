@@ -71,6 +71,20 @@ class EvaluationArgs(DeviceArgs):
     """Torch threads of each evaluation process (None: torch's default)."""
     device: Literal["cpu", "cuda"] = "cpu"
     """Where the policy and its encoder run (the envs step on the CPU)."""
+    n_action_steps: int | None = None
+    """Actions executed from each predicted chunk before the next inference, instead of the checkpoint's (None);
+    1 re-plans at every step. For act and RL-tuned policies; the checkpoint is not changed, the result file
+    records the choice (``vtrl.policies.Execution``)."""
+    temporal_ensembling: bool | None = None
+    """Temporal ensembling on (True) or off (False) instead of the checkpoint's choice (None); True implies
+    n_action_steps 1. For act policies (BC)."""
+
+    def execution(self):
+        """The execution these flags choose (a ``vtrl.policies.Execution``), or None: as each checkpoint saved it."""
+        from vtrl.policies import Execution  # here: importing this module must not import torch
+
+        execution = Execution(self.n_action_steps, self.temporal_ensembling)
+        return None if execution == Execution() else execution
 
 
 def torch_device(args: DeviceArgs):
