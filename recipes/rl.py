@@ -157,9 +157,11 @@ def main(args: Args) -> Path:
 
     # ---------------------------------------------------------------- envs
     base = ACTPolicy.from_pretrained(policy_dir)
-    # One env per collector steps in the collector's own process (a ParallelEnv of one only adds a round trip).
+    # A collector process steps its own envs one after the other (a SerialEnv, the encoder batched over them): a
+    # ParallelEnv there only adds a round trip per step. "direct" and "rpc" step theirs in ParallelEnv workers.
     make_env = functools.partial(make_rl_env, task, encoder, args.num_envs,
-                                 {**bc_run.env, "reward_type": args.reward_type}, base, parallel=args.num_envs > 1)
+                                 {**bc_run.env, "reward_type": args.reward_type}, base,
+                                 parallel=args.num_envs > 1 and args.backend in ("direct", "rpc"))
 
     # ---------------------------------------------------------------- models
     torch.manual_seed(args.seed)

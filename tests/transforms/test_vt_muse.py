@@ -146,6 +146,24 @@ def test_streaming_equals_offline_encode(encoder):
     assert torch.equal(td["next", "vt_feature"], reference[:, 1:])
 
 
+def test_envs_batched_in_one_call_equal_each_env_encoded_alone(encoder):
+    """A collector's N envs go through the ViTs and ``encode_tokens`` in one batch (what RL runs); each env's
+    features equal ``encode`` on its own windows, at batch 1, to float rounding (CPU kernels round differently
+    for other batch sizes). They leave the transform's inference mode: the learner trains on them."""
+    env = serial_env(encoder, n=3)
+    env.set_seed(0)
+    td = env.rollout(10)  # (3, 10)
+    reset, step = env.reset(), env.rand_step()  # the transform's own outputs, not stacked by a rollout
+    close(env)
+    frames = recorded_frames(td)
+    for i in range(3):
+        alone = offline_features(encoder, {k: v[i:i + 1] for k, v in frames.items()}, torch.tensor([0]))  # (1, 11, Z)
+        torch.testing.assert_close(td["next", "vt_feature"][i], alone[0, 1:], rtol=1e-5, atol=1e-5)
+    for feature in (reset["vt_feature"], step["next", "vt_feature"]):
+        assert not feature.is_inference()
+        torch.nn.Linear(feature.shape[-1], 1)(feature).sum().backward()  # autograd may save them for backward
+
+
 def test_stage1_only_encoder(encoder):
     """The 'Stage I only' ablation's encoder (no masking, no task) plugs in the same way."""
     torch.manual_seed(0)

@@ -20,10 +20,12 @@ batch: one copy of each network, batched inference (what a GPU encoder wants). T
 ``"process"`` (one machine): ``num_collectors`` worker processes, each with its own ``create_env()``
 (so ``num_collectors * num_envs`` envs) and its own copy of the encoder and policies (TorchRL's
 ``MultiSyncCollector``; weights travel through shared memory with ``SharedMemWeightSyncScheme(atomic=True)``,
-so a worker sees new weights only at ``sync_weights``). With ``make_rl_env(..., num_envs=1,
-parallel=False)`` each collector process steps its env itself and talks to the trainer once per batch,
-where a ``ParallelEnv`` pays a round trip per step: on this CPU-only machine it collected about twice
-as fast as ``"direct"`` (table below), at the price of one encoder copy per collector.
+so a worker sees new weights only at ``sync_weights``). With ``make_rl_env(..., parallel=False)`` each
+collector process steps its ``num_envs`` envs itself, one after the other (a ``SerialEnv``), and runs the
+encoder and base policy once per step in one batch over them; it talks to the trainer once per batch, where a
+``ParallelEnv`` pays a round trip per step. On this CPU-only machine that is the fastest layout (BENCHMARKS.md,
+"Residual PPO loop against Stable-Baselines3 PPO"), at the price of one encoder copy per collector. Each
+collector's env and torch generator (the policy's sampling) are seeded from ``seed`` (``seed + i``).
 
 ``"distributed"`` (several machines, torch.distributed): TorchRL's ``DistributedCollector``: the
 training process is rank 0 of a ``gloo`` process group and each collector is one more rank running
@@ -82,6 +84,7 @@ from __future__ import annotations
 import copy
 import functools
 import importlib.util
+import multiprocessing
 import socket
 from collections.abc import Callable
 
@@ -115,7 +118,7 @@ def make_collector(create_env: Callable[[], EnvBase], policy: TensorDictModuleBa
         backend_options: keyword arguments of TorchRL's collector class for that backend (``MultiSyncCollector``,
             ``DistributedCollector``, ``RayCollector``, ``RPCCollector``); none for ``"direct"``.
         seed: seeds collector i's env with ``seed + i`` (TorchRL derives the seeds of a ``ParallelEnv``'s
-            workers from it); ``None``: unseeded.
+            workers from it) and, in a collector process, its torch generator; ``None``: unseeded.
     """
     if backend not in BACKENDS:
         raise ValueError(f"backend: expected one of {BACKENDS}, found {backend!r}")
@@ -184,7 +187,11 @@ def sync_weights(collector: BaseCollector, policy: TensorDictModuleBase,
 
 
 def _seeded_env(create_env: Callable[[], EnvBase], seed: int) -> EnvBase:
-    """``create_env()`` seeded with ``seed`` (a module-level function: collector workers unpickle it)."""
+    """``create_env()`` seeded with ``seed``; in a collector process, its torch generator too (the policy samples
+    its actions there; TorchRL's workers otherwise start from a fresh random state in every run). A module-level
+    function: collector workers unpickle it."""
+    if multiprocessing.parent_process() is not None:  # not the trainer ("distributed" builds one env there too)
+        torch.manual_seed(seed)
     env = create_env()
     env.set_seed(seed)
     return env

@@ -201,6 +201,11 @@ class VTMuseTransform(Transform):
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
         """Fills the history of every env that resets with its first frame, then writes the features."""
+        with torch.inference_mode():  # the history lives in inference mode; the features leave it as a copy
+            features = self._reset_history(tensordict, tensordict_reset)
+        return self._write(tensordict_reset, features.clone())
+
+    def _reset_history(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> torch.Tensor:
         reset_key = self.parent.reset_keys[0] if self.parent is not None and self.parent.reset_keys else "_reset"
         if self.parent is not None and len(self.parent.reset_keys) > 1:
             raise RuntimeError(f"VTMuseTransform supports one reset key, the env has {self.parent.reset_keys}")
@@ -226,7 +231,7 @@ class VTMuseTransform(Transform):
             self.tactile_history[rows, 0] = h
         if self.visual_history is None:
             raise RuntimeError("VTMuseTransform: reset the env before stepping it")
-        return self._write(tensordict_reset, self._features())
+        return self._features()  # (B, Z)
 
     def _reset_on_native_autoreset(self, tensordict: TensorDictBase,
                                    tensordict_reset: TensorDictBase) -> TensorDictBase:
@@ -237,12 +242,14 @@ class VTMuseTransform(Transform):
         if self.visual_history is None or next_tensordict.batch_size != self.batch_shape:
             raise RuntimeError(f"VTMuseTransform: no history for batch shape {tuple(next_tensordict.batch_size)}; "
                                f"reset the env before stepping it")
-        v, h = self.encoder.encode_frames(*self._frames(next_tensordict))  # (B, D) each
-        self.steps += 1
-        envs, slots = torch.arange(len(self.steps), device=self.steps.device), self.steps % self.history_length
-        self.visual_history[envs, slots] = v
-        self.tactile_history[envs, slots] = h
-        return self._write(next_tensordict, self._features())
+        with torch.inference_mode():
+            v, h = self.encoder.encode_frames(*self._frames(next_tensordict))  # (B, D) each
+            self.steps += 1
+            envs, slots = torch.arange(len(self.steps), device=self.steps.device), self.steps % self.history_length
+            self.visual_history[envs, slots] = v
+            self.tactile_history[envs, slots] = h
+            features = self._features()  # (B, Z)
+        return self._write(next_tensordict, features.clone())
 
     # --- outside an env: trajectories -----------------------------------------------------------------
 
