@@ -39,12 +39,21 @@ threads = 1
 """
 
 
+def _per_episode(out: Path) -> dict:
+    """Every per-episode record of a main job's folder, by path: the evaluations' episodes (the result files name
+    their folder, so only their episodes), the RL evaluations' and the training episodes of RL and SB3."""
+    task = out / "LiftBottle"
+    files = [*(out / "report" / "results").rglob("*.json"), *(task / "rl" / "evals").glob("*.json")]
+    records = {str(p.relative_to(out)): json.loads(p.read_text())["episodes"] for p in files}
+    return records | {str(p.relative_to(out)): p.read_text() for p in task.glob("*/episodes.csv")}
+
+
 def _mean(values):
     return sum(values) / len(values)
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(900)
+@pytest.mark.timeout(1500)
 def test_main_job_writes_a_report_computed_from_its_episode_files(tmp_path):
     (tmp_path / "rl.toml").write_text(TINY_RL)
     preset = tmp_path / "pipeline.toml"
@@ -88,6 +97,13 @@ def test_main_job_writes_a_report_computed_from_its_episode_files(tmp_path):
     again = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stderr[-3000:]
     assert again.stdout.count("done before, skipped") == len(list((out / "stages").glob("*.json"))) == 9
+
+    # A second run into another folder, on the same machine: every per-episode result is the same (evaluations,
+    # residual PPO's learning curve, the training episodes of residual PPO and SB3).
+    twin = tmp_path / "twin"
+    second = subprocess.run([*cmd[:-1], str(twin)], cwd=ROOT, capture_output=True, text=True, timeout=800)
+    assert second.returncode == 0, second.stderr[-3000:]
+    assert _per_episode(twin) == _per_episode(out) and len(_per_episode(out)) == 5 + 3 + 2
 
     # Known outcomes (2 BC steps succeed nowhere): the report stage, run again, must follow the files.
     known = {"act-vt-muse": [True, False, True], "act-vt-muse-tuned": [True, True, True],

@@ -9,6 +9,7 @@ import sys
 import numpy as np
 import pytest
 import torch
+from safetensors.torch import load_file
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from encoders.checkpoint import read_checkpoint
@@ -230,6 +231,27 @@ def test_residual_ppo_over_a_bc_checkpoint_on_the_real_stack(bc_dir, tmp_path, c
     logs = tmp_path / "rl" / "logs" / "residual_ppo" / "scalars"
     assert (logs / "train" / "loss_objective.csv").exists() and (logs / "eval" / "success_rate.csv").exists()
     assert (logs / "perf" / "update_seconds.csv").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(300)
+def test_two_runs_with_the_direct_backend_are_bit_identical(bc_dir, tmp_path):
+    """The real stack (the VT-MUSE transform, the base policy, the residual's sampling; one env, stepped in the
+    learner: ParallelEnv workers reproduce their seeded episodes, tests/rl/test_collectors.py) on one machine: the
+    same command gives the same weights, optimiser state, return statistics and training episodes, bit for bit."""
+    runs = []
+    for name in ("first", "second"):
+        rl.main(rl.Args(policy=bc_dir, out=str(tmp_path / name), frames=256, num_envs=1, frames_per_batch=128,
+                        minibatch_size=64, reward_type="dense", eval_at_start=False, eval_every=0))
+        runs.append((read_checkpoint(tmp_path / name / "checkpoint", AGENT_KIND),
+                     (tmp_path / name / "episodes.csv").read_bytes()))
+    (first, first_episodes), (second, second_episodes) = runs
+    assert first.tensors.keys() == second.tensors.keys()
+    assert all(torch.equal(first.tensors[k], second.tensors[k]) for k in first.tensors)
+    assert first.trainer["reward_stats"] == second.trainer["reward_stats"]
+    assert first_episodes == second_episodes and first_episodes.count(b"\n") > 1  # some episodes ended
+    moments = [load_file(str(c.path / "optimizer.safetensors")) for c in (first, second)]  # Adam's
+    assert moments[0].keys() == moments[1].keys() and all(torch.equal(moments[0][k], moments[1][k]) for k in moments[0])
 
 
 @pytest.mark.timeout(300)
