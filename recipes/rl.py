@@ -18,6 +18,16 @@ and ``<out>/evals/frames_<n>.json`` (evaluations on the fixed initial conditions
 ``<out>/episodes.csv`` (training episodes), ``<out>/checkpoint/`` (after every iteration, atomically) and
 ``<out>/logs/``. The same command resumes after a kill, from the last iteration: the envs restart their
 episodes (the partial episodes of the lost iteration are not replayed) on fresh initial conditions.
+
+Reproducibility, on one machine: with ``--backend direct`` two runs of the same command are bit-identical
+(weights, optimiser state, return statistics, ``episodes.csv``; ``tests/rl/test_ppo.py``): the envs are seeded
+from ``--seed``, and the residual samples its actions from the learner's torch generator, seeded too. With
+``--backend process`` (the CPU quick preset) each collector process samples from its own generator; before
+``make_collector`` seeded it (``seed + i``), TorchRL's workers drew it afresh, so two runs explored with other
+noise and differed from the first batch on. Seeded, two collections sample the same actions and the collectors
+other ones (``tests/rl/test_collectors.py``); a batch is the concatenation of the collectors' equal shares in
+collector order, collected with the weights of the last ``sync_weights``. That two whole process-backend runs
+are bit-identical is not tested. Across machines, MuJoCo's and torch's floating point may differ.
 """
 
 from __future__ import annotations

@@ -102,6 +102,36 @@ def test_seed_reproduces_direct_collection(env_keys):
     assert not torch.equal(a["next", "rgb"], c["next", "rgb"])
 
 
+class Noise(nn.Module):
+    """A policy that samples its 7-d action from the torch generator of the process it runs in."""
+
+    def __init__(self):
+        super().__init__()
+        self.bias = nn.Parameter(torch.zeros(7))
+
+    def forward(self, proprio: torch.Tensor) -> torch.Tensor:
+        return 0.1 * torch.tanh(torch.randn(*proprio.shape[:-1], 7)) + self.bias
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(300)
+def test_seed_reproduces_the_sampling_of_process_collectors():
+    """Each collector process seeds its torch generator from ``seed + i`` (TorchRL's workers drew theirs afresh:
+    two runs sampled other actions): the same seed samples the same actions, and the collectors other ones."""
+    def actions():
+        policy = TensorDictModule(Noise(), in_keys=["proprio"], out_keys=["action"])
+        collector = make_collector(CREATE_ENV, policy, frames_per_batch=20, total_frames=20, backend="process",
+                                   num_collectors=2, seed=5)
+        try:
+            return next(iter(collector))["action"].reshape(2, -1, 7)  # (collectors, steps, A)
+        finally:
+            collector.shutdown()
+
+    first, second = actions(), actions()
+    assert torch.equal(first, second)
+    assert not torch.allclose(first[0], first[1])
+
+
 @pytest.mark.parametrize("kwargs, match", [
     ({"backend": "threads"}, r"backend: expected one of .*'distributed'.*, found 'threads'"),
     ({"total_frames": 50}, r"total_frames \(50\) is not a multiple of frames_per_batch \(20\).*total_frames=40"),
