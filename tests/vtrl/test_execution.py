@@ -47,8 +47,9 @@ def test_an_override_executes_as_a_policy_saved_with_that_setting():
     saved = tiny_policy("act-vision").eval()
     obs = stream(saved.config)
     as_saved = executed(saved, obs)
-    for execution, config in ((Execution(n_action_steps=1), {"n_action_steps": 1}),
-                              (Execution(temporal_ensembling=True), {"n_action_steps": 1, "temporal_ensembling": True})):
+    replanning, ensembling = {"n_action_steps": 1}, {"n_action_steps": 1, "temporal_ensembling": True}
+    for execution, config in ((Execution(n_action_steps=1), replanning),
+                              (Execution(temporal_ensembling=True), ensembling)):
         own = ACTPolicy(tiny_config("act-vision", **config))
         own.load_state_dict(saved.state_dict())
         override = tiny_policy("act-vision").eval().with_execution(execution)
