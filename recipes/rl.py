@@ -20,6 +20,16 @@ and ``<out>/evals/frames_<n>.json`` (evaluations on the fixed initial conditions
 ``<out>/episodes.csv`` (training episodes), ``<out>/checkpoint/`` (after every iteration, atomically) and
 ``<out>/logs/``. The same command resumes after a kill, from the last iteration: the envs restart their
 episodes (the partial episodes of the lost iteration are not replayed) on fresh initial conditions.
+
+Reproducibility, on one machine: with ``--backend direct`` two runs of the same command are bit-identical
+(weights, optimiser state, return statistics, ``episodes.csv``; ``tests/rl/test_ppo.py``): the envs are seeded
+from ``--seed``, and the residual samples its actions from the learner's torch generator, seeded too. With
+``--backend process`` (the CPU quick preset) each collector process samples from its own generator; before
+``make_collector`` seeded it (``seed + i``), TorchRL's workers drew it afresh, so two runs explored with other
+noise and differed from the first batch on. Seeded, two collections sample the same actions and the collectors
+other ones (``tests/rl/test_collectors.py``); a batch is the concatenation of the collectors' equal shares in
+collector order, collected with the weights of the last ``sync_weights``. That two whole process-backend runs
+are bit-identical is not tested. Across machines, MuJoCo's and torch's floating point may differ.
 """
 
 from __future__ import annotations
@@ -161,10 +171,11 @@ def main(args: Args) -> Path:
 
     # ---------------------------------------------------------------- envs
     base = ACTPolicy.from_pretrained(policy_dir)
-    # One env per collector steps in the collector's own process (a ParallelEnv of one only adds a round trip),
-    # except with the backends that step it in another thread, where it must render in a worker.
+    # A collector process steps its own envs one after the other (a SerialEnv, the encoder batched over them): a
+    # ParallelEnv there only adds a round trip per step. "direct" steps its envs in ParallelEnv workers, and the
+    # backends that step the env in another thread (THREADED_BACKENDS) need it to render in a worker.
     # The Task itself, not its name: collector processes know no envs.register_task of this one.
-    parallel = args.num_envs > 1 or args.backend in THREADED_BACKENDS
+    parallel = args.backend in THREADED_BACKENDS or (args.num_envs > 1 and args.backend == "direct")
     make_env = functools.partial(make_rl_env, envs.resolve_task(task), encoder, args.num_envs,
                                  {**bc_run.env, "reward_type": args.reward_type}, base, parallel=parallel,
                                  device=device, amp=args.amp, compile=args.compile)
