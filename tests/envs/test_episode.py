@@ -64,5 +64,6 @@ def test_demonstrations_record_the_expert_s_action_before_its_noise():
 
 def test_make_env_names_the_tasks():
     assert envs.make_env("InsertHole", image_size=32).unwrapped.config.image_size == 32
-    with pytest.raises(ValueError, match=r"unknown task 'Stack': expected one of \['InsertHDMI'"):
+    with pytest.raises(ValueError,
+                       match=r"unknown task 'Stack': expected a registered task \(\['InsertHDMI'.*register_task"):
         envs.make_env("Stack")
