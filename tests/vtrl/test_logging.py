@@ -58,3 +58,16 @@ def test_a_logger_without_its_package_says_how_to_install_it(tmp_path, monkeypat
         make_logger("wandb", tmp_path, "bc")
     with pytest.raises(ValueError, match="expected one of"):
         make_logger("mlflow", tmp_path, "bc")
+
+
+def test_the_wandb_logger_writes_an_offline_run(tmp_path, monkeypatch):
+    """wandb (an optional extra, not in CI) logs offline under <exp dir>/wandb/, for ``wandb sync`` later."""
+    pytest.importorskip("wandb", reason="wandb is optional: pip install -e '.[wandb]'")
+    monkeypatch.setenv("WANDB_SILENT", "true")
+    logger = make_logger("wandb", tmp_path, "bc")
+    for key, value, step in SCALARS:
+        logger.log_scalar(key, value, step=step)
+    logger.close()
+    (run,) = (tmp_path / "wandb").glob("offline-run-*/run-*.wandb")  # one run, offline: nothing was uploaded
+    data = run.read_bytes()  # protobuf records: the keys and the values' JSON are stored as text
+    assert all(key.encode() in data for key in EXPECTED) and b"0.25" in data and b"0.75" in data
