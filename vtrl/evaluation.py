@@ -113,8 +113,7 @@ class PolicyActor:
 def _evaluate_seeds(policy_dir: str, task: envs.Task, seeds: list[int], video_seeds: list[int], video_dir: str | None,
                     threads: int | None, device: str, amp: str, tf32: bool, execution: Execution | None) -> list[dict]:
     """Worker: load the policy (on ``device``, under ``amp``, TF32 if ``tf32``, executing as ``execution`` says) and
-    its env once, run the seeds on
-    ``threads`` torch threads."""
+    its env once, run the seeds on ``threads`` torch threads."""
     if threads:
         torch.set_num_threads(threads)
     set_tf32(tf32)  # process-wide flags: a spawned worker starts with torch's defaults
