@@ -97,9 +97,8 @@ def main(args: Args) -> Path:
     features = val_features = None
     if cfg.uses_vt_memory:
         encoder = load_encoder(encoder_dir)
-        if encoder.feature_dim != cfg.vt_feature_dim:
-            raise SystemExit(f"the encoder gives {encoder.feature_dim}-d features, the ACT preset expects "
-                             f"vt_feature_dim={cfg.vt_feature_dim}: set vt_feature_dim in the preset")
+        # The feature's size is the encoder's: mu_p's latent_dim, or the token width of a "Stage I only" encoder.
+        cfg = dataclasses.replace(cfg, vt_feature_dim=encoder.feature_dim)
         task_id = encoder_task_id(encoder_dir, args.task)
         features = vt_features(ds, rows, encoder, task_id)  # (N_bc, D)
         val_features = vt_features(ds, val_rows, encoder, task_id) if len(val_rows) else None  # (N_val, D)

@@ -8,6 +8,8 @@ the policy it holds (``encoders.find_checkpoint``):
     <root>/<task>/bc/<variant>/     act-vision, act-visuotactile, act-vt-muse (BC only; checkpoint/)
     <root>/<task>/rl/               residual PPO over act-vt-muse (policy/, evals/, episodes.csv)
     <root>/<task>/sb3/              SB3 PPO from scratch on the same observation (policy/, episodes.csv)
+    <root>/<task>/bc/act-vt-muse-<ablation>/   act-vt-muse on an ablated encoder (``--ablations``: the paper's
+                                               Tables 3-5, named as in ``recipes.pretrain.study_ablation``)
 
 Every method is evaluated on the same ``--episodes`` fixed initial conditions (one result file per method
 and task under ``<out>/results/``, reused when present); the table, the paired comparisons against BC-only
@@ -23,11 +25,12 @@ base) execute their action chunks, without retraining (``recipes/evaluate.py``);
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from encoders import find_checkpoint
-from vtrl.comparison import evaluation_curve, plot_curves, training_curve, verdicts
+from recipes.pretrain import study_ablation
+from vtrl.comparison import budget_notes, evaluation_curve, plot_curves, training_curve, verdicts
 from vtrl.evaluation import POLICY_KINDS, evaluate, initial_conditions, write_result
 from vtrl.policies import Execution
 from vtrl.report import load_results, summarize, write_report
@@ -58,6 +61,19 @@ class Args(EvaluationArgs):
     """Report folder."""
     videos: int = 2
     """Rollout videos per task of BC-only and RL-tuned ours."""
+    ablations: list[str] = field(default_factory=list)
+    """Encoder ablations to compare (``recipes.pipeline``'s ``encoder_ablations``), each act-vt-muse BC on its encoder."""
+
+
+def methods(ablations: list[str]) -> dict[str, tuple[str, str]]:
+    """Method label -> (its run folder under ``<root>/<task>/``, the stem of its result file), for the fixed methods
+    and then the ablations, labelled as in the paper (``act-vt-muse w/o Tac (BC)``)."""
+    table = {method: (rel, {TUNED: "act-vt-muse-tuned", SB3: "SB3"}.get(method, Path(rel).name))
+             for method, rel in METHODS.items()}
+    for name in ablations:
+        label = study_ablation(name)[2]
+        table[f"act-vt-muse {label} (BC)"] = (f"bc/act-vt-muse-{name}", f"act-vt-muse-{name}")
+    return table
 
 
 @locks_out
@@ -67,14 +83,15 @@ def main(args: Args) -> Path:
 
     # ---------------------------------------------------------------- evaluate every method on the same seeds
     files, labels = [], {}
+    table = methods(args.ablations)
     for task in args.tasks:
-        for method, rel in METHODS.items():
+        for method, (rel, stem) in table.items():
             try:
                 folder = find_checkpoint(root / task / rel, POLICY_KINDS)
             except FileNotFoundError:
                 print(f"{task}: no {method} policy in {root / task / rel}; left out")
                 continue
-            path = out / "results" / task / f"{method.split(' ')[0]}{'-tuned' if method == TUNED else ''}.json"
+            path = out / "results" / task / f"{stem}.json"
             execution = args.execution() if method != SB3 else None  # SB3's policy has no action chunks
             if not _is_current(path, args.episodes, execution):
                 videos = args.videos if method in (OURS, TUNED) else 0
@@ -89,9 +106,14 @@ def main(args: Args) -> Path:
     # ---------------------------------------------------------------- table, paired comparisons, verdicts
     summary = summarize(results, lambda r: labels[r["file"]], reference=OURS)
     lines = ["## Verdicts", ""]
-    for method in (TUNED, SB3, "act-vision (BC)", "act-visuotactile (BC)"):
+    for method in (TUNED, SB3, "act-vision (BC)", "act-visuotactile (BC)", *list(table)[len(METHODS):]):
         if f"{method} vs {OURS}" in summary["comparisons"]:
             lines += [f"- {line}" for line in verdicts(summary, method, OURS)]
+
+    # ---------------------------------------------------------------- what this budget can show
+    bc_curves = {f"{task}, {method}": path for task in args.tasks for method, (rel, _) in table.items()
+                 if rel.startswith("bc/") for path in sorted((root / task / rel / "logs").glob("*/scalars/val/l1_loss.csv"))}
+    lines += ["", "## What this budget can show", "", *budget_notes(bc_curves, args.episodes)]
 
     # ---------------------------------------------------------------- learning curves
     curves = {}

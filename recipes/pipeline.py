@@ -7,7 +7,9 @@ Stages, in order (each one a recipe of its own; ``<out>`` layout in brackets):
     collect      scripted-expert demonstrations of every task                      [data/]
     stage1       VT-MUSE Stage I (align the visual and tactile ViTs)               [encoder/stage1/]
     stage2       VT-MUSE Stage II (conditional latent), the frozen encoder         [encoder/stage2/]
+    ablations    the paper's encoder ablations asked for (``encoder_ablations``)   [encoder/<ablation>/stage*/]
     bc           per task: act-vision, act-visuotactile, act-vt-muse              [<task>/bc/<variant>/]
+                 and act-vt-muse on each ablated encoder                           [<task>/bc/act-vt-muse-<ablation>/]
     rl           per task: residual PPO over BC act-vt-muse                        [<task>/rl/]
     sb3          per task: SB3 PPO from scratch on the same observation            [<task>/sb3/]
     compare      evaluation of all on the same initial conditions, the report      [report/]
@@ -28,7 +30,7 @@ import json
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import Any, Callable, Literal
 
 import envs
 from encoders.atomic import write_atomic
@@ -77,6 +79,12 @@ class Args(TorchArgs):
     """Optimiser steps of each BC variant (None: the BC preset's)."""
     variants: list[Literal[VARIANTS]] = field(default_factory=lambda: list(VARIANTS))
     """ACT variants cloned per task."""
+    encoder_ablations: list[str] = field(default_factory=list)
+    """The paper's encoder ablations (its Tables 3-5), each pretrained like the encoder (the same data, presets and
+    budgets, changing only what it ablates) and cloned per task as act-vt-muse into ``<task>/bc/act-vt-muse-<name>``:
+    names of ``recipes.pretrain.ABLATION_LABELS`` (no-temporal-contrast, no-visual-reconstruction,
+    no-depth-prediction, stage1-only) or ``window-<L>``. Those that change only Stage II start from the encoder's
+    Stage I."""
     rl_preset: str = "rl_cpu_quick"
     """Preset of residual PPO."""
     rl_frames: int = 20480
@@ -93,36 +101,61 @@ class Args(TorchArgs):
     """Rollout videos per task of BC-only and RL-tuned act-vt-muse."""
 
 
-@locks_out
-def main(args: Args) -> Path:
+def plan(args: Args) -> list[tuple[str, Callable[[Any], Any], Any]]:
+    """The job's stages in order: (name, the recipe's ``main``, its ``Args``)."""
     out = Path(args.out)
-    data, stage1, stage2 = out / "data", out / "encoder" / "stage1", out / "encoder" / "stage2"
-    encoder = str(stage2)
+    data, stage1 = out / "data", out / "encoder" / "stage1"
     device = {"device": args.device, "amp": args.amp, "tf32": args.tf32}  # every stage that runs torch
     trains = {**device, "compile": args.compile, "logger": args.logger}  # every training stage
     stages = [("collect", collect.main, collect.Args(
         tasks=args.tasks, episodes=args.episodes, out=str(data), image_size=args.image_size,
         tactile_shape=args.tactile_shape, bc_per_task=args.bc_per_task, heldout_per_task=args.heldout_per_task))]
-    for n, folder, init, steps in ((1, stage1, None, args.stage1_steps), (2, stage2, str(stage1), args.stage2_steps)):
-        stages.append((f"stage{n}", pretrain.main, load_preset(
+
+    def pretraining(name: str, n: int, folder: Path, init: Path | None, ablation: str = "none",
+                    window_length: int | None = None) -> None:
+        stages.append((name, pretrain.main, load_preset(
             pretrain.Args, args.pretrain_preset, preset=args.pretrain_preset, stage=n, data=str(data), out=str(folder),
-            encoder=init, steps=steps, threads=args.threads, **trains)))
+            encoder=None if init is None else str(init), steps=args.stage1_steps if n == 1 else args.stage2_steps,
+            ablation=ablation, window_length=window_length, threads=args.threads, **trains)))
+
+    pretraining("stage1", 1, stage1, None)
+    pretraining("stage2", 2, out / "encoder" / "stage2", stage1)
+    encoders = {"act-vt-muse": out / "encoder" / "stage2"}  # BC folder name -> the encoder it clones with
+    for name in args.encoder_ablations:
+        ablation, window_length, _ = pretrain.study_ablation(name)
+        first = stage1
+        if ablation in pretrain.STAGE1_ABLATIONS or window_length is not None:
+            first = out / "encoder" / name / "stage1"
+            pretraining(f"stage1-{name}", 1, first, None, ablation, window_length)
+        encoders[f"act-vt-muse-{name}"] = first
+        if ablation != "stage1-only":  # "Stage I only" deploys its Stage I
+            encoders[f"act-vt-muse-{name}"] = out / "encoder" / name / "stage2"
+            pretraining(f"stage2-{name}", 2, encoders[f"act-vt-muse-{name}"], first, ablation, window_length)
     for task in args.tasks:
-        for variant in args.variants:
-            stages.append((f"bc-{task}-{variant}", bc.main, load_preset(
+        clones = [(v, v, encoders["act-vt-muse"] if v == "act-vt-muse" else None) for v in args.variants]
+        clones += [("act-vt-muse", folder, encoder) for folder, encoder in encoders.items() if folder != "act-vt-muse"]
+        for variant, folder, encoder in clones:
+            stages.append((f"bc-{task}-{folder}", bc.main, load_preset(
                 bc.Args, args.bc_preset, preset=args.bc_preset, variant=variant, task=task, data=str(data),
-                out=str(out / task / "bc" / variant), encoder=encoder if variant == "act-vt-muse" else None,
+                out=str(out / task / "bc" / folder), encoder=None if encoder is None else str(encoder),
                 steps=args.bc_steps, threads=args.threads, **trains)))
         stages.append((f"rl-{task}", rl.main, load_preset(rl.Args, args.rl_preset, base={
             "policy": str(out / task / "bc" / "act-vt-muse"), "task": task, "frames": args.rl_frames,
             "out": str(out / task / "rl"), "preset": args.rl_preset},
             episodes=args.rl_eval_episodes, threads=args.threads, **trains)))
         stages.append((f"sb3-{task}", sb3_baseline.main, load_preset(sb3_baseline.Args, sb3_baseline.Args.preset, base={
-            "task": task, "encoder": encoder, "frames": args.sb3_frames, "out": str(out / task / "sb3"),
+            "task": task, "encoder": str(encoders["act-vt-muse"]), "frames": args.sb3_frames, "out": str(out / task / "sb3"),
             "image_size": args.image_size, "tactile_shape": args.tactile_shape}, **trains)))
     stages.append(("compare", compare.main, compare.Args(
         root=str(out), tasks=args.tasks, out=str(out / "report"), episodes=args.eval_episodes, videos=args.videos,
-        workers=args.eval_workers, **device)))
+        workers=args.eval_workers, ablations=args.encoder_ablations, **device)))
+    return stages
+
+
+@locks_out
+def main(args: Args) -> Path:
+    out = Path(args.out)
+    stages = plan(args)
 
     # Every finished stage must have run with the settings it gets now: checked before anything is written.
     done = set()

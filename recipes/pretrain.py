@@ -43,7 +43,8 @@ from vtrl.training.logging import make_logger
 from vtrl.training.schedule import warmup_cosine
 
 
-#: The paper's ablations (Table 2) as encoder-config overrides.
+#: The paper's ablations of the objectives (its Tables 3-4) as encoder-config overrides; its window ablation
+#: (Table 5) is ``window_length``.
 ABLATIONS = {
     "none": {},
     "no-temporal-contrast": {"temporal_contrast": False},
@@ -51,6 +52,23 @@ ABLATIONS = {
     "no-depth-prediction": {"depth_prediction": False},
     "stage1-only": {"stage1_only": True},
 }
+#: Each ablation's name in the paper's tables.
+ABLATION_LABELS = {"no-temporal-contrast": "w/o TempLoss", "no-visual-reconstruction": "w/o Vis",
+                   "no-depth-prediction": "w/o Tac", "stage1-only": "Stage I only"}
+#: The ablations that change Stage I (its loss, or what is deployed); the others change Stage II only.
+STAGE1_ABLATIONS = ("no-temporal-contrast", "stage1-only")
+
+
+def study_ablation(name: str) -> tuple[str, int | None, str]:
+    """An encoder ablation as a study names it (``recipes.pipeline``'s ``encoder_ablations``): one of
+    ``ABLATION_LABELS`` or ``window-<L>`` -> (this recipe's ``ablation``, its ``window_length``, the paper's label)."""
+    if name in ABLATION_LABELS:
+        return name, None, ABLATION_LABELS[name]
+    length = name.removeprefix("window-")
+    if name.startswith("window-") and length.isdigit() and int(length) >= 2:
+        return "none", int(length), f"L = {length}"
+    raise SystemExit(f"encoder ablation {name!r}: expected one of {sorted(ABLATION_LABELS)} or window-<L> (a window "
+                     f"of L >= 2 slots, e.g. window-3: the paper compares 3, 4, 5, 6)")
 
 
 #: The collapse diagnostics (``encoders.latent_diagnostics``) logged as scalars.
@@ -74,7 +92,7 @@ class Args(TorchArgs):
     encoder_preset: str = "encoder_cpu_quick"
     """Encoder preset (``recipes/configs/<name>.toml``) or path; Stage II reads it from --encoder."""
     ablation: Literal[tuple(sorted(ABLATIONS))] = "none"
-    """The paper's ablations (Table 2)."""
+    """The paper's ablations of the objectives (its Tables 3-4; ``ABLATION_LABELS`` gives their names there)."""
     window_length: int | None = None
     """L, overriding the encoder preset's (the paper compares 3, 4, 5, 6)."""
     steps: int = 300

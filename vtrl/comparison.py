@@ -92,3 +92,46 @@ def verdicts(summary: dict, method: str, reference: str) -> list[str]:
             lines.append(f"{task}: {method} does not beat {reference} on these initial conditions ({diff}); "
                          "the interval includes no change.")
     return lines
+
+
+#: A validation curve counts as still falling when its last quarter of steps lowered it by more than this share.
+STILL_FALLING = 0.02
+
+
+def validation_trend(curve_csv: str | Path, tail: float = 0.25) -> dict | None:
+    """A training run's validation curve (a CSV logger's ``step,value`` rows, e.g. BC's ``val/l1_loss``): its
+    first and last values and its relative fall over the last ``tail`` of the steps; None without such a file
+    (another logger, or no held-out split) or with fewer than two points."""
+    path = Path(curve_csv)
+    if not path.exists():
+        return None
+    rows = [(int(float(step)), float(value)) for step, value in csv.reader(path.open()) if step]
+    if len(rows) < 2:
+        return None
+    steps = [s for s, _ in rows]
+    cut = steps[-1] - tail * (steps[-1] - steps[0])
+    before = [v for s, v in rows if s <= cut][-1]  # the value a quarter of the run before its end
+    return {"first": rows[0][1], "last": rows[-1][1], "first_step": steps[0], "last_step": steps[-1],
+            "tail_fall": (before - rows[-1][1]) / abs(before) if before else 0.0}
+
+
+def budget_notes(curves: dict[str, Path], episodes: int) -> list[str]:
+    """What a run's budget can and cannot show, in sentences: whether each BC policy's validation loss was still
+    falling when training stopped (``curves``: method -> its ``val/l1_loss`` CSV), and the smallest success-rate
+    difference ``episodes`` initial conditions resolve."""
+    half_width = 100 * 1.96 * (0.25 / episodes) ** 0.5  # a 50 % rate's binomial 95 % interval, half its width
+    lines = [f"- With {episodes} initial conditions a success rate near 50 % is known to about ±{half_width:.0f} "
+             f"points: smaller differences between methods cannot be told apart here."]
+    for method, path in curves.items():
+        trend = validation_trend(path)
+        if trend is None:
+            lines.append(f"- {method}: no validation curve of two or more points at {path} (another logger, no "
+                         f"held-out split, or too few steps).")
+            continue
+        state = (f"still falling (more than {100 * STILL_FALLING:.0f} %): the policy is not trained to the end of what "
+                 f"this data gives" if trend["tail_fall"] > STILL_FALLING else
+                 f"levelling off (at most {100 * STILL_FALLING:.0f} %)")
+        lines.append(f"- {method}: held-out L1 {trend['first']:.3f} at step {trend['first_step']} -> {trend['last']:.3f} "
+                     f"at step {trend['last_step']}, {100 * trend['tail_fall']:.1f} % lower over the last quarter "
+                     f"of training ({state}).")
+    return lines

@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from vtrl.comparison import evaluation_curve, plot_curves, training_curve, verdicts
+from vtrl.comparison import budget_notes, evaluation_curve, plot_curves, training_curve, validation_trend, verdicts
 from vtrl.report import summarize
 
 from .test_report import assert_interval
@@ -66,3 +66,22 @@ def test_verdicts_claim_a_difference_only_when_the_interval_excludes_zero():
     assert lines["Worse"].startswith("tuned is worse than bc (-50 points")
     with pytest.raises(KeyError, match="not other vs bc"):
         verdicts(summary, "other", "bc")
+
+
+def test_budget_notes_read_the_validation_curves_and_the_episode_count(tmp_path):
+    falling, flat = tmp_path / "falling.csv", tmp_path / "flat.csv"
+    falling.write_text("100,1.0\n200,0.8\n300,0.7\n400,0.6\n500,0.5\n")  # the last quarter: 0.6 at 400 -> 0.5
+    flat.write_text("100,1.0\n200,0.6\n300,0.5\n400,0.5\n500,0.499\n")
+    trend = validation_trend(falling)
+    assert (trend["first"], trend["last"], trend["first_step"], trend["last_step"]) == (1.0, 0.5, 100, 500)
+    assert trend["tail_fall"] == pytest.approx((0.6 - 0.5) / 0.6)
+    assert validation_trend(flat)["tail_fall"] == pytest.approx(0.001 / 0.5)
+    assert validation_trend(tmp_path / "missing.csv") is None
+
+    lines = budget_notes({"A": falling, "B": flat, "C": tmp_path / "missing.csv"}, episodes=100)
+    assert lines[0].startswith("- With 100 initial conditions a success rate near 50 % is known to about ±10 points")
+    assert "- A: held-out L1 1.000 at step 100 -> 0.500 at step 500, 16.7 % lower" in lines[1] and "still falling" in lines[1]
+    assert "0.2 % lower" in lines[2] and "levelling off" in lines[2]
+    assert lines[3].startswith("- C: no validation curve of two or more points")
+    (tmp_path / "one.csv").write_text("100,1.0\n")
+    assert validation_trend(tmp_path / "one.csv") is None

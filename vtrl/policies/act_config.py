@@ -65,7 +65,8 @@ class ACTConfig:
     action_dim: int = 7
     """Length of ``action``: delta EE translation (3), delta rotation (3), gripper (1)."""
     vt_feature_dim: int = 512
-    """Length of ``vt_feature``, the frozen VT-MUSE representation mu_p (the paper: 512)."""
+    """Length of ``vt_feature``, the frozen VT-MUSE representation mu_p (the paper: 512). ``recipes.bc`` sets it to
+    its encoder's feature size."""
 
     # --- Action chunking and execution -----------------------------------------------------------
     chunk_size: int = 20

@@ -1,0 +1,76 @@
+"""The main job's plan: which stages the encoder ablations add, what each trains on, and how the report names them
+(built without running anything)."""
+
+from pathlib import Path
+
+import pytest
+
+from recipes import pipeline
+from recipes.compare import methods
+
+
+def _plan(tmp_path, ablations):
+    args = pipeline.Args(out=str(tmp_path), tasks=["LiftBottle"], variants=["act-vision", "act-vt-muse"],
+                         encoder_ablations=ablations, stage1_steps=3, stage2_steps=4)
+    return {name: stage_args for name, _, stage_args in pipeline.plan(args)}
+
+
+def test_without_ablations_the_plan_is_the_main_job(tmp_path):
+    stages = _plan(tmp_path, [])
+    assert list(stages) == ["collect", "stage1", "stage2", "bc-LiftBottle-act-vision", "bc-LiftBottle-act-vt-muse",
+                            "rl-LiftBottle", "sb3-LiftBottle", "compare"]
+    assert stages["bc-LiftBottle-act-vt-muse"].encoder == str(tmp_path / "encoder" / "stage2")
+    assert stages["bc-LiftBottle-act-vision"].encoder is None
+    assert stages["sb3-LiftBottle"].encoder == str(tmp_path / "encoder" / "stage2")
+    assert (stages["stage1"].ablation, stages["stage2"].ablation) == ("none", "none")
+
+
+def test_each_ablation_pretrains_only_what_it_changes_and_is_cloned_on_its_own_encoder(tmp_path):
+    stages = _plan(tmp_path, ["no-visual-reconstruction", "no-temporal-contrast", "stage1-only", "window-3"])
+    enc = tmp_path / "encoder"
+    # Stage II ablations start from the encoder's own Stage I.
+    assert "stage1-no-visual-reconstruction" not in stages
+    s2 = stages["stage2-no-visual-reconstruction"]
+    assert (s2.stage, s2.ablation, s2.encoder, s2.steps) == (2, "no-visual-reconstruction", str(enc / "stage1"), 4)
+    # A Stage I ablation trains its own Stage I, then its Stage II from that.
+    s1 = stages["stage1-no-temporal-contrast"]
+    assert (s1.stage, s1.ablation, s1.out, s1.steps) == (1, "no-temporal-contrast", str(enc / "no-temporal-contrast" / "stage1"), 3)
+    assert stages["stage2-no-temporal-contrast"].encoder == s1.out
+    # "Stage I only" deploys its Stage I: no Stage II.
+    assert stages["stage1-stage1-only"].ablation == "stage1-only" and "stage2-stage1-only" not in stages
+    # The window ablation changes L in both stages.
+    assert stages["stage1-window-3"].window_length == 3 and stages["stage2-window-3"].window_length == 3
+    assert stages["stage1-window-3"].ablation == "none"
+    # One act-vt-muse clone per ablation, on that ablation's deployed encoder.
+    expected = {"no-visual-reconstruction": enc / "no-visual-reconstruction" / "stage2",
+                "no-temporal-contrast": enc / "no-temporal-contrast" / "stage2",
+                "stage1-only": enc / "stage1-only" / "stage1", "window-3": enc / "window-3" / "stage2"}
+    for name, encoder in expected.items():
+        bc = stages[f"bc-LiftBottle-act-vt-muse-{name}"]
+        assert (bc.variant, bc.encoder, bc.out) == ("act-vt-muse", str(encoder), str(tmp_path / "LiftBottle" / "bc" / f"act-vt-muse-{name}"))
+    # Every pretraining stage writes its own folder, and the comparison is told about the ablations.
+    outs = [a.out for n, a in stages.items() if n.startswith("stage")]
+    assert len(outs) == len(set(outs)) == 2 + 1 + 2 + 1 + 2
+    assert stages["compare"].ablations == ["no-visual-reconstruction", "no-temporal-contrast", "stage1-only", "window-3"]
+
+
+@pytest.mark.parametrize("name", ["no-such-ablation", "window-1", "window-x", "none"])
+def test_an_unknown_ablation_is_refused_with_the_names_it_takes(tmp_path, name):
+    with pytest.raises(SystemExit, match=r"expected one of \['no-depth-prediction'.*or window-<L>"):
+        _plan(tmp_path, [name])
+
+
+def test_the_report_names_the_ablations_as_the_paper_and_gives_each_its_own_files():
+    table = methods(["no-depth-prediction", "no-visual-reconstruction", "no-temporal-contrast", "stage1-only", "window-6"])
+    assert {label: folder for label, (folder, _) in list(table.items())[5:]} == {
+        "act-vt-muse w/o Tac (BC)": "bc/act-vt-muse-no-depth-prediction",
+        "act-vt-muse w/o Vis (BC)": "bc/act-vt-muse-no-visual-reconstruction",
+        "act-vt-muse w/o TempLoss (BC)": "bc/act-vt-muse-no-temporal-contrast",
+        "act-vt-muse Stage I only (BC)": "bc/act-vt-muse-stage1-only",
+        "act-vt-muse L = 6 (BC)": "bc/act-vt-muse-window-6",
+    }
+    stems = [stem for _, stem in table.values()]
+    assert len(stems) == len(set(stems))
+    # The fixed methods keep the result files earlier reports wrote.
+    assert stems[:5] == ["act-vision", "act-visuotactile", "act-vt-muse", "act-vt-muse-tuned", "SB3"]
+    assert Path(table["act-vt-muse + residual PPO"][0]) == Path("rl")
