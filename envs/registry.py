@@ -27,6 +27,8 @@ BUILTIN_TASKS = {
                    "envs.experts.insert_hole:InsertHoleExpert"),
     "InsertHDMI": ("vtrl/InsertHDMI-v1", "envs.tasks.insert_hdmi:InsertHDMIEnv", 120,
                    "envs.experts.insert_hdmi:InsertHDMIExpert"),
+    "PressToaster": ("vtrl/PressToaster-v1", "envs.tasks.press_toaster:PressToasterEnv", 100,
+                     "envs.experts.press_toaster:PressToasterExpert"),
 }
 
 

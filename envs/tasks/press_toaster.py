@@ -1,0 +1,223 @@
+"""Press toaster: press a spring-loaded lever down until it latches at a depth only touch reveals, then let go."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from envs.base import VisuoTactileEnv
+
+#: Height of the lever's knob centre above the table at rest (q = 0), m (``press_toaster.xml``).
+KNOB_HEIGHT = 0.10
+#: The knob's centre, outside the housing's -x face: its x offset from the toaster's centre, m.
+KNOB_X = -0.06
+#: Radius of the knob (a capsule across the pad), m.
+KNOB_RADIUS = 0.004
+#: How far (m) the lever travels past the latch before it meets the hidden stop.
+OVERTRAVEL = 0.006
+#: Force (N) on the stop above which the toaster counts as over-pressed, i.e. jammed.
+JAM_FORCE = 2.0
+#: The lever counts as latched when it is held at least this deep (m) below the latch's depth less
+#: ``LATCH_TOLERANCE`` with no pad on it and at rest (|velocity| below ``REST_SPEED`` m/s).
+LATCH_TOLERANCE = 0.0015
+REST_SPEED = 0.01
+#: Catch ball x in the toaster's frame (m) at its slide's zero (``press_toaster.xml``).
+CATCH_X = -0.0075
+#: The catch ball's slide position (m) with the ball on the carriage's face.
+CATCH_CONTACT = 0.0005
+
+def hand_quat_pointing_x() -> np.ndarray:
+    """The hand's orientation: fingers pointing along world +x, closing along world z (the left pad
+    on top, facing down)."""
+    rot = np.array([[0.0, 0.0, -1.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])  # columns: hand x, y, z in the world
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, rot.reshape(-1))
+    return quat
+
+
+HAND_QUAT = hand_quat_pointing_x()
+
+
+class PressToasterEnv(VisuoTactileEnv):
+    """Press a toaster's spring-loaded lever down until it latches, then release it; over-pressing jams it.
+
+    ## Description
+    A toaster (8 x 11 x 12 cm, opaque) stands on the table. On its -x side a lever sticks out of a
+    vertical slot: a black knob (a capsule 8 mm long across the pad, radius 4 mm, 20 mm outside the
+    housing) on an arm that runs into the housing, where it carries the carriage. The lever slides
+    straight down (``lever`` joint, depth q from its rest, 0.10 m above the table) against a 100 N/m
+    return spring with no preload (1 N at 10 mm, 3 N at 30 mm). Inside the housing, all hidden
+    geometry (group 3, never rendered):
+
+    - the **latch**: a tooth on the carriage (a 35°-turned box whose edge protrudes 1.5 mm) and a
+      spring ball fixed in the housing at the hidden depth ``latch_depth_mm`` (a 2 mm ball on a
+      horizontal slide, 500 N/m, pressed with 5 N onto the carriage). Pressing down, the tooth's ramp
+      pushes the ball out over the last 2 mm before the latch: a resistance of up to about 4 N on
+      top of the spring. At the latch the tooth's edge passes the ball's centre and the ball snaps in
+      over the catch face: the resistance vanishes at once and the ball pushes the lever on (the
+      click). From then on the catch face holds the lever up at the latch's depth: released, the
+      lever stays down;
+    - the **stop**: the lever's travel ends ``OVERTRAVEL`` = 4 mm past the latch (the joint's upper
+      limit, set at reset). Pressing on it with more than ``JAM_FORCE`` = 2 N (``jointlimitfrc``
+      after each step's physics) over-presses the toaster: it jams for the rest of the episode and
+      success is impossible.
+
+    The gripper, turned so that its fingers point along +x and close vertically, holds its pads
+    about 20 mm apart around the knob and presses it down with the upper pad (the left one): the
+    press force is the upper pad's normal force, its imprint a short bar with rounded ends.
+
+    ## Action and observation
+    As in ``envs.base`` (7-d delta end-effector action; ``rgb``, tactile images, indentation maps,
+    shear fields, 22-d ``proprio``); nothing task-specific.
+
+    ## Starting state (uniform distributions, drawn in this order)
+    | variable (``ranges`` key) | range | units | seen by the camera? | revealed by |
+    |---|---|---|---|---|
+    | toaster centre x (``toaster_x``) | ±0.03 | m | yes | camera |
+    | toaster centre y (``toaster_y``) | ±0.03 | m | yes | camera |
+    | hand start from the knob, along -x (``hand_back``) | 0.04-0.07 | m | yes | proprio |
+    | hand start beside the knob (``hand_dy``) | ±0.03 | m | yes | proprio |
+    | hand start above the knob (``hand_dz``) | 0.03-0.06 | m | yes | proprio |
+    | **latch depth** (``latch_depth_mm``) | 8-28 | mm | **no** (hidden geoms) | touch, see below |
+
+    ``config.extra[key] = (low, high)`` overrides the range of any key of the table, in its units
+    (unknown keys are refused); ``hidden_variables = ("latch_depth_mm",)``. The latch depth must lie
+    in [4, 34] mm (the carriage's travel), else ``ValueError``. The hand starts open (9 cm), turned
+    as above.
+
+    ## Hidden variable and the signal that reveals it
+    The ball and the tooth are invisible in ``rgb`` (the same seed renders the same first image for
+    every latch depth) and the lever looks the same until it latches. Touch shows the latch: the
+    upper pad's indentation (its total, ``k A_px sum(depth)``, is the press force by the gel's
+    material model, ``envs.tactile``) rises with the spring, rises faster on the ramp, and drops
+    by the ramp's resistance (2-4 N, 40-75 % of the force) in the step the latch engages, while the
+    snapping lever runs ahead of the pad. The shear fields change little: the knob moves along the
+    pad's normal. Without touch a policy can only press to a depth chosen from the prior: a press
+    shorter than the latch does not latch (the spring returns the lever), one longer than the latch
+    plus the stop's 4 mm jams, so a blind press succeeds for a 4 mm window of the 20 mm range (about
+    20 %; the window is narrower for the pad's give and the tracking lag).
+
+    The scripted expert (``envs.experts.press_toaster``) never reads the latch: it presses slowly
+    until it feels the drop, then lifts off. Fed no touch it presses to the prior's best depth, as
+    the touch-blind expert does. Left open: the arm's tracking error (measured minus commanded pose,
+    both in ``proprio``) is the press force over the controller's stiffness (about 20 N/mm), so the
+    drop is a 0.1-0.2 mm change of it; a policy that resolves it could find the latch without touch.
+
+    ## Success
+    The lever latched (held at least ``latch_depth - 1.5 mm`` deep, at rest, with neither pad on
+    the knob) and the toaster not jammed.
+
+    ## Episode end
+    ``terminated`` on success; truncated after 100 steps (5 s) by the registered ``TimeLimit``. A
+    jammed toaster does not end the episode; it cannot succeed and earns no dense reward.
+
+    ## Dense reward (``reward_type="dense"``), in [0, 1]
+    ``0.2 * exp(-d / 0.03) + 0.2 * press + 0.4 * clip(q / latch_depth, 0, 1) + 0.2 * latched``
+    (0 once jammed), with d the distance from the tool centre point to the knob's top, ``press`` 1
+    while a pad touches the knob, q the lever's depth, ``latched`` 1 once the ball holds the lever
+    (its depth at least ``latch_depth - 1.5 mm`` with the ball in over the catch).
+
+    ## Version history
+    v1: initial release (after VT-MUSE's real-robot Press Toaster task).
+    """
+
+    xml_file = "press_toaster.xml"
+    workspace_low = np.array([-0.25, -0.25, 0.03])
+    workspace_high = np.array([0.25, 0.25, 0.35])
+    ranges = {
+        "toaster_x": (-0.03, 0.03),
+        "toaster_y": (-0.03, 0.03),
+        "hand_back": (0.04, 0.07),
+        "hand_dy": (-0.03, 0.03),
+        "hand_dz": (0.03, 0.06),
+        "latch_depth_mm": (8.0, 28.0),
+    }
+    hidden_variables = ("latch_depth_mm",)
+
+    def __init__(self, config=None, render_mode=None, **overrides):
+        super().__init__(config, render_mode, **overrides)
+        lo, hi = self.ranges["latch_depth_mm"]
+        if not (4.0 <= lo and hi <= 34.0):
+            raise ValueError(
+                f"PressToaster's latch_depth_mm must lie in [4, 34] mm (the carriage's travel); found {(lo, hi)}: "
+                f"narrow config.extra['latch_depth_mm']"
+            )
+        m = self.model
+        self._toaster_body = self._id(mujoco.mjtObj.mjOBJ_BODY, "toaster")
+        self._catch_body = self._id(mujoco.mjtObj.mjOBJ_BODY, "catch")
+        self._lever_body = self._id(mujoco.mjtObj.mjOBJ_BODY, "lever")
+        lever = self._id(mujoco.mjtObj.mjOBJ_JOINT, "lever")
+        catch = self._id(mujoco.mjtObj.mjOBJ_JOINT, "catch")
+        self._lever_joint = lever
+        self._lever_qpos, self._lever_qvel = m.jnt_qposadr[lever], m.jnt_dofadr[lever]
+        self._catch_qpos = m.jnt_qposadr[catch]
+        self._knob_geom = self._id(mujoco.mjtObj.mjOBJ_GEOM, "knob")
+        self._stop_force = m.sensor_adr[self._id(mujoco.mjtObj.mjOBJ_SENSOR, "stop_force")]
+        self.latch_depth = 1e-3 * hi
+        self.jammed = False
+
+    # ----------------------------------------------------------------- hooks
+    def _reset_task(self) -> None:
+        s, m = self.sample, self.model
+        self.latch_depth = 1e-3 * s["latch_depth_mm"]
+        self.jammed = False
+        m.body_pos[self._toaster_body] = [s["toaster_x"], s["toaster_y"], 0.0]
+        m.body_pos[self._catch_body] = [CATCH_X, 0.0, KNOB_HEIGHT - self.latch_depth]
+        m.jnt_range[self._lever_joint, 1] = self.latch_depth + OVERTRAVEL
+        self.data.qpos[self._lever_qpos] = 0.0
+        self.data.qpos[self._catch_qpos] = CATCH_CONTACT
+        knob = self.knob_rest()
+        hand = knob + np.array([-s["hand_back"], s["hand_dy"], s["hand_dz"]])
+        self.set_hand_pose(hand, HAND_QUAT, 0.09)
+
+    def knob_rest(self) -> np.ndarray:
+        """The knob's centre with the lever at rest (m, world)."""
+        return np.array([self.sample["toaster_x"] + KNOB_X, self.sample["toaster_y"], KNOB_HEIGHT])
+
+    @property
+    def lever_depth(self) -> float:
+        """The lever's depth below its rest, m."""
+        return float(self.data.qpos[self._lever_qpos])
+
+    def knob_pos(self) -> np.ndarray:
+        return self.data.xpos[self._lever_body].copy()
+
+    def _pressed(self) -> bool:
+        left, right = self.pads_touching({self._knob_geom})
+        return left or right
+
+    def _update_jam(self) -> None:
+        """Latch ``jammed`` when the lever was pressed onto its stop in the last physics step."""
+        # (The sensor reads either limit; only the bottom stop, past the latch, jams.)
+        force = abs(float(self.data.sensordata[self._stop_force]))
+        if not self.jammed and self.lever_depth > self.latch_depth and force > JAM_FORCE:
+            self.jammed = True
+
+    def _latched(self) -> bool:
+        """The ball holds the lever: deep enough, with the ball in over the catch (not pushed out)."""
+        return self.lever_depth >= self.latch_depth - LATCH_TOLERANCE and float(self.data.qpos[self._catch_qpos]) > 0.0
+
+    def _is_success(self) -> bool:
+        # Called once per step right after the physics (and at reset): the jam is latched first.
+        self._update_jam()
+        at_rest = abs(float(self.data.qvel[self._lever_qvel])) < REST_SPEED
+        return not self.jammed and at_rest and self._latched() and not self._pressed()
+
+    def _dense_reward(self) -> float:
+        if self.jammed:
+            return 0.0
+        top = self.knob_pos() + np.array([0.0, 0.0, KNOB_RADIUS])
+        reach = np.exp(-np.linalg.norm(self.hand_pos - top) / 0.03)
+        press = 1.0 if self._pressed() else 0.0
+        depth = np.clip(self.lever_depth / self.latch_depth, 0.0, 1.0)
+        return float(0.2 * reach + 0.2 * press + 0.4 * depth + 0.2 * self._latched())
+
+    def privileged_state(self) -> dict:
+        """What the camera sees: the toaster's position, the knob's rest and current position and the
+        lever's depth. Never the latch nor the jam."""
+        return {
+            "toaster_pos": self.data.xpos[self._toaster_body].copy(),
+            "knob_rest": self.knob_rest(),
+            "knob_pos": self.knob_pos(),
+            "lever_depth": np.array([self.lever_depth]),
+        }
