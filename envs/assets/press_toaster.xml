@@ -25,7 +25,7 @@
     <!-- The lever's hard plastic knob: priority 1 sets the pads' contacts (stiff, friction 0.5), as
          the key head's does (pull_out_key.xml). -->
     <default class="knob">
-      <geom rgba="0.12 0.12 0.14 1" friction="0.5 0.005 0.0001" priority="1"/>
+      <geom rgba="0.12 0.12 0.14 1" friction="0.5 0.005 0.0001" priority="1" solref="0.01 1"/>
     </default>
     <default class="latch">
       <geom group="3" contype="2" conaffinity="2" condim="3" friction="0.05 0.005 0.0001" solref="0.004 1"
