@@ -16,7 +16,7 @@
      latch); the jointlimitfrc sensor reads how hard it is pressed on (an over-pressed toaster jams).
 
      Frames: the body "toaster" stands on the table; its housing's -x face is at x = -0.04. The
-     lever's frame is at the knob's centre, 20 mm outside that face and 0.10 m above the table at
+     lever's frame is at the knob's centre, 20 mm outside that face and 0.15 m above the table at
      q = 0; the plate's face is 50 mm into the lever's +x (10 mm inside the housing), the tooth's
      edge at the lever frame's height. -->
 <mujoco model="press_toaster">
@@ -35,18 +35,18 @@
   <worldbody>
     <include file="gripper.xml"/>
     <body name="toaster" pos="0 0 0">
-      <geom name="housing" type="box" pos="0 0 0.06" size="0.04 0.055 0.06" rgba="0.78 0.78 0.8 1"/>
-      <geom name="bread_slot_a" class="visual" type="box" pos="0 0.02 0.1202" size="0.03 0.006 0.0003" rgba="0.1 0.1 0.1 1"/>
-      <geom name="bread_slot_b" class="visual" type="box" pos="0 -0.02 0.1202" size="0.03 0.006 0.0003" rgba="0.1 0.1 0.1 1"/>
+      <geom name="housing" type="box" pos="0 0 0.085" size="0.04 0.055 0.085" rgba="0.78 0.78 0.8 1"/>
+      <geom name="bread_slot_a" class="visual" type="box" pos="0 0.02 0.1702" size="0.03 0.006 0.0003" rgba="0.1 0.1 0.1 1"/>
+      <geom name="bread_slot_b" class="visual" type="box" pos="0 -0.02 0.1702" size="0.03 0.006 0.0003" rgba="0.1 0.1 0.1 1"/>
       <!-- The lever's slot in the -x face: the same for every episode (it shows the travel, not the latch). -->
-      <geom name="lever_slot" class="visual" type="box" pos="-0.0402 0 0.082" size="0.0003 0.003 0.024" rgba="0.1 0.1 0.1 1"/>
-      <body name="catch" pos="-0.0075 0 0.08">
+      <geom name="lever_slot" class="visual" type="box" pos="-0.0402 0 0.132" size="0.0003 0.003 0.024" rgba="0.1 0.1 0.1 1"/>
+      <body name="catch" pos="-0.0075 0 0.13">
         <joint name="catch" type="slide" axis="-1 0 0" range="-0.003 0.0008" stiffness="500" springref="0.0105"
                damping="2" armature="0.05" solreflimit="0.004 1" solimplimit="0.95 0.99 0.0005"/>
         <inertial pos="0 0 0" mass="0.002" diaginertia="1e-8 1e-8 1e-8"/>
         <geom name="catch_ball" class="latch" type="sphere" size="0.002"/>
       </body>
-      <body name="lever" pos="-0.06 0 0.10" gravcomp="1">
+      <body name="lever" pos="-0.06 0 0.15" gravcomp="1">
         <joint name="lever" type="slide" axis="0 0 -1" range="-0.002 0.04" stiffness="100" springref="0"
                damping="3" armature="0.002" solreflimit="0.005 1"/>
         <inertial pos="0.02 0 0" mass="0.02" diaginertia="1e-6 1e-6 1e-6"/>

@@ -7,10 +7,11 @@ import numpy as np
 from envs.experts.base import ScriptedExpert
 from envs.tasks.press_toaster import HAND_QUAT, KNOB_RADIUS, OVERTRAVEL
 
-#: Gap (m) between the pads around the 8 mm knob: the upper pad presses, the lower one stays clear.
-PAD_GAP = 0.020
-#: The gripper command of that gap (``envs.base``: gap = 0.001 + 0.089 (1 - a) / 2).
-GRIP = 1.0 - 2.0 * (PAD_GAP - 0.001) / 0.089
+#: The gripper fully open: the pads 9 cm apart around the 8 mm knob, the upper one presses, the
+#: lower one stays clear. Open, the upper finger presses against its joint limit, not against its
+#: position servo (1.5 N/mm, which would open the gap in ``proprio`` by the press force).
+GRIP = -1.0
+PAD_GAP = 0.09
 #: Clearance (m) of the upper pad above the knob's top before the press.
 HOVER = 0.001
 #: How far (m) behind the knob, along -x, the pads line up before sliding over it.
@@ -27,6 +28,9 @@ CONTACT_FORCE = 0.2
 #: bouncing off the pad).
 DROP_FRACTION = 0.6
 CLICK_PEAK = 2.5
+#: How much further (m) the press goes once the click is felt, before lifting off: the drop can
+#: come a step before the ball is over the catch (the action noise lifting the pad on the ramp).
+PAST_CLICK = 0.001
 #: Lift (m) of the hand above the press's start once released: the upper pad clears the knob, the
 #: lower one stays below it.
 LIFT = 0.005
@@ -46,7 +50,7 @@ class PressToasterExpert(ScriptedExpert):
     gel's material model (``envs.tactile``) the press force is ``k A_px sum(depth)`` over both pads
     (only the upper one touches). The press stops at the latch's click: the force falling below
     ``DROP_FRACTION`` of its peak since contact, once that peak exceeds ``CLICK_PEAK`` (the ramp's resistance vanishes as the ball snaps
-    in, and the lever runs ahead of the pad). Felt nothing at all by the touch-blind depth
+    in, and the lever runs ahead of the pad); it presses ``PAST_CLICK`` further and lifts off. Felt nothing at all by the touch-blind depth
     (``envs.blank_touch``), it lets go there, as the touch-blind expert (``touch=False``, which never
     reads a ``tactile_*`` key) always does: at the prior's middle latch depth plus ``BLIND_EXTRA``.
     Felt contact but no click by the prior's deepest latch plus the stop's overtravel, it lets go.
@@ -67,6 +71,7 @@ class PressToasterExpert(ScriptedExpert):
         self._last = 0.0
         self._touched = False
         self._descent = 0.0
+        self._click = None  # the descent at which the click was felt
 
     def press_force(self, obs) -> float:
         """The pads' total normal force (N) as their indentation maps show it."""
@@ -93,10 +98,13 @@ class PressToasterExpert(ScriptedExpert):
             self._last = now
             self._touched |= force > CONTACT_FORCE
             self._peak = max(self._peak, force)
-            clicked = self._peak >= CLICK_PEAK and force < DROP_FRACTION * self._peak
+            if self._click is None and self._peak >= CLICK_PEAK and force < DROP_FRACTION * self._peak:
+                self._click = self._descent
             # Descent below the pad's first-contact height (HOVER above it now).
             limit = self._max_depth if self._touched else self._blind_depth
-            if clicked or self._descent >= limit + HOVER:
+            if self._click is not None:
+                limit = self._click + PAST_CLICK - HOVER
+            if self._descent >= limit + HOVER:
                 self.next_phase()
                 return self.act(obs)
             self._descent += PRESS_RATE

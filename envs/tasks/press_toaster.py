@@ -8,7 +8,7 @@ import numpy as np
 from envs.base import VisuoTactileEnv
 
 #: Height of the lever's knob centre above the table at rest (q = 0), m (``press_toaster.xml``).
-KNOB_HEIGHT = 0.10
+KNOB_HEIGHT = 0.15
 #: The knob's centre, outside the housing's -x face: its x offset from the toaster's centre, m.
 KNOB_X = -0.06
 #: Radius of the knob (a capsule across the pad), m.
@@ -42,10 +42,10 @@ class PressToasterEnv(VisuoTactileEnv):
     """Press a toaster's spring-loaded lever down until it latches, then release it; over-pressing jams it.
 
     ## Description
-    A toaster (8 x 11 x 12 cm, opaque) stands on the table. On its -x side a lever sticks out of a
+    A toaster (8 x 11 x 17 cm, opaque) stands on the table. On its -x side a lever sticks out of a
     vertical slot: a black knob (a capsule 8 mm long across the pad, radius 4 mm, 20 mm outside the
     housing) on an arm that runs into the housing, where it carries the carriage. The lever slides
-    straight down (``lever`` joint, depth q from its rest, 0.10 m above the table) against a 100 N/m
+    straight down (``lever`` joint, depth q from its rest, 0.15 m above the table) against a 100 N/m
     return spring with no preload (1 N at 10 mm, 3 N at 30 mm). Inside the housing, all hidden
     geometry (group 3, never rendered):
 

@@ -1,0 +1,133 @@
+"""Task-specific tests of PressToaster v1: the latch (a catch that holds a lever pressed past it),
+the short press that springs back, the over-press that jams, the click as a drop in the pad's
+force, the camera that does not show the latch, and the dense reward."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import envs  # noqa: F401  (sets MUJOCO_GL before anything renders)
+from envs.experts.base import ScriptedExpert
+from envs.experts.press_toaster import GRIP, HOVER, LIFT, PAD_GAP, PressToasterExpert
+from envs.tasks.press_toaster import HAND_QUAT, KNOB_RADIUS, OVERTRAVEL, PressToasterEnv
+
+LATCH_MM = 18.0
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = PressToasterEnv(rgb=False, tactile_noise_std=0.0)
+    yield e
+    e.close()
+
+
+def press(env, depth: float, latch_mm: float = LATCH_MM, seed: int = 0):
+    """Noise-free: line the pads up around the knob, press the commanded hand ``depth`` m below the
+    upper pad's first contact at 1 mm a step, hold it there for 5 steps, lift it off. Returns (the upper pad's force per
+    pressing step as its indentation shows it, the lever's depth per pressing step, terminated)."""
+    env.reset(seed=seed, options={"hidden": {"latch_depth_mm": latch_mm}})
+    ex = ScriptedExpert(env, noise=0.0)
+    over = env.knob_rest() + np.array([0.0, 0.0, KNOB_RADIUS + HOVER - 0.5 * PAD_GAP])
+    pad = env.pads["left"]
+    forces, depths = [], []
+
+    def go(pos, steps):
+        for _ in range(steps):
+            obs, _, terminated, _, _ = env.step(ex.servo(pos, HAND_QUAT, GRIP))
+            if terminated:
+                return obs, True
+        return obs, False
+
+    go(over - np.array([0.035, 0.0, 0.0]), 15)
+    go(over, 10)
+    for i in range(round(1000 * (depth + HOVER))):
+        obs, _ = go(over - np.array([0.0, 0.0, 0.001 * (i + 1)]), 1)
+        forces.append(pad.stiffness * pad.pixel_area * float(obs["tactile_depth_left"].sum()))
+        depths.append(env.lever_depth)
+    go(over - np.array([0.0, 0.0, depth + HOVER]), 5)  # hold: the hand catches up with its command
+    _, terminated = go(over + np.array([0.0, 0.0, LIFT]), 10)
+    return np.array(forces), np.array(depths), terminated
+
+
+def test_a_press_past_the_click_latches_and_the_lever_stays_down(env):
+    forces, depths, terminated = press(env, 1e-3 * LATCH_MM + 0.003)
+    assert terminated and not env.jammed
+    assert 1e-3 * LATCH_MM <= env.lever_depth <= 1e-3 * LATCH_MM + OVERTRAVEL  # held down, above the stop
+    assert not any(env.pads_touching({env._knob_geom}))
+
+
+def test_a_short_press_springs_back(env):
+    _, depths, terminated = press(env, 1e-3 * LATCH_MM - 0.004)
+    assert not terminated and not env.jammed
+    assert depths.max() > 1e-3 * LATCH_MM - 0.006  # it was pressed most of the way
+    assert env.lever_depth < 0.003  # the spring returned it (less what the catch ball's friction holds)
+
+
+def test_an_over_press_jams_the_toaster(env):
+    _, _, terminated = press(env, 1e-3 * LATCH_MM + OVERTRAVEL + 0.004)
+    assert env.jammed and not terminated
+    env.step(np.zeros(7, np.float32))
+    assert not env._is_success()
+
+
+def test_the_click_is_a_drop_in_the_pads_force_at_the_latch(env):
+    for latch in (8.0, 28.0):
+        forces, depths, _ = press(env, 1e-3 * latch + 0.004, latch_mm=latch)
+        peak = int(np.argmax(forces))
+        # The spring alone: about 100 N/m; the ramp lifts the force well above that, the click drops it.
+        assert forces[peak] > 100.0 * depths[peak] + 2.0, (forces[peak], depths[peak])
+        assert forces[peak + 1 : peak + 3].min() < 0.6 * forces[peak]  # within two steps
+        assert abs(depths[peak] - 1e-3 * latch) < 0.003  # the click is at the hidden depth
+        assert np.all(np.diff(forces[: peak - 4]) > -0.05)  # before the ramp, the force only rises
+
+
+def test_the_camera_does_not_show_the_latch():
+    cam = PressToasterEnv(tactile=False)
+    low, _ = cam.reset(seed=4, options={"hidden": {"latch_depth_mm": 8.0}})
+    high, _ = cam.reset(seed=4, options={"hidden": {"latch_depth_mm": 28.0}})
+    np.testing.assert_array_equal(low["rgb"], high["rgb"])
+    cam.close()
+
+
+def test_latch_range_outside_the_carriage_is_refused():
+    with pytest.raises(ValueError, match="latch_depth_mm must lie in"):
+        PressToasterEnv(rgb=False, extra={"latch_depth_mm": (2.0, 20.0)})
+
+
+def test_dense_reward_rises_with_the_press_and_is_zero_once_jammed():
+    dense = PressToasterEnv(rgb=False, reward_type="dense")
+    dense.reset(seed=0, options={"hidden": {"latch_depth_mm": LATCH_MM}})
+    ex = PressToasterExpert(dense, noise=0.0)
+    ex.reset()
+    rewards = []
+    obs = dense._obs
+    for _ in range(100):
+        obs, reward, terminated, _, _ = dense.step(ex(obs))
+        rewards.append(reward)
+        assert 0.0 <= reward <= 1.0
+        if terminated:
+            break
+    assert terminated and rewards[-1] == 1.0
+    assert max(rewards[:-1]) < 1.0 and rewards[len(rewards) // 2] > rewards[0]
+    dense.jammed = True
+    assert dense._dense_reward() == 0.0
+    dense.close()
+
+
+def test_the_expert_reads_the_click_not_the_latch(env):
+    """Two latch depths, the same seed: the expert lets go at each one's click (its press depth
+    follows the hidden depth it never reads), and succeeds both times."""
+    released = {}
+    for latch in (10.0, 24.0):
+        obs, _ = env.reset(seed=2, options={"hidden": {"latch_depth_mm": latch}})
+        ex = PressToasterExpert(env, noise=0.0)
+        ex.reset()
+        for _ in range(100):
+            obs, _, terminated, _, _ = env.step(ex(obs))
+            if ex.phase == ex.LIFT_OFF and latch not in released:
+                released[latch] = ex._descent
+            if terminated:
+                break
+        assert terminated, latch
+    assert released[24.0] - released[10.0] == pytest.approx(0.014, abs=0.003)
