@@ -14,7 +14,7 @@ KNOB_X = -0.06
 #: Radius of the knob (a capsule across the pad), m.
 KNOB_RADIUS = 0.004
 #: How far (m) the lever travels past the latch before it meets the hidden stop.
-OVERTRAVEL = 0.006
+OVERTRAVEL = 0.0045
 #: Force (N) on the stop above which the toaster counts as over-pressed, i.e. jammed.
 JAM_FORCE = 2.0
 #: The lever counts as latched when it is held at least this deep (m) below the latch's depth less
@@ -130,7 +130,7 @@ class PressToasterEnv(VisuoTactileEnv):
         "hand_back": (0.04, 0.07),
         "hand_dy": (-0.03, 0.03),
         "hand_dz": (0.03, 0.06),
-        "latch_depth_mm": (8.0, 28.0),
+        "latch_depth_mm": (8.0, 30.0),
     }
     hidden_variables = ("latch_depth_mm",)
 
