@@ -12,7 +12,7 @@
        when the tooth's edge passes the ball's centre the ball snaps in over the catch face, pushing
        the lever on (the click) and then holding it up: the lever is latched.
      The tooth and the ball touch only each other (contype/conaffinity 2).
-     The lever's travel ends at a hidden stop (the joint's upper limit, set at reset 4 mm past the
+     The lever's travel ends at a hidden stop (the joint's upper limit, set at reset 4.5 mm past the
      latch); the jointlimitfrc sensor reads how hard it is pressed on (an over-pressed toaster jams).
 
      Frames: the body "toaster" stands on the table; its housing's -x face is at x = -0.04. The

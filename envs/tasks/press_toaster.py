@@ -52,19 +52,24 @@ class PressToasterEnv(VisuoTactileEnv):
     - the **latch**: a tooth on the carriage (a 35°-turned box whose edge protrudes 1.5 mm) and a
       spring ball fixed in the housing at the hidden depth ``latch_depth_mm`` (a 2 mm ball on a
       horizontal slide, 500 N/m, pressed with 5 N onto the carriage). Pressing down, the tooth's ramp
-      pushes the ball out over the last 2 mm before the latch: a resistance of up to about 4 N on
-      top of the spring. At the latch the tooth's edge passes the ball's centre and the ball snaps in
-      over the catch face: the resistance vanishes at once and the ball pushes the lever on (the
-      click). From then on the catch face holds the lever up at the latch's depth: released, the
-      lever stays down;
-    - the **stop**: the lever's travel ends ``OVERTRAVEL`` = 4 mm past the latch (the joint's upper
-      limit, set at reset). Pressing on it with more than ``JAM_FORCE`` = 2 N (``jointlimitfrc``
+      pushes the ball out over the last 3 mm before the latch: a resistance of up to about 4 N on
+      top of the spring (measured, noise-free at 1 mm a step: 5.7 N in all at an 18 mm latch, 1.7 N
+      of it the spring). About 1 mm before the latch's depth the tooth's edge passes the ball's
+      centre and the ball snaps in over the catch face: the resistance vanishes at once and the
+      ball throws the lever about 3 mm on, ahead of the pad (the click: 5.7 N falls to 1.2 N). From
+      then on the catch face holds the lever up: released, the lever stays down, about 2 mm past
+      the latch's depth. A press that stops short of the click springs back (to within about 2 mm
+      of the rest: the ball's friction on the carriage holds the last of it);
+    - the **stop**: the lever's travel ends ``OVERTRAVEL`` = 4.5 mm past the latch (the joint's
+      upper limit, set at reset). Pressing on it with more than ``JAM_FORCE`` = 2 N (``jointlimitfrc``
       after each step's physics) over-presses the toaster: it jams for the rest of the episode and
       success is impossible.
 
-    The gripper, turned so that its fingers point along +x and close vertically, holds its pads
-    about 20 mm apart around the knob and presses it down with the upper pad (the left one): the
-    press force is the upper pad's normal force, its imprint a short bar with rounded ends.
+    The gripper, turned so that its fingers point along +x and close vertically, is fully open (the
+    pads 9 cm apart around the knob) and presses the knob down with the upper pad (the left one):
+    the press force is that pad's normal force, its imprint a short bar with rounded ends (about
+    0.5 mm deep at 1.5 N, 1.2 mm at the ramp's peak). Fully open, the upper finger bears on its joint
+    limit rather than on its position servo.
 
     ## Action and observation
     As in ``envs.base`` (7-d delta end-effector action; ``rgb``, tactile images, indentation maps,
@@ -78,7 +83,7 @@ class PressToasterEnv(VisuoTactileEnv):
     | hand start from the knob, along -x (``hand_back``) | 0.04-0.07 | m | yes | proprio |
     | hand start beside the knob (``hand_dy``) | ±0.03 | m | yes | proprio |
     | hand start above the knob (``hand_dz``) | 0.03-0.06 | m | yes | proprio |
-    | **latch depth** (``latch_depth_mm``) | 8-28 | mm | **no** (hidden geoms) | touch, see below |
+    | **latch depth** (``latch_depth_mm``) | 8-30 | mm | **no** (hidden geoms) | touch, see below |
 
     ``config.extra[key] = (low, high)`` overrides the range of any key of the table, in its units
     (unknown keys are refused); ``hidden_variables = ("latch_depth_mm",)``. The latch depth must lie
@@ -89,19 +94,20 @@ class PressToasterEnv(VisuoTactileEnv):
     The ball and the tooth are invisible in ``rgb`` (the same seed renders the same first image for
     every latch depth) and the lever looks the same until it latches. Touch shows the latch: the
     upper pad's indentation (its total, ``k A_px sum(depth)``, is the press force by the gel's
-    material model, ``envs.tactile``) rises with the spring, rises faster on the ramp, and drops
-    by the ramp's resistance (2-4 N, 40-75 % of the force) in the step the latch engages, while the
-    snapping lever runs ahead of the pad. The shear fields change little: the knob moves along the
-    pad's normal. Without touch a policy can only press to a depth chosen from the prior: a press
-    shorter than the latch does not latch (the spring returns the lever), one longer than the latch
-    plus the stop's 4 mm jams, so a blind press succeeds for a 4 mm window of the 20 mm range (about
-    20 %; the window is narrower for the pad's give and the tracking lag).
+    material model, ``envs.tactile``) rises with the spring, rises faster on the ramp, and falls by
+    more than 40 % within two steps of the click, while the snapping lever runs ahead of the pad
+    (``tests/envs/test_press_toaster.py``). The shear fields change little: the knob moves along
+    the pad's normal, so the click is a drop of indentation, not a shear event. Without touch a
+    policy can only press to a depth chosen from the prior: a press that stops short of the click
+    springs back, one that goes past the latch by more than the stop's 4.5 mm jams, so a blind press
+    succeeds for a window of about 5.5 mm of the 22 mm range.
 
     The scripted expert (``envs.experts.press_toaster``) never reads the latch: it presses slowly
     until it feels the drop, then lifts off. Fed no touch it presses to the prior's best depth, as
-    the touch-blind expert does. Left open: the arm's tracking error (measured minus commanded pose,
-    both in ``proprio``) is the press force over the controller's stiffness (about 20 N/mm), so the
-    drop is a 0.1-0.2 mm change of it; a policy that resolves it could find the latch without touch.
+    the touch-blind expert does. Left open: ``proprio`` carries the press force in two small
+    signals, the gap (the upper finger's joint limit gives about 0.25 mm per N: the click narrows
+    the gap by about 1 mm) and the arm's tracking error (measured minus commanded pose, about 20
+    N/mm: 0.2 mm); a policy that resolves them could find the latch without touch.
 
     ## Success
     The lever latched (held at least ``latch_depth - 1.5 mm`` deep, at rest, with neither pad on
@@ -118,7 +124,10 @@ class PressToasterEnv(VisuoTactileEnv):
     (its depth at least ``latch_depth - 1.5 mm`` with the ball in over the catch).
 
     ## Version history
-    v1: initial release (after VT-MUSE's real-robot Press Toaster task).
+    v1: initial release (after VT-MUSE's real-robot Press Toaster task). Measured over seeds 0-99
+    (noise 0.1, ``python -m recipes.blind_ceiling --tasks PressToaster --experts full blind
+    fed-blank`` at ``68ceefa``): touch-blind expert 28 %, full expert 99 %, full expert fed
+    ``blank_touch`` 28 %.
     """
 
     xml_file = "press_toaster.xml"
