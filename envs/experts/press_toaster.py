@@ -22,10 +22,9 @@ PRESS_RATE = 0.001
 CONTACT_FORCE = 0.2
 #: The latch is felt when the press force (the larger of the last two steps' forces: the action
 #: noise's jitter lifts the pad off the knob for a step now and then) falls below this fraction of
-#: its peak since contact, once
-#: that peak has reached ``CLICK_PEAK`` (the ramp's resistance lifts it above 4 N for every latch
-#: depth, the spring alone to 3.4 N only past the deepest latch; below it, the drops are the knob
-#: bouncing off the pad).
+#: its peak since contact, once that peak has reached ``CLICK_PEAK`` (the ramp's resistance lifts
+#: it above 4 N for every latch depth, the spring alone to 3.4 N only past the deepest latch; below
+#: it, the drops are the knob bouncing off the pad).
 DROP_FRACTION = 0.6
 CLICK_PEAK = 2.5
 #: How much further (m) the press goes once the click is felt, before lifting off: the drop can
@@ -49,8 +48,9 @@ class PressToasterExpert(ScriptedExpert):
     Perception (touch only from the observation, the indentation maps ``tactile_depth_*``): by the
     gel's material model (``envs.tactile``) the press force is ``k A_px sum(depth)`` over both pads
     (only the upper one touches). The press stops at the latch's click: the force falling below
-    ``DROP_FRACTION`` of its peak since contact, once that peak exceeds ``CLICK_PEAK`` (the ramp's resistance vanishes as the ball snaps
-    in, and the lever runs ahead of the pad); it presses ``PAST_CLICK`` further and lifts off. Felt nothing at all by the touch-blind depth
+    ``DROP_FRACTION`` of its peak since contact, once that peak exceeds ``CLICK_PEAK`` (the ramp's
+    resistance vanishes as the ball snaps in, and the lever runs ahead of the pad); it presses
+    ``PAST_CLICK`` further and lifts off. Felt nothing at all by the touch-blind depth
     (``envs.blank_touch``), it lets go there, as the touch-blind expert (``touch=False``, which never
     reads a ``tactile_*`` key) always does: at the prior's middle latch depth plus ``BLIND_EXTRA``.
     Felt contact but no click by the prior's deepest latch plus the stop's overtravel, it lets go.
