@@ -41,12 +41,15 @@
       <!-- The lever's slot in the -x face: the same for every episode (it shows the travel, not the latch). -->
       <geom name="lever_slot" class="visual" type="box" pos="-0.0402 0 0.132" size="0.0003 0.003 0.024" rgba="0.1 0.1 0.1 1"/>
       <body name="catch" pos="-0.0075 0 0.13">
-        <joint name="catch" type="slide" axis="-1 0 0" range="-0.003 0.0008" stiffness="500" springref="0.0105"
+        <joint name="catch" type="slide" axis="-1 0 0" range="-0.003 0.0025" stiffness="2000" springref="0.0031"
                damping="2" armature="0.05" solreflimit="0.004 1" solimplimit="0.95 0.99 0.0005"/>
         <inertial pos="0 0 0" mass="0.002" diaginertia="1e-8 1e-8 1e-8"/>
         <geom name="catch_ball" class="latch" type="sphere" size="0.002"/>
       </body>
-      <body name="lever" pos="-0.06 0 0.15" gravcomp="1">
+      <body name="lever_rail" pos="-0.06 0 0.15" gravcomp="1">
+        <joint name="lever_play" type="slide" axis="1 0 0" range="-0.0015 0.0015" stiffness="5000" damping="2" armature="0.002" solreflimit="0.005 1"/>
+        <inertial pos="0 0 0" mass="0.005" diaginertia="1e-7 1e-7 1e-7"/>
+      <body name="lever" pos="0 0 0" gravcomp="1">
         <joint name="lever" type="slide" axis="0 0 -1" range="-0.002 0.04" stiffness="100" springref="0"
                damping="3" armature="0.002" solreflimit="0.005 1"/>
         <inertial pos="0.02 0 0" mass="0.02" diaginertia="1e-6 1e-6 1e-6"/>
@@ -57,10 +60,12 @@
         <geom name="carriage" class="latch" type="box" pos="0.048 0 0" size="0.002 0.006 0.05"/>
         <geom name="tooth" class="latch" type="box" pos="0.045928 0 -0.00098" quat="0.95372 0 0.30071 0" size="0.004 0.005 0.004"/>
       </body>
+      </body>
     </body>
   </worldbody>
   <contact>
     <exclude body1="toaster" body2="lever"/>
+    <exclude body1="toaster" body2="lever_rail"/>
   </contact>
   <sensor>
     <jointlimitfrc name="stop_force" joint="lever"/>
