@@ -6,12 +6,15 @@
      - the carriage, a plate that travels with the lever, carrying the latch's tooth: a box turned
        35 deg about y so that one edge protrudes 1.5 mm from the plate's face, with a ramp below it
        (35 deg from the vertical) and a catch above it (35 deg from the horizontal);
-     - the catch's spring ball (a 2 mm ball on a horizontal slide, 500 N/m, pressed with 5 N onto
-       the plate), fixed in the housing at the hidden height of the latch (body_pos of "catch",
+     - the catch's spring ball (a 2 mm ball on a horizontal slide, 2000 N/m, pressed with about 4 N
+       onto the plate), fixed in the housing at the hidden height of the latch (body_pos of "catch",
        PressToasterEnv._reset_task). Pressed down, the tooth's ramp pushes the ball out (resistance);
        when the tooth's edge passes the ball's centre the ball snaps in over the catch face, pushing
        the lever on (the click) and then holding it up: the lever is latched.
-     The tooth and the ball touch only each other (contype/conaffinity 2).
+     The tooth and the ball touch only each other (contype/conaffinity 2). The lever hangs on a rail
+     body with 1.5 mm of play along x (slide "lever_play", centred by 5000 N/m): the ball's
+     horizontal push moves the knob along the pad as the ramp compresses the ball, and back at the
+     click (the shear event).
      The lever's travel ends at a hidden stop (the joint's upper limit, set at reset 4.5 mm past the
      latch); the jointlimitfrc sensor reads how hard it is pressed on (an over-pressed toaster jams).
 

@@ -51,12 +51,16 @@ class PressToasterEnv(VisuoTactileEnv):
 
     - the **latch**: a tooth on the carriage (a 35°-turned box whose edge protrudes 1.5 mm) and a
       spring ball fixed in the housing at the hidden depth ``latch_depth_mm`` (a 2 mm ball on a
-      horizontal slide, 500 N/m, pressed with 5 N onto the carriage). Pressing down, the tooth's ramp
-      pushes the ball out over the last 3 mm before the latch: a resistance of up to about 4 N on
-      top of the spring (measured, noise-free at 1 mm a step: 5.7 N in all at an 18 mm latch, 1.7 N
-      of it the spring). About 1 mm before the latch's depth the tooth's edge passes the ball's
-      centre and the ball snaps in over the catch face: the resistance vanishes at once and the
-      ball throws the lever about 3 mm on, ahead of the pad (the click: 5.7 N falls to 1.2 N). From
+      horizontal slide, 2000 N/m, pressed with about 4 N onto the carriage). Pressing down, the
+      tooth's ramp pushes the ball out over the last 3 mm before the latch: a resistance of up to
+      about 4 N on top of the spring (measured, noise-free at 1 mm a step: 5.6 N in all at an 18 mm
+      latch, 1.7 N of it the spring). About 1 mm before the latch's depth the tooth's edge passes
+      the ball's centre and the ball snaps in over the catch face: the resistance vanishes at once
+      and the ball throws the lever about 3 mm on, ahead of the pad (the click: 5.6 N falls to 1.7
+      N; at an 8 mm latch 4.5 N to 0, the knob leaving the pad for a step). The ball's push on the
+      carriage is horizontal, along the pad's rows: the lever rides on 1.5 mm of play along x
+      (``lever_play``, centred by 5000 N/m), so as the ramp compresses the ball the knob is pushed
+      along the pad (its friction holds it: shear), and at the click it springs back. From
       then on the catch face holds the lever up: released, the lever stays down, about 2 mm past
       the latch's depth. A press that stops short of the click springs back (to within about 2 mm
       of the rest: the ball's friction on the carriage holds the last of it);
@@ -96,8 +100,10 @@ class PressToasterEnv(VisuoTactileEnv):
     upper pad's indentation (its total, ``k A_px sum(depth)``, is the press force by the gel's
     material model, ``envs.tactile``) rises with the spring, rises faster on the ramp, and falls by
     more than 40 % within two steps of the click, while the snapping lever runs ahead of the pad
-    (``tests/envs/test_press_toaster.py``). The shear fields change little: the knob moves along
-    the pad's normal, so the click is a drop of indentation, not a shear event. Without touch a
+    (``tests/envs/test_press_toaster.py``). The shear field along the rows (``tactile_shear_left``
+    [..., 1], mean inside the contact) is zero on the spring alone, grows on the ramp (0.09 mm at an
+    8 mm latch, 0.13 mm at 18 mm) and falls back at the click (to 0, or past it to -0.13 mm): a
+    shear event, small beside the drop of indentation. Without touch a
     policy can only press to a depth chosen from the prior: a press that stops short of the click
     springs back, one that goes past the latch by more than the stop's 4.5 mm jams, so a blind press
     succeeds for a window of about 5.5 mm of the 22 mm range.
@@ -126,8 +132,8 @@ class PressToasterEnv(VisuoTactileEnv):
     ## Version history
     v1: initial release (after VT-MUSE's real-robot Press Toaster task). Measured over seeds 0-99
     (noise 0.1, ``python -m recipes.blind_ceiling --tasks PressToaster --experts full blind
-    fed-blank`` at ``68ceefa``): touch-blind expert 28 %, full expert 99 %, full expert fed
-    ``blank_touch`` 28 %.
+    fed-blank`` at ``20e6a38``): touch-blind expert 31 %, full expert 98 %, full expert fed
+    ``blank_touch`` 31 %.
     """
 
     xml_file = "press_toaster.xml"

@@ -24,13 +24,14 @@ def env():
 
 def press(env, depth: float, latch_mm: float = LATCH_MM, seed: int = 0):
     """Noise-free: line the pads up around the knob, press the commanded hand ``depth`` m below the
-    upper pad's first contact at 1 mm a step, hold it there for 5 steps, lift it off. Returns (the upper pad's force per
-    pressing step as its indentation shows it, the lever's depth per pressing step, terminated)."""
+    upper pad's first contact at 1 mm a step, hold it there for 5 steps, lift it off. Returns, per
+    pressing step, the upper pad's force as its indentation shows it, its mean shear along the rows
+    inside the contact and the lever's depth; and whether the episode terminated."""
     env.reset(seed=seed, options={"hidden": {"latch_depth_mm": latch_mm}})
     ex = ScriptedExpert(env, noise=0.0)
     over = env.knob_rest() + np.array([0.0, 0.0, KNOB_RADIUS + HOVER - 0.5 * PAD_GAP])
     pad = env.pads["left"]
-    forces, depths = [], []
+    forces, shears, depths = [], [], []
 
     def go(pos, steps):
         for _ in range(steps):
@@ -44,42 +45,47 @@ def press(env, depth: float, latch_mm: float = LATCH_MM, seed: int = 0):
     for i in range(round(1000 * (depth + HOVER))):
         obs, _ = go(over - np.array([0.0, 0.0, 0.001 * (i + 1)]), 1)
         forces.append(pad.stiffness * pad.pixel_area * float(obs["tactile_depth_left"].sum()))
+        inside = obs["tactile_depth_left"] > 0
+        shears.append(float(obs["tactile_shear_left"][..., 1][inside].mean()) if inside.any() else 0.0)
         depths.append(env.lever_depth)
     go(over - np.array([0.0, 0.0, depth + HOVER]), 5)  # hold: the hand catches up with its command
     _, terminated = go(over + np.array([0.0, 0.0, LIFT]), 10)
-    return np.array(forces), np.array(depths), terminated
+    return np.array(forces), np.array(shears), np.array(depths), terminated
 
 
 def test_a_press_past_the_click_latches_and_the_lever_stays_down(env):
-    forces, depths, terminated = press(env, 1e-3 * LATCH_MM + 0.003)
+    _, _, _, terminated = press(env, 1e-3 * LATCH_MM + 0.003)
     assert terminated and not env.jammed
     assert 1e-3 * LATCH_MM <= env.lever_depth <= 1e-3 * LATCH_MM + OVERTRAVEL  # held down, above the stop
     assert not any(env.pads_touching({env._knob_geom}))
 
 
 def test_a_short_press_springs_back(env):
-    _, depths, terminated = press(env, 1e-3 * LATCH_MM - 0.004)
+    _, _, depths, terminated = press(env, 1e-3 * LATCH_MM - 0.004)
     assert not terminated and not env.jammed
     assert depths.max() > 1e-3 * LATCH_MM - 0.006  # it was pressed most of the way
     assert env.lever_depth < 0.003  # the spring returned it (less what the catch ball's friction holds)
 
 
 def test_an_over_press_jams_the_toaster(env):
-    _, _, terminated = press(env, 1e-3 * LATCH_MM + OVERTRAVEL + 0.004)
+    _, _, _, terminated = press(env, 1e-3 * LATCH_MM + OVERTRAVEL + 0.004)
     assert env.jammed and not terminated
     env.step(np.zeros(7, np.float32))
     assert not env._is_success()
 
 
-def test_the_click_is_a_drop_in_the_pads_force_at_the_latch(env):
-    for latch in (8.0, 28.0):
-        forces, depths, _ = press(env, 1e-3 * latch + 0.004, latch_mm=latch)
+def test_the_click_is_a_drop_in_the_pads_force_and_a_shear_event_at_the_latch(env):
+    for latch in (8.0, 18.0, 30.0):
+        forces, shears, depths, _ = press(env, 1e-3 * latch + 0.004, latch_mm=latch)
         peak = int(np.argmax(forces))
         # The spring alone: about 100 N/m; the ramp lifts the force well above that, the click drops it.
         assert forces[peak] > 100.0 * depths[peak] + 2.0, (forces[peak], depths[peak])
         assert forces[peak + 1 : peak + 3].min() < 0.6 * forces[peak]  # within two steps
         assert abs(depths[peak] - 1e-3 * latch) < 0.003  # the click is at the hidden depth
         assert np.all(np.diff(forces[: peak - 4]) > -0.05)  # before the ramp, the force only rises
+        # The ramp pushes the knob along the pad's rows (the lever's play), the click lets it back.
+        assert abs(shears[: peak - 4]).max() < 0.01
+        assert shears[peak] > 0.05 and shears[peak + 1 : peak + 3].min() < shears[peak] - 0.05, shears[peak - 2 : peak + 3]
 
 
 def test_the_camera_does_not_show_the_latch():
