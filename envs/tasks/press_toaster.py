@@ -23,8 +23,11 @@ LATCH_TOLERANCE = 0.0015
 REST_SPEED = 0.01
 #: Catch ball x in the toaster's frame (m) at its slide's zero (``press_toaster.xml``).
 CATCH_X = -0.0075
-#: The catch ball's slide position (m) with the ball on the carriage's face.
+#: The catch ball's slide position (m) with the ball on the carriage's face at reset (the lever's
+#: play then lets it in to about 1.5 mm), and the position above which it counts as in over the
+#: catch (the tooth pushes it out to about 0).
 CATCH_CONTACT = 0.0005
+CATCH_IN = 0.001
 
 def hand_quat_pointing_x() -> np.ndarray:
     """The hand's orientation: fingers pointing along world +x, closing along world z (the left pad
@@ -103,7 +106,8 @@ class PressToasterEnv(VisuoTactileEnv):
     (``tests/envs/test_press_toaster.py``). The shear field along the rows (``tactile_shear_left``
     [..., 1], mean inside the contact) is zero on the spring alone, grows on the ramp (0.09 mm at an
     8 mm latch, 0.13 mm at 18 mm) and falls back at the click (to 0, or past it to -0.13 mm): a
-    shear event, small beside the drop of indentation. Without touch a
+    shear event, small beside the drop of indentation (under the collection's action noise the
+    pad's jitter slides the knob too, and that slip dominates the shear field). Without touch a
     policy can only press to a depth chosen from the prior: a press that stops short of the click
     springs back, one that goes past the latch by more than the stop's 4.5 mm jams, so a blind press
     succeeds for a window of about 5.5 mm of the 22 mm range.
@@ -125,9 +129,10 @@ class PressToasterEnv(VisuoTactileEnv):
 
     ## Dense reward (``reward_type="dense"``), in [0, 1]
     ``0.2 * exp(-d / 0.03) + 0.2 * press + 0.4 * clip(q / latch_depth, 0, 1) + 0.2 * latched``
-    (0 once jammed), with d the distance from the tool centre point to the knob's top, ``press`` 1
+    (0 once jammed), with d the distance from the upper (left) pad's centre to the knob's top, ``press`` 1
     while a pad touches the knob, q the lever's depth, ``latched`` 1 once the ball holds the lever
-    (its depth at least ``latch_depth - 1.5 mm`` with the ball in over the catch).
+    (its depth at least ``latch_depth - 1.5 mm`` with the ball in over the catch: its slide past
+    ``CATCH_IN``).
 
     ## Version history
     v1: initial release (after VT-MUSE's real-robot Press Toaster task). Measured over seeds 0-99
@@ -210,7 +215,7 @@ class PressToasterEnv(VisuoTactileEnv):
 
     def _latched(self) -> bool:
         """The ball holds the lever: deep enough, with the ball in over the catch (not pushed out)."""
-        return self.lever_depth >= self.latch_depth - LATCH_TOLERANCE and float(self.data.qpos[self._catch_qpos]) > 0.0
+        return self.lever_depth >= self.latch_depth - LATCH_TOLERANCE and float(self.data.qpos[self._catch_qpos]) > CATCH_IN
 
     def _is_success(self) -> bool:
         # Called once per step right after the physics (and at reset): the jam is latched first.
@@ -222,7 +227,7 @@ class PressToasterEnv(VisuoTactileEnv):
         if self.jammed:
             return 0.0
         top = self.knob_pos() + np.array([0.0, 0.0, KNOB_RADIUS])
-        reach = np.exp(-np.linalg.norm(self.hand_pos - top) / 0.03)
+        reach = np.exp(-np.linalg.norm(self.data.geom_xpos[self.pads["left"].geom_id] - top) / 0.03)
         press = 1.0 if self._pressed() else 0.0
         depth = np.clip(self.lever_depth / self.latch_depth, 0.0, 1.0)
         return float(0.2 * reach + 0.2 * press + 0.4 * depth + 0.2 * self._latched())
