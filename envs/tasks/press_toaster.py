@@ -137,7 +137,7 @@ class PressToasterEnv(VisuoTactileEnv):
     ## Version history
     v1: initial release (after VT-MUSE's real-robot Press Toaster task). Measured over seeds 0-99
     (noise 0.1, ``python -m recipes.blind_ceiling --tasks PressToaster --experts full blind
-    fed-blank`` at ``20e6a38``): touch-blind expert 31 %, full expert 98 %, full expert fed
+    fed-blank`` at ``a6870e6``): touch-blind expert 31 %, full expert 98 %, full expert fed
     ``blank_touch`` 31 %.
     """
 
