@@ -27,6 +27,8 @@ BUILTIN_TASKS = {
                    "envs.experts.insert_hole:InsertHoleExpert"),
     "InsertHDMI": ("vtrl/InsertHDMI-v1", "envs.tasks.insert_hdmi:InsertHDMIEnv", 120,
                    "envs.experts.insert_hdmi:InsertHDMIExpert"),
+    "PullOutDrawer": ("vtrl/PullOutDrawer-v1", "envs.tasks.pull_out_drawer:PullOutDrawerEnv", 120,
+                      "envs.experts.pull_out_drawer:PullOutDrawerExpert"),
 }
 
 
