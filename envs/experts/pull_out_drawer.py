@@ -24,8 +24,6 @@ PRIOR_LOAD = 9.0
 #: Shear along the pull (mm) near the field's 1.5 mm limit: the expert lets go for a step so that
 #: the field re-anchors (a saturated field no longer tells a held handle from a slipping one).
 SATURATED_MM = 1.1
-#: Steps after a re-closing whose shear is not read (the new contact anchors its field).
-REANCHOR_STEPS = 0
 #: Pulling speed, in units of the translation step: slow until the handle has held for
 #: ``HELD_STEPS`` steps (a slip then costs little of the field's range), then fast.
 FEEL_SPEED = 0.2
@@ -38,36 +36,40 @@ def gripper_action(half_command: float) -> float:
     return float(np.clip(1.0 - 2.0 * (half_command - MIN_HALF_GAP) / (MAX_GAP / 2.0 - MIN_HALF_GAP), -1.0, 1.0))
 
 
-def shear_along_pull(obs) -> tuple[float, float] | None:
-    """The in-plane gel displacement along the pull (mm; ``tactile_shear_*[..., 0]``), each pad's
-    mean over its pixels in contact: (the two pads' average, the larger magnitude), or None unless
-    both pads feel contact. A twist of the hand about the vertical moves the two pads' gels in
-    opposite directions on the handle's faces (20 mm from its centre): the average cancels it."""
+def shear_along_pull(obs) -> float | None:
+    """The in-plane gel displacement along the pull (mm; ``tactile_shear_*[..., 0]``): the average of
+    the two pads' means over their pixels in contact, or None unless both pads feel contact. (A
+    twist of the hand about the vertical moves the two pads' gels in opposite directions on the
+    handle's faces, 20 mm from its centre: the average cancels it.)"""
     means = []
     for side in ("left", "right"):
         inside = obs[f"tactile_depth_{side}"] > 0.0
         if not inside.any():
             return None
         means.append(float(obs[f"tactile_shear_{side}"][..., 0][inside].mean()))
-    return 0.5 * (means[0] + means[1]), max(abs(means[0]), abs(means[1]))
+    return 0.5 * (means[0] + means[1])
 
 
 class PullOutDrawerExpert(ScriptedExpert):
     """Phases: above the handle, down around it, close lightly, pull while regulating the squeeze.
 
-    Perception (touch only from the observation: the shear fields and indentation maps). While
-    pulling, the shear's mean along the pull grows each step: by more than ``SLIP_RATE`` the handle
-    slips, and the squeeze grows by ``SLIP_STEP`` (the hand waits that step); less, the handle is
-    held and creeps at ``CREEP_MM_PER_N`` per newton of load, so the squeeze follows ``MARGIN`` x the
-    squeeze that holds that load (``load / (2 x 0.8)``), growing at most ``FOLLOW_STEP`` a step.
-    It never lowers the squeeze. Feeling no contact at all after the grasp (``envs.blank_touch``),
-    it falls back to its prior, where the touch-blind expert (``touch=False``, which never reads a
-    ``tactile_*`` key) squeezes from the start: ``MARGIN`` x the squeeze that holds ``PRIOR_LOAD``.
+    Perception (touch only from the observation: the shear fields and indentation maps). Each step
+    of the pull it compares the change of ``shear_along_pull`` with the hand's measured motion along
+    the pull (either way: the action noise jitters the hand): more than ``SLIP_FRACTION`` of it (and
+    0.05 mm) is a slip, and the squeeze grows by ``SLIP_STEP`` while the hand waits; a pad that
+    feels nothing lost the handle, and the squeeze grows too. A field near its limit
+    (``SATURATED_MM``) is re-anchored: the expert lets go for one step and closes again on the
+    handle's centre. Held, it pulls, slowly (``FEEL_SPEED``) until ``HELD_STEPS`` steps have held, then
+    at ``PULL_SPEED``. It never lowers the squeeze, so it ends within ``SLIP_STEP`` of the lightest
+    squeeze that held (below the task's 1.4 ratio). Feeling no contact at all after the grasp
+    (``envs.blank_touch``), it falls back to its prior, where the touch-blind expert
+    (``touch=False``, which never reads a ``tactile_*`` key) goes at once: it squeezes to ``MARGIN``
+    x the squeeze that holds ``PRIOR_LOAD``, then pulls.
 
     The squeeze is commanded through the finger servos: half gap command = measured half gap
     (``proprio``) - squeeze / ``FINGER_KP``. Privileged state it reads (what the camera sees): the
-    handle's position and the drawer's opening at reset. It never reads the friction, the load or
-    the over-squeeze.
+    handle's position (at reset, and to close again on its centre). It never reads the friction,
+    the load, the drawer's opening or the over-squeeze.
     """
 
     APPROACH, DESCEND, CLOSE, PULL = range(4)
@@ -80,7 +82,6 @@ class PullOutDrawerExpert(ScriptedExpert):
         self._felt = False
         self._held = 0  # consecutive pulling steps without a slip
         self._releasing = False
-        self._settling = 0
         self._hand_y = None
         self._pull_y = self._grasp[1]
 
@@ -92,12 +93,11 @@ class PullOutDrawerExpert(ScriptedExpert):
     def _feel(self, obs) -> str:
         """Update the squeeze from this step's shear: "slip" (the hand waits), "release" (let go for a
         step: the field is near its limit), or "held"."""
-        shear = shear_along_pull(obs)
-        if shear is None:  # a pad lost the handle: squeeze harder, back on its centre
+        s = shear_along_pull(obs)
+        if s is None:  # a pad lost the handle: squeeze harder, back on its centre
             self._shear = None
             self._squeeze *= SLIP_STEP
             return "lost"
-        s, peak = shear
         self._felt = True
         # Either way along the pull: the action noise jitters the hand back and forth too.
         rate = 0.0 if self._shear is None else abs(s - self._shear)
@@ -137,10 +137,6 @@ class PullOutDrawerExpert(ScriptedExpert):
         if self.touch and not (self.phase_steps >= 3 and not self._felt):
             if self._releasing:  # re-close after a step open: the field anchors afresh
                 self._releasing, self._shear, state = False, None, "slip"
-                self._settling = REANCHOR_STEPS
-            elif self._settling:  # the new contact's first steps: anchoring, not slip
-                self._settling -= 1
-                self._shear, state = None, "slip"
             else:
                 state = self._feel(obs)
                 if state == "release":

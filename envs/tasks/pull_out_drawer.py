@@ -35,27 +35,34 @@ class PullOutDrawerEnv(VisuoTactileEnv):
     ## Description
     A cabinet (16 x 14 x 10 cm, open at the front) stands on the table facing the camera; its drawer
     slides out towards the camera (a slide joint, 0 to 0.10 m, a hard end stop at 0.10 m). The
-    drawer's handle is a hard lacquered fin on its front, 26 mm thick, 40 mm deep and 24 mm tall,
-    its centre 6 cm above the table. The gripper pinches the fin from above, the fingers closing
-    across its thickness, so the pull (along world -y) runs along the pads' x axis: the pads hold
-    the drawer by friction alone (MuJoCo's contacts, friction 0.8; the handle's ``priority`` makes
-    its stiff contact those of the pads). The drawer weighs 0.6 kg; its runners resist with a
-    Coulomb friction (the slide's ``frictionloss``, the hidden variable) plus 2 N s/m of damping.
+    drawer's handle is a hard lacquered block on its front, 40 mm wide, 40 mm deep and 24 mm tall,
+    its centre 6 cm above the table, on a mount with a little play (2 mm sideways and vertically, 5°
+    of tilt, on soft springs: it follows the hand's wobble instead of being dragged across the
+    pads). The gripper pinches the block from above, the fingers closing across its width, so the
+    pull (along world -y) runs along the pads' x axis: the pads hold the drawer by friction alone
+    (MuJoCo's contacts, friction 0.5; the handle's ``priority`` makes its stiff contact those of
+    the pads). The drawer weighs 0.6 kg; its runners resist with a Coulomb friction (the slide's
+    ``frictionloss``, the hidden variable) plus 2 N s/m of damping.
 
-    Grip. Each finger servo squeezes with ``1500 N/m x`` its position error, so the grip is set by
-    the gripper command relative to the fin: ``squeeze = 1500 * (gap / 2 - half_command)`` N per
-    pad, at most about 18.7 N (fully closed on the 26 mm fin). The pinch holds a pull of up to
-    ``2 * 0.8 * squeeze`` before it slips.
+    Grip. Each finger servo squeezes with ``1500 N/m x`` its position error, so the squeeze is set
+    by the gripper command relative to the block: ``squeeze = 1500 * (gap / 2 - half_command)`` N
+    per pad, at most about 29 N (fully closed on the 40 mm block). The pinch holds a pull of up to
+    ``2 * 0.5 * squeeze`` before it slips; near that limit MuJoCo's soft friction lets the handle
+    creep in the pads.
 
-    **Over-squeeze.** The squeeze must follow the load, as a careful human grasp does (grip-load
-    coupling; Johansson & Westling 1984 measured a safety margin of 1.2-1.5 over the slip limit): the
-    mean of the two pads' measured normal forces (``pads[side].normal_force``) may never exceed
-    ``SQUEEZE_FLOOR + SQUEEZE_RATIO * peak_load / (2 * 0.8)`` = ``0.6 N + 1.4 x`` the squeeze that
-    holds the largest pull carried so far (``peak_load``, the runners' friction force on the slide,
-    ``qfrc_constraint``, read after each step's physics). The constraint stands for a handle (or an
-    object) that a needlessly hard squeeze damages: a grasp that does not know the load must start
-    light and squeeze harder only as the pull grows. Exceeding it latches ``over_squeezed`` for the
-    rest of the episode: success is then impossible, and the dense reward is 0.
+    **Over-squeeze (the documented constraint).** The squeeze must follow the load, as a careful
+    human grasp does (grip-load coupling; Johansson & Westling 1984 measured a safety margin of
+    1.2-1.5 over the slip limit). The squeeze, the smaller of the two pads' measured normal forces
+    (``pads[side].normal_force``; the excess of one over the other pushes the handle onto its
+    mount, not into it), averaged over the last ``SQUEEZE_WINDOW`` = 5 steps (0.25 s), may never
+    exceed ``SQUEEZE_FLOOR + SQUEEZE_RATIO * peak_load / (2 * 0.5)`` = 2 N + 1.4 x the squeeze that
+    holds the largest pull the runners have resisted so far (``peak_load``: their friction force on
+    the slide, the ``frictionloss`` constraint row, read right after each step's physics). It
+    stands for a handle (or any object) that a needlessly hard squeeze damages: a grasp that does
+    not know the load must start light and squeeze harder only as the pull grows. Exceeding it
+    latches ``over_squeezed`` for the rest of the episode: success is then impossible, and the
+    dense reward is 0. (The check needs the pads' forces: it is off with ``tactile=False``, for
+    benchmarks only.)
 
     ## Action and observation
     As in ``envs.base`` (7-d delta end-effector action; ``rgb``, tactile images, indentation maps,
@@ -69,35 +76,38 @@ class PullOutDrawerEnv(VisuoTactileEnv):
     | hand start beside the handle's centre (``hand_dx``, ``hand_dy``) | ±0.03, ±0.02 | m | yes | proprio |
     | hand start height above the handle's centre (``hand_dz``) | 0.07-0.10 | m | yes | proprio |
     | hand start yaw from the grasp's (``hand_yaw_deg``) | ±15 | deg | yes | proprio |
-    | **runners' friction, log2 of newtons** (``friction_log2``) | 0.6-4.6 (1.5-24 N) | log2 N | **no** | touch, see below |
+    | **runners' friction, log2 of newtons** (``friction_log2``) | 1.6-4.75 (3.0-27 N) | log2 N | **no** | touch, see below |
 
     The friction is drawn log-uniformly (uniformly in ``friction_log2``): a light drawer and a stiff
-    one differ 16x, and each factor of the range is as likely. ``config.extra[key] = (low, high)``
+    one differ 9x, and each factor of the range is as likely. ``config.extra[key] = (low, high)``
     overrides any range of the table (unknown keys are refused); the friction must stay within
-    ``[-2, 4.6]`` (at most 24 N: the firmest pinch holds 30 N), else ``ValueError``;
+    ``[-2, 4.75]`` (at most 27 N: the firmest pinch holds 29 N), else ``ValueError``;
     ``hidden_variables = ("friction_log2",)``. The hand starts open (9 cm), pointing down.
 
     ## Hidden variable and the signal that reveals it
     The friction is a property of the runners inside the cabinet: the same seed renders the same
     first image for every friction, and the drawer does not move before it is pulled. Touch reveals
     it as soon as the pull starts, before the drawer has moved far enough for the 64 px camera (about
-    6 mm per pixel at the drawer) to see whether it follows the hand. Through the shear fields
-    (``tactile_shear_*``, [..., 0], positive on both pads while pulling): a held handle creeps in the
-    pads at a rate proportional to the pull it carries (about 0.002 mm per step per newton, MuJoCo's
-    soft friction), so the shear's growth per step measures the load; a handle that starts to slip
-    moves its markers by 0.1-1 mm a step until the field saturates at 1.5 mm. A touch-blind grasp
-    must choose its squeeze without knowing the load: too light slips off a stiff drawer (the pads
-    slide along the fin and the drawer lags or stays), too firm over-squeezes a light one.
+    6 mm per pixel at the drawer) to see whether it follows the hand. In the shear fields
+    (``tactile_shear_*``, [..., 0], positive on both pads while pulling): a handle that slips in a
+    pinch too light for its drawer moves the markers by about as much as the hand moves (over 1 mm
+    in the first step of a 2 mm-a-step pull, until the field saturates at 1.5 mm), while a held one
+    creeps by a few hundredths of a millimetre a step. A touch-blind grasp must choose its squeeze
+    without knowing the load: too light slips off a stiff drawer (the pads slide off the handle and
+    the drawer stays), too firm over-squeezes a light one.
 
     The scripted expert (``envs.experts.pull_out_drawer``) never reads the friction: it closes
-    lightly, pulls, and regulates its squeeze from the shear it reads (up by 30 % a step while the
-    markers run, else to 1.25 x the squeeze that holds the load the creep shows). Fed no touch
-    (``envs.blank_touch``: no contact felt) it falls back to its prior, as the touch-blind expert
-    does: the squeeze that holds the prior's middle drawer (6 N) with a 25 % margin. Left open: the
-    position-controlled hand lags its target by the load (``proprio``'s commanded minus measured
-    position, about 0.05 mm per newton: 1.2 mm at 24 N), and the drawer's exact opening
-    (``privileged_state``) shows a slip long before a 64 px camera can; a policy that reads either
-    at that precision could regulate the squeeze without touch.
+    lightly (1.5 N), pulls slowly, and squeezes 20 % harder on every step the markers run ahead of
+    the hand's creep (letting go for a step when the field nears its limit, so that it re-anchors);
+    held for 3 steps, it pulls fast. Fed no touch (``envs.blank_touch``: no contact felt) it falls
+    back to its prior, as the touch-blind expert (``touch=False``) does from the start: squeeze to
+    1.25 x the squeeze that holds the prior's middle drawer (9 N), then pull; that holds drawers of
+    up to about 11 N and over-squeezes those under about 6.6 N (2 N + 1.4 x 6.6 N = 11.25 N): about a
+    quarter of the log-uniform range. Left open: the position-controlled hand lags
+    its target by the load (``proprio``'s commanded minus measured position, about 0.05 mm per
+    newton: 1.4 mm at 27 N), and the drawer's exact opening (``privileged_state``) shows a slip long
+    before a 64 px camera can; a policy that reads either at that precision could regulate the
+    squeeze without touch.
 
     ## Success
     The drawer's opening ``>= 0.06`` m with the handle touching both pads and no over-squeeze.
@@ -112,9 +122,12 @@ class PullOutDrawerEnv(VisuoTactileEnv):
     distance from the tool centre point to the handle's centre, ``grasp`` 1 while the handle touches
     both pads and ``open = clip(opening / 0.06, 0, 1)``.
 
+    ## Measured (seeds 0-99, default config, expert noise 0.1; ``python -m recipes.blind_ceiling``)
+    MEASURED
+
     ## Version history
-    v1: initial release (suite v1: position-controlled arm, one gel, shear, hidden variables as
-    data).
+    v1: initial release, on the suite-v1 standards (position-controlled arm, one gel, shear,
+    hidden variables as data).
     """
 
     xml_file = "pull_out_drawer.xml"
