@@ -15,6 +15,7 @@ FIRST_SQUEEZE = 1.5
 #: Growth of the shear's mean, as a fraction of the hand's advance in the same step, above which the
 #: handle counts as slipping (a held handle creeps by far less: about 0.1 mm a step at 11 N).
 SLIP_FRACTION = 0.35
+HELD_SLIP_FRACTION = 0.6
 #: Factor by which the squeeze grows on each step the handle slips (below the task's 1.4 ratio).
 SLIP_STEP = 1.2
 #: Squeeze margin of the prior's squeeze over the one that holds the prior's middle drawer.
@@ -93,19 +94,21 @@ class PullOutDrawerExpert(ScriptedExpert):
     def _feel(self, obs) -> str:
         """Update the squeeze from this step's shear: "slip" (the hand waits), "release" (let go for a
         step: the field is near its limit), or "held"."""
+        self._felt = self._felt or bool(obs["tactile_depth_left"].any() or obs["tactile_depth_right"].any())
         s = shear_along_pull(obs)
         if s is None:  # a pad lost the handle: squeeze harder, back on its centre
             self._shear = None
             self._squeeze *= SLIP_STEP
             return "lost"
-        self._felt = True
         # Either way along the pull: the action noise jitters the hand back and forth too.
         rate = 0.0 if self._shear is None else abs(s - self._shear)
         advance = 1000.0 * abs(self._hand_y - self.env.hand_pos[1])  # mm the hand moved along the pull
         self._shear = s
-        if rate > max(SLIP_FRACTION * advance, 0.05):
+        # Once the handle has held, a slip must be larger (the fast pull's jitter is larger too).
+        fraction = SLIP_FRACTION if self._held < HELD_STEPS else HELD_SLIP_FRACTION
+        if rate > max(fraction * advance, 0.05):
             self._squeeze *= SLIP_STEP
-            self._held = 0
+            self._held = HELD_STEPS if self._held >= HELD_STEPS else 0  # (once held, it stays fast)
             return "release" if abs(s) > SATURATED_MM else "slip"
         if abs(s) > SATURATED_MM:
             return "release"
