@@ -123,7 +123,9 @@ class PullOutDrawerEnv(VisuoTactileEnv):
     both pads and ``open = clip(opening / 0.06, 0, 1)``.
 
     ## Measured (seeds 0-99, default config, expert noise 0.1; ``python -m recipes.blind_ceiling``)
-    MEASURED
+    At ``2c95a79`` (``--tasks PullOutDrawer --experts full blind fed-blank``): full expert 98 %
+    [93, 99]; touch-blind expert 14 % [9, 22], the blind ceiling (it succeeds only on drawers of
+    about 6.6-11 N); the full expert fed ``envs.blank_touch``: 13 % [8, 21].
 
     ## Version history
     v1: initial release, on the suite-v1 standards (position-controlled arm, one gel, shear,
