@@ -125,7 +125,11 @@ class PullOutDrawerEnv(VisuoTactileEnv):
     ## Measured (seeds 0-99, default config, expert noise 0.1; ``python -m recipes.blind_ceiling``)
     At ``2c95a79`` (``--tasks PullOutDrawer --experts full blind fed-blank``): full expert 98 %
     [93, 99]; touch-blind expert 14 % [9, 22], the blind ceiling (it succeeds only on drawers of
-    about 6.6-11 N); the full expert fed ``envs.blank_touch``: 13 % [8, 21].
+    about 6.6-11 N); the full expert fed ``envs.blank_touch``: 13 % [8, 21]. No fixed squeeze does
+    better without touch: the touch-blind expert with its squeeze set to 5, 8, 11.25, 14, 18 or 24 N
+    succeeds on 6, 13, 14, 14, 11 and 13 % of seeds 0-99 (the light ones slip off stiff drawers, the
+    firm ones over-squeeze light ones). The expert is tuned at the collection's action noise (0.1):
+    noise-free it can settle into a slip-and-re-anchor cycle on stiff drawers and run out of time.
 
     ## Version history
     v1: initial release, on the suite-v1 standards (position-controlled arm, one gel, shear,

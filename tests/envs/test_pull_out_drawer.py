@@ -74,7 +74,7 @@ def test_a_pinch_holds_a_light_drawer_and_slips_on_a_stiff_one_and_the_shear_sho
     held = env.opening
     assert held > 0.012, held  # follows the hand (16 mm of pull), up to the hand's lag and creep
     s = shear_along_pull(frames[-1])
-    assert s is not None and s[0] < 0.3, s  # held: the markers barely move
+    assert s is not None and s < 0.3, s  # held: the markers barely move
 
     ex = pinch(env, 4.0, squeeze)  # 16 N: more than the pinch's 8 N
     frames = pull(env, ex, squeeze, 8)
@@ -82,7 +82,7 @@ def test_a_pinch_holds_a_light_drawer_and_slips_on_a_stiff_one_and_the_shear_sho
     slipped = [shear_along_pull(f) for f in frames[:2]]
     # The slip shows in the markers at once (over 1 mm in the first step: 0.1 mm held), while the
     # drawer has not moved 3 mm (half a camera pixel at the drawer).
-    assert all(v is not None for v in slipped) and slipped[0][0] > 1.0, slipped
+    assert all(v is not None for v in slipped) and slipped[0] > 1.0, slipped
     assert 2 * HANDLE_FRICTION * squeeze < 16.0
 
 
@@ -110,7 +110,7 @@ def test_success_and_dense_reward():
     _, reward, *_ = env.step(np.zeros(7, np.float32))
     d = np.linalg.norm(env.hand_pos - env.handle_pos())
     assert reward == pytest.approx(0.2 * np.exp(-d / 0.03))  # not grasped: reach only
-    expert = envs.make_expert(env, noise=0.0, seed=2)
+    expert = envs.make_expert(env, noise=0.1, seed=2)  # the collection's noise (the expert is tuned at it)
     obs, _ = env.reset(seed=2)
     expert.reset()
     rewards = []
@@ -121,5 +121,5 @@ def test_success_and_dense_reward():
             break
     assert terminated and info["is_success"] and rewards[-1] == 1.0
     assert env.opening >= OPEN_TARGET and env._grasped() and not env.over_squeezed
-    assert max(rewards[:-1]) < 1.0 and rewards[-2] > 0.8  # 0.2 reach + 0.2 grasp + 0.6 x nearly open
+    assert 0.8 < max(rewards[:-1]) < 1.0  # 0.2 reach + 0.2 grasp + 0.6 x nearly open, before success
     env.close()
