@@ -29,6 +29,8 @@ BUILTIN_TASKS = {
                    "envs.experts.insert_hdmi:InsertHDMIExpert"),
     "PressToaster": ("vtrl/PressToaster-v1", "envs.tasks.press_toaster:PressToasterEnv", 100,
                      "envs.experts.press_toaster:PressToasterExpert"),
+    "PullOutDrawer": ("vtrl/PullOutDrawer-v1", "envs.tasks.pull_out_drawer:PullOutDrawerEnv", 120,
+                      "envs.experts.pull_out_drawer:PullOutDrawerExpert"),
 }
 
 
