@@ -26,10 +26,10 @@ from envs.config import EnvConfig  # noqa: E402
 from envs.episode import Episode, run_episode, run_expert  # noqa: E402
 from envs.experts import ScriptedExpert, make_expert  # noqa: E402
 from envs.registry import TASKS, Task, make_env, register_envs, register_task, resolve_task  # noqa: E402
-from envs.touch import blank_touch  # noqa: E402
+from envs.touch import blank_touch, in_contact  # noqa: E402
 
 register_envs()
 
 __all__ = ["PROPRIO_DIM", "TASKS", "EnvConfig", "Episode", "blank_touch", "ScriptedExpert", "Task", "VisuoTactileEnv",
-           "compose_frame", "make_env", "make_expert", "register_envs", "register_task", "resolve_task", "run_episode",
+           "compose_frame", "in_contact", "make_env", "make_expert", "register_envs", "register_task", "resolve_task", "run_episode",
            "run_expert"]

@@ -1,4 +1,5 @@
-"""What a tactile sensor without contact reports: ``blank_touch(obs)``."""
+"""What the tactile sensors report about contact: ``in_contact(obs)``, whether a pad touches anything, and
+``blank_touch(obs)``, what they report without contact."""
 
 from __future__ import annotations
 
@@ -22,3 +23,9 @@ def blank_touch(obs: dict) -> dict:
         else:
             out[key] = no_contact_image(value.shape[:2])
     return out
+
+
+def in_contact(obs: dict) -> bool:
+    """Whether either gel pad is indented in ``obs`` (an observation with ``tactile_depth_left``/``_right``):
+    the envs' contact signal (indentation 0 = no contact), the one the shear fields start from."""
+    return bool(obs["tactile_depth_left"].any() or obs["tactile_depth_right"].any())

@@ -1,6 +1,6 @@
 """Encoder diagnostics, as the paper's auxiliary-prediction table: reconstruction quality of the masked
-frames and of the depth changes on held-out windows, a 2-D projection of the latents by task, and a
-linear (ridge) probe of what a feature encodes."""
+frames and of the depth changes on held-out windows, and a 2-D projection of the latents by task (the linear
+probes of what a feature encodes: ``vtrl.probes``)."""
 
 from __future__ import annotations
 
@@ -57,29 +57,3 @@ def latent_projection(features: torch.Tensor, task_ids: torch.Tensor, tasks: lis
     path = Path(path)
     fig.savefig(path)
     return path
-
-
-def ridge_r2(x_train: torch.Tensor, y_train: torch.Tensor, x_test: torch.Tensor, y_test: torch.Tensor,
-             alpha: float = 1.0) -> float:
-    """Closed-form ridge probe: R^2 on the test rows of a linear map fitted on the train rows.
-
-    Features are standardised with the train rows' mean and std (so ``alpha`` means the same for every
-    feature's scale; constant features become 0), the target is centred on the train mean, and
-    ``w = (X^T X + alpha I)^-1 X^T y``. R^2 = 1 - SS_res / SS_tot about the test rows' own mean, so 0 is
-    predicting the test mean and a probe can score below 0. x (N, D), y (N,); computed in float64.
-    """
-    for name, x, y in (("train", x_train, y_train), ("test", x_test, y_test)):
-        if x.ndim != 2 or y.shape != x.shape[:1]:
-            raise ValueError(f"{name}: expected x (N, D) and y (N,), found {tuple(x.shape)} and {tuple(y.shape)}")
-    if x_train.shape[1] != x_test.shape[1] or len(y_test) < 2:
-        raise ValueError(f"expected train and test features of one width and >= 2 test rows, found "
-                         f"{tuple(x_train.shape)} and {tuple(x_test.shape)}")
-    x_train, x_test, y_train, y_test = (t.double() for t in (x_train, x_test, y_train, y_test))
-    mean, std = x_train.mean(0), x_train.std(0, unbiased=False)
-    std = torch.where(std > 1e-12, std, torch.ones_like(std))  # (D,)
-    a, b = (x_train - mean) / std, (x_test - mean) / std  # (N, D), (M, D)
-    gram = a.T @ a + alpha * torch.eye(a.shape[1], dtype=a.dtype)  # (D, D)
-    w = torch.linalg.solve(gram, a.T @ (y_train - y_train.mean()))  # (D,)
-    residual = y_test - (b @ w + y_train.mean())  # (M,)
-    total = (y_test - y_test.mean()).pow(2).sum()
-    return float(1 - residual.pow(2).sum() / total.clamp_min(1e-300))

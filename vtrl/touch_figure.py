@@ -14,9 +14,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-
-def _touching(obs: dict) -> bool:
-    return bool(obs["tactile_depth_left"].any() or obs["tactile_depth_right"].any())
+from envs.touch import in_contact
 
 
 def _shear(obs: dict) -> float:
@@ -31,7 +29,7 @@ def key_moments(observations: list[dict]) -> dict[str, int]:
     """Label -> step: the first step, the first contact, the largest shear, the deepest press, the last
     step (labels whose step another label already shows are dropped)."""
     moments = {"start": 0}
-    contact = [t for t, obs in enumerate(observations) if _touching(obs)]
+    contact = [t for t, obs in enumerate(observations) if in_contact(obs)]
     if contact:
         moments["first contact"] = contact[0]
         moments["largest shear"] = max(contact, key=lambda t: _shear(observations[t]))

@@ -1,9 +1,9 @@
-"""The closed-form ridge probe of vtrl.diagnostics."""
+"""The closed-form ridge probe of vtrl.probes."""
 
 import pytest
 import torch
 
-from vtrl.diagnostics import ridge_r2
+from vtrl.probes import ridge_r2
 
 
 def _data(n, seed):

@@ -217,14 +217,18 @@ class ACTNetwork(nn.Module):
         h, w = features.shape[-2:]
         pos = [sinusoidal_positions_2d(h, w, d).to(features) + self.source_pos.weight[0]]  # (h*w, D)
         if self.config.uses_tactile:
-            batch = features.shape[0]
-            both = torch.cat((inputs["tactile_left"], inputs["tactile_right"]), dim=0)  # (2B, 3, Ht, Wt)
-            tactile = self.tactile_proj(self.tactile_backbone(both))  # (2B, D, ht, wt)
-            tactile = torch.cat((tactile[:batch], tactile[batch:]), dim=-1)  # (B, D, ht, 2 wt)
+            tactile = self.tactile_map(inputs)  # (B, D, ht, 2 wt)
             tokens.append(tactile.flatten(2).transpose(1, 2))  # (B, ht * 2wt, D)
             ht, wt2 = tactile.shape[-2:]
             pos.append(sinusoidal_positions_2d(ht, wt2, d).to(tactile) + self.source_pos.weight[1])
         return torch.cat(tokens, dim=1), torch.cat(pos, dim=0)[None]
+
+    def tactile_map(self, inputs: dict[str, Tensor]) -> Tensor:
+        """The tactile tokens as a map (B, D, ht, 2 wt): both pads' feature maps side by side, left first."""
+        batch = inputs["tactile_left"].shape[0]
+        both = torch.cat((inputs["tactile_left"], inputs["tactile_right"]), dim=0)  # (2B, 3, Ht, Wt)
+        tactile = self.tactile_proj(self.tactile_backbone(both))  # (2B, D, ht, wt)
+        return torch.cat((tactile[:batch], tactile[batch:]), dim=-1)  # (B, D, ht, 2 wt)
 
     def forward(
         self,

@@ -223,6 +223,16 @@ class ACTPolicy(nn.Module):
         """How this policy executes its chunks (a result file records it)."""
         return {"n_action_steps": self.config.n_action_steps, "temporal_ensembling": self.config.temporal_ensembling}
 
+    @torch.no_grad()
+    def tactile_tokens(self, obs: Mapping[str, Any]) -> Tensor:
+        """The tactile tokens the observation encoder reads (before their positions are added), (B, ht * 2wt, D),
+        of raw observations as ``select_action`` takes them (batched); for the variants that read touch."""
+        if not self.config.uses_tactile:
+            raise ValueError(f"variant {self.config.variant!r} reads no tactile images, so it has no tactile tokens; "
+                             f"use an act-visuotactile or act-vt-muse policy")
+        inputs, _ = self._inputs(obs)
+        return self.network.tactile_map(inputs).flatten(2).transpose(1, 2)  # (B, ht * 2wt, D)
+
     # --- Save / load ------------------------------------------------------------------------------
     def save_pretrained(self, folder: str | Path, optimizer: torch.optim.Optimizer | None = None,
                         trainer: dict | None = None, beside: Sequence[Callable[[Path], object]] = ()) -> Path:

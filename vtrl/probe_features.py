@@ -1,0 +1,134 @@
+"""The features the probes read (``vtrl.probes``), one row per step of a replay (``vtrl.data.counterfactual``).
+
+| feature | the row of step t | width |
+|---|---|---|
+| ``camera`` | the camera image area-averaged to ``camera_size``^2 pixels, RGB in [0, 1] | 3 camera_size^2 |
+| ``proprio`` | ``proprio`` of steps t - H + 1 .. t (the window rule at stride 1, clamped to the first step) | 22 H |
+| ``tactile`` | both tactile images area-averaged by ``tactile_pool``, RGB in [0, 1] | 2 * 3 (h/p)(w/p) |
+| ``tactile_depth``, ``tactile_shear`` | (``extras``) both pads' indentation (mm) and shear (mm), pooled alike | 2 (h/p)(w/p) x 1, 2 |
+| ``vt_muse`` | the frozen VT-MUSE feature mu_p of the window ending at t (``VTMuseTransform``: the one window rule, as BC and the env path), with ``encoder`` | Z |
+| ``act_tactile_tokens`` | the tactile tokens of an ``act-visuotactile`` policy's observation encoder, flattened, with ``policy`` | ht 2wt D |
+
+Features without their input (no ``encoder``, no ``policy``) are not computed: what is given is probed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from tensordict import TensorDict
+
+from encoders import ENCODER_KINDS, find_checkpoint
+from vtrl.data.samplers import window_rows
+from vtrl.policies import ACTPolicy
+from vtrl.transforms import VTMuseTransform
+
+#: Features computed from the observations alone, and the optional raw extras.
+BASE_FEATURES = ("camera", "proprio", "tactile")
+EXTRAS = ("tactile_depth", "tactile_shear")
+
+
+@dataclass
+class FeatureConfig:
+    """How the raw features are reduced to a row per step."""
+
+    camera_size: int = 16
+    """Side of the area-averaged camera image (64 -> 16: 768 values)."""
+    tactile_pool: int = 4
+    """Area-averaging factor of the tactile images and maps (48 x 36 -> 12 x 9)."""
+    proprio_history: int = 5
+    """Steps of proprio per row, the newest last (5: a quarter second at 20 Hz)."""
+    extras: tuple[str, ...] = ()
+    """Optional raw features among ``EXTRAS``."""
+
+    def __post_init__(self):
+        self.extras = tuple(self.extras)
+        unknown = sorted(set(self.extras) - set(EXTRAS))
+        if unknown:
+            raise ValueError(f"extras: expected some of {list(EXTRAS)}, found {unknown}")
+        if min(self.camera_size, self.tactile_pool, self.proprio_history) < 1:
+            raise ValueError(f"camera_size, tactile_pool and proprio_history must be >= 1, found {self.camera_size}, "
+                             f"{self.tactile_pool} and {self.proprio_history}")
+
+
+def _pool_images(x: np.ndarray, size: tuple[int, int]) -> torch.Tensor:
+    """(T, H, W, 3) uint8 -> (T, 3 * size[0] * size[1]) float32 in [0, 1], area-averaged."""
+    images = torch.as_tensor(x).permute(0, 3, 1, 2).float() / 255.0  # (T, 3, H, W)
+    return F.adaptive_avg_pool2d(images, size).flatten(1)
+
+
+def _pool_maps(x: np.ndarray, size: tuple[int, int]) -> torch.Tensor:
+    """(T, h, w) or (T, h, w, C) float32 -> (T, C * size[0] * size[1]), area-averaged."""
+    maps = torch.as_tensor(x).float()
+    maps = maps[:, None] if maps.ndim == 3 else maps.permute(0, 3, 1, 2)  # (T, C, h, w)
+    return F.adaptive_avg_pool2d(maps, size).flatten(1)
+
+
+class ProbeFeatures:
+    """Computes every feature it can for a replay's steps: ``features(steps) -> {name: (T, D) float32}``.
+
+    Args:
+        config: the raw features' reduction.
+        task: the task's name, for the encoder's task id (its checkpoint's task list).
+        encoder: an encoder checkpoint or run folder (``vt_muse``), or None.
+        policy: an ``act-visuotactile`` policy or BC run folder (``act_tactile_tokens``), or None.
+        device: where the encoder and the policy run.
+    """
+
+    def __init__(self, config: FeatureConfig, task: str, encoder: str | Path | None = None,
+                 policy: str | Path | None = None, device: torch.device | str = "cpu"):
+        self.config, self.device = config, torch.device(device)
+        self.transform = None
+        if encoder is not None:
+            self.transform = VTMuseTransform.from_checkpoint(find_checkpoint(encoder, ENCODER_KINDS), task,
+                                                             device=self.device)
+        self.policy = None
+        if policy is not None:
+            self.policy = ACTPolicy.from_pretrained(policy).to(self.device)
+            if self.policy.config.variant != "act-visuotactile":
+                raise ValueError(f"policy {policy}: expected an act-visuotactile policy (its tactile tokens are "
+                                 f"probed), found variant {self.policy.config.variant!r}")
+
+    @property
+    def names(self) -> list[str]:
+        """The features computed, in order."""
+        return [*BASE_FEATURES, *self.config.extras, *(["vt_muse"] if self.transform else []),
+                *(["act_tactile_tokens"] if self.policy else [])]
+
+    def __call__(self, steps: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
+        cfg, (h, w) = self.config, steps["tactile_left"].shape[1:3]
+        tactile_size = (max(1, h // cfg.tactile_pool), max(1, w // cfg.tactile_pool))
+        T = len(steps["proprio"])
+        history = window_rows(torch.arange(T), torch.zeros(T, dtype=torch.int64), cfg.proprio_history, 1)  # (T, H)
+        out = {
+            "camera": _pool_images(steps["rgb"], (cfg.camera_size, cfg.camera_size)),  # (T, 3 s^2)
+            "proprio": torch.as_tensor(steps["proprio"])[history].flatten(1),  # (T, 22 H)
+            "tactile": torch.cat([_pool_images(steps[f"tactile_{s}"], tactile_size) for s in ("left", "right")], 1),
+        }
+        for extra in cfg.extras:
+            out[extra] = torch.cat([_pool_maps(steps[f"{extra}_{s}"], tactile_size) for s in ("left", "right")], 1)
+        if self.transform is not None:
+            out["vt_muse"] = self._vt_muse(steps)
+        if self.policy is not None:
+            keys = self.policy.config.observation_keys
+            out["act_tactile_tokens"] = torch.cat([
+                self.policy.tactile_tokens({k: steps[k][i:i + 64] for k in keys}).flatten(1).cpu()  # (b, ht 2wt D)
+                for i in range(0, T, 64)])
+        return {k: v.float() for k, v in out.items()}
+
+    @torch.no_grad()
+    def _vt_muse(self, steps: dict[str, np.ndarray]) -> torch.Tensor:
+        """(T, Z): the transform's features of the replay as one trajectory (``VTMuseTransform.forward``)."""
+        cfg, keys = self.transform.encoder.cfg, ("rgb", "tactile_left", "tactile_right")
+        found = (steps["rgb"].shape[1], tuple(steps["tactile_left"].shape[1:3]))
+        if found != (cfg.image_size, tuple(cfg.tactile_size)):
+            raise ValueError(f"the encoder reads {cfg.image_size}-pixel camera images and {tuple(cfg.tactile_size)} "
+                             f"tactile images, the replays hold {found[0]} and {found[1]}: replay with the encoder's "
+                             f"image_size and tactile_shape")
+        T = len(steps["rgb"])
+        trajectory = TensorDict({k: torch.as_tensor(steps[k])[None] for k in keys}, batch_size=[1, T])  # (1, T)
+        return self.transform(trajectory).get("vt_feature")[0].cpu()  # (T, Z)
