@@ -8,11 +8,12 @@ the policy it holds (``encoders.find_checkpoint``):
     <root>/<task>/bc/<variant>/     act-vision, act-visuotactile, act-vt-muse (BC only; checkpoint/)
     <root>/<task>/rl/               residual PPO over act-vt-muse (policy/, evals/, episodes.csv)
     <root>/<task>/sb3/              SB3 PPO from scratch on the same observation (policy/, episodes.csv)
+    <root>/<task>/probe/            the probes of the hidden variables (recipes/probe.py; probes/<feature>.json)
 
 Every method is evaluated on the same ``--episodes`` fixed initial conditions (one result file per method
 and task under ``<out>/results/``, reused when present); the table, the paired comparisons against BC-only
 act-vt-muse, the verdicts and the learning curves are all computed from those files and from the RL run's
-own per-episode evaluation files. Writes ``report.md``, ``results.json``, ``success.png``,
+own per-episode evaluation files; each task's probe tables from its probe files. Writes ``report.md``, ``results.json``, ``success.png``,
 ``curves_<task>.png`` and rollout videos of BC-only and RL-tuned act-vt-muse under ``<out>/videos/``.
 Each of the ``--workers`` evaluation processes runs torch on ``--threads`` threads and the policies on
 ``--device``. It writes result files and a report, not metrics, so it takes no ``--logger``.
@@ -30,6 +31,7 @@ from encoders import find_checkpoint
 from vtrl.comparison import evaluation_curve, plot_curves, training_curve, verdicts
 from vtrl.evaluation import POLICY_KINDS, evaluate, initial_conditions, write_result
 from vtrl.policies import Execution
+from vtrl.probes import load_probes, probe_tables, summarize_probes
 from vtrl.report import load_results, summarize, write_report
 from vtrl.run_info import RunInfo
 from vtrl.run_lock import locks_out
@@ -92,6 +94,16 @@ def main(args: Args) -> Path:
     for method in (TUNED, SB3, "act-vision (BC)", "act-visuotactile (BC)"):
         if f"{method} vs {OURS}" in summary["comparisons"]:
             lines += [f"- {line}" for line in verdicts(summary, method, OURS)]
+
+    # ---------------------------------------------------------------- probes of the hidden variables
+    probed = [t for t in args.tasks if list((root / t / "probe" / "probes").glob("*.json"))]
+    lines += ["", "## Probes of the hidden variables", ""] if probed else []
+    for task in probed:
+        files = sorted((root / task / "probe" / "probes").glob("*.json"))
+        lines += [probe_tables(summarize_probes(load_probes(files)), task),
+                  f"Ridge probes of {task}'s hidden variables on held-out counterfactual replays, by steps since first "
+                  f"contact (R² = 1 − MSE / Var of the hidden value's draw; [95 % bootstrap interval]); plot and "
+                  f"settings: `{root / task / 'probe' / 'probes.md'}`.", ""]
 
     # ---------------------------------------------------------------- learning curves
     curves = {}

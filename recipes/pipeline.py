@@ -8,9 +8,11 @@ Stages, in order (each one a recipe of its own; ``<out>`` layout in brackets):
     stage1       VT-MUSE Stage I (align the visual and tactile ViTs)               [encoder/stage1/]
     stage2       VT-MUSE Stage II (conditional latent), the frozen encoder         [encoder/stage2/]
     bc           per task: act-vision, act-visuotactile, act-vt-muse              [<task>/bc/<variant>/]
+    probe        per task: ridge probes of the hidden variables in the features    [<task>/probe/]
     rl           per task: residual PPO over BC act-vt-muse                        [<task>/rl/]
     sb3          per task: SB3 PPO from scratch on the same observation            [<task>/sb3/]
     compare      evaluation of all on the same initial conditions, the report      [report/]
+                 (with each task's probe tables)
 
 A finished stage leaves ``<out>/stages/<name>.json`` (its duration and the settings it ran with: its
 recipe's ``Args``) and is skipped when the command runs again; an interrupted stage resumes inside itself
@@ -34,7 +36,7 @@ import envs
 from encoders.atomic import write_atomic
 from encoders.checkpoint import check_same_config
 from encoders.presets import load_preset
-from recipes import bc, collect, compare, pretrain, rl, sb3_baseline
+from recipes import bc, collect, compare, pretrain, probe, rl, sb3_baseline
 from vtrl.policies import VARIANTS
 from vtrl.run_lock import locks_out
 from vtrl.training.cli import TorchArgs, parse_args
@@ -47,7 +49,7 @@ RUNTIME_FIELDS = ("threads", "device", "amp", "tf32", "compile", "logger", "work
 class Args(TorchArgs):
     """What the main job runs; the stages' own settings live in the presets named here. ``device``, ``amp`` and
     ``tf32`` go to every stage that runs torch, ``compile`` and ``logger`` to every training stage, ``threads`` to
-    pretraining, BC and residual PPO (None: one learner thread there) but not SB3 (its preset's)."""
+    pretraining, BC, the probes and residual PPO (None: one learner thread there) but not SB3 (its preset's)."""
 
     preset: str = "pipeline_cpu_quick"
     """Pipeline preset (``recipes/configs/<name>.toml``) or path; the flags override it."""
@@ -77,6 +79,12 @@ class Args(TorchArgs):
     """Optimiser steps of each BC variant (None: the BC preset's)."""
     variants: list[Literal[VARIANTS]] = field(default_factory=lambda: list(VARIANTS))
     """ACT variants cloned per task."""
+    probe_episodes: int = 8
+    """Action sequences per task the probes replay (``recipes/probe.py``'s ``episodes``)."""
+    probe_replays: int = 6
+    """Hidden-value draws each probe sequence is replayed under."""
+    probe_heldout: int = 3
+    """Probe sequences held out (the probes are scored on their replays)."""
     rl_preset: str = "rl_cpu_quick"
     """Preset of residual PPO."""
     rl_frames: int = 20480
@@ -113,6 +121,11 @@ def main(args: Args) -> Path:
                 bc.Args, args.bc_preset, preset=args.bc_preset, variant=variant, task=task, data=str(data),
                 out=str(out / task / "bc" / variant), encoder=encoder if variant == "act-vt-muse" else None,
                 steps=args.bc_steps, threads=args.threads, **trains)))
+        stages.append((f"probe-{task}", probe.main, probe.Args(
+            task=task, out=str(out / task / "probe"), encoder=encoder, episodes=args.probe_episodes,
+            policy=str(out / task / "bc" / "act-visuotactile") if "act-visuotactile" in args.variants else None,
+            replays=args.probe_replays, heldout=args.probe_heldout, image_size=args.image_size,
+            tactile_shape=args.tactile_shape, threads=args.threads, **device)))
         stages.append((f"rl-{task}", rl.main, load_preset(rl.Args, args.rl_preset, base={
             "policy": str(out / task / "bc" / "act-vt-muse"), "task": task, "frames": args.rl_frames,
             "out": str(out / task / "rl"), "preset": args.rl_preset},

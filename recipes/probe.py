@@ -92,6 +92,10 @@ def main(args: Args) -> Path:
     features = ProbeFeatures(FeatureConfig(args.camera_size, args.tactile_pool, args.proprio_history,
                                            tuple(args.extras)), task.name, args.encoder, args.policy, device)
     env = envs.make_env(task, image_size=args.image_size, tactile_shape=tuple(args.tactile_shape))
+    hidden_space = getattr(env.unwrapped, "hidden_space", None)
+    if hidden_space is None or not len(hidden_space.spaces):  # e.g. a registered task that declares none
+        print(f"{task.name} declares no hidden variables (hidden_space): nothing to probe")
+        return write_atomic(out / "probes.md", f"# Probes of the hidden variables\n\n{task.name} declares none.\n")
     settings = {k: v for k, v in asdict(args).items() if k not in ("out", "threads", "device", "amp", "tf32")}
 
     # ---------------------------------------------------------------- replays and their features
@@ -109,7 +113,6 @@ def main(args: Args) -> Path:
 
     # ---------------------------------------------------------------- one probe file per feature, then the table
     test = list(range(args.episodes - args.heldout, args.episodes))
-    hidden_space = env.unwrapped.hidden_space
     files = []
     for name, xs in rows.items():
         record = probe_feature(name, torch.cat(xs), probe_rows, hidden_space, test, tuple(args.bins), ALPHAS,

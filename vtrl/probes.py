@@ -38,7 +38,7 @@ from matplotlib.figure import Figure
 
 from encoders.atomic import write_atomic
 from vtrl.data.counterfactual import BEFORE_CONTACT, Replay
-from vtrl.report import CONFIDENCE, RESAMPLES, STAT_SEED, interval
+from vtrl.report import CONFIDENCE, RESAMPLES, STAT_SEED, interval, read_record
 
 #: The ridge penalties tried, on standardised features (a penalty alpha shrinks each direction of variance
 #: s^2 by s^2 / (s^2 + alpha); rows per bin are 10^2 - 10^4, so 10^-2 is nearly least squares and 10^4 a
@@ -96,28 +96,38 @@ def _standardise(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     return x.mean(0), torch.where(scale > 1e-12, scale, torch.ones_like(scale))
 
 
+def _ridge_weights(a: torch.Tensor, y: torch.Tensor, alphas) -> torch.Tensor:
+    """Ridge weights (len(alphas), D, C) of standardised features ``a`` (N, D) and centred targets ``y`` (N, C).
+
+    One eigendecomposition of the smaller Gram matrix serves every alpha: with A^T A = V diag(l) V^T,
+    w = V diag(1 / (l + alpha)) V^T A^T y; with fewer rows than features, A A^T = U diag(l) U^T and
+    w = A^T U diag(1 / (l + alpha)) U^T y, the same map. Exact for any N and D, float64."""
+    if len(a) >= a.shape[1]:
+        eigenvalues, v = torch.linalg.eigh(a.T @ a)  # (D,), (D, D)
+        left, right = v, v.T @ (a.T @ y)  # (D, D), (D, C)
+    else:
+        eigenvalues, u = torch.linalg.eigh(a @ a.T)  # (N,), (N, N)
+        left, right = a.T @ u, u.T @ y  # (D, N), (N, C)
+    inverse = torch.stack([1 / (eigenvalues.clamp_min(0) + alpha) for alpha in alphas])  # (K, r)
+    return torch.einsum("dr,kr,rc->kdc", left, inverse, right)  # (K, D, C)
+
+
 def _ridge_path(x: torch.Tensor, y: torch.Tensor, alphas, x_eval: torch.Tensor) -> torch.Tensor:
     """Predictions on ``x_eval`` (M, D) of the ridge maps fitted on (x (N, D), y (N, C)) for every alpha:
-    (len(alphas), M, C). One SVD of the standardised features serves every alpha: with A = U S V^T,
-    w = V diag(s / (s^2 + alpha)) U^T (y - mean y); exact for any N and D."""
+    (len(alphas), M, C)."""
     mean, scale = _standardise(x)
     a, b = (x.double() - mean) / scale, (x_eval.double() - mean) / scale  # (N, D), (M, D)
     y = y.double()
-    u, s, vt = torch.linalg.svd(a, full_matrices=False)  # (N, r), (r,), (r, D)
-    projected, uy = b @ vt.T, u.T @ (y - y.mean(0))  # (M, r), (r, C)
-    shrink = torch.stack([s / (s * s + alpha) for alpha in alphas])  # (K, r)
-    return torch.einsum("mr,kr,rc->kmc", projected, shrink, uy) + y.mean(0)  # (K, M, C)
+    return b @ _ridge_weights(a, y - y.mean(0), alphas) + y.mean(0)  # (K, M, C)
 
 
 def fit_ridge(x: torch.Tensor, y: torch.Tensor, alpha: float) -> Ridge:
     """The ridge map minimising ``|A w - (y - mean y)|^2 + alpha |w|^2`` on the standardised features A of
-    ``x`` (N, D); ``y`` (N,) or (N, C). Computed in float64 (SVD: any N and D)."""
+    ``x`` (N, D); ``y`` (N,) or (N, C). Computed in float64, for any N and D."""
     _check_xy(x, y, "fit_ridge")
     y2 = y.double().reshape(len(y), -1)  # (N, C)
     mean, scale = _standardise(x)
-    a = (x.double() - mean) / scale  # (N, D)
-    u, s, vt = torch.linalg.svd(a, full_matrices=False)
-    weight = vt.T @ ((s / (s * s + alpha))[:, None] * (u.T @ (y2 - y2.mean(0))))  # (D, C)
+    weight = _ridge_weights((x.double() - mean) / scale, y2 - y2.mean(0), [alpha])[0]  # (D, C)
     return Ridge(mean, scale, weight, y2.mean(0), float(alpha))
 
 
@@ -206,7 +216,7 @@ def _targets(y: torch.Tensor, kind: str, space: spaces.Space) -> torch.Tensor:
 def choose_alpha(x: torch.Tensor, y: torch.Tensor, episode: torch.Tensor, groups: torch.Tensor, kind: str,
                  variance: float | None, space: spaces.Space, alphas=ALPHAS, folds: int = 3) -> float:
     """The alpha of ``alphas`` with the best mean held-out episode score over grouped k-fold cross-validation
-    (the ``groups`` (N,) split into ``min(folds, #groups)`` folds in order of their ids); ties go to the larger
+    (the sorted ids of ``groups`` (N,) dealt round-robin into ``min(folds, #groups)`` folds); ties go to the larger
     alpha. ``x`` (N, D), ``y`` (N,) the values."""
     ids = groups.unique()
     if len(ids) < 2:
@@ -261,11 +271,7 @@ def load_probes(paths: list[str | Path]) -> list[dict]:
     """Probe records (``probe_feature``, with ``task`` and ``settings`` added by the caller) from JSON files."""
     records = []
     for path in paths:
-        try:
-            record = json.loads(Path(path).read_text())
-        except (UnicodeDecodeError, json.JSONDecodeError) as err:
-            raise ValueError(f"{path} is corrupted (expected a probe record in JSON: {err}); delete it and probe "
-                             f"again") from None
+        record = read_record(path, "a probe record", "probe again")
         missing = {"task", "feature", "hidden", "bins", "test_sequences", "settings"} - set(record)
         if missing:
             raise ValueError(f"{path} is not a probe record (missing {sorted(missing)})")

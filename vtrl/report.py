@@ -22,15 +22,20 @@ from encoders.atomic import write_atomic
 RESAMPLES, CONFIDENCE, STAT_SEED = 2000, 0.95, 0
 
 
+def read_record(path: str | Path, what: str, redo: str) -> dict:
+    """The JSON record at ``path``; a corrupted file is refused naming ``what`` it should hold and how to ``redo`` it."""
+    try:
+        return json.loads(Path(path).read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ValueError(f"{path} is corrupted (expected {what} in JSON, found invalid JSON: {err}); delete it and "
+                         f"{redo}") from None
+
+
 def load_results(paths: list[str | Path]) -> list[dict]:
     """Result records (``vtrl.evaluation.evaluate``) from JSON files, each tagged with its file."""
     results = []
     for path in paths:
-        try:
-            record = json.loads(Path(path).read_text())
-        except (UnicodeDecodeError, json.JSONDecodeError) as err:
-            raise ValueError(f"{path} is corrupted (expected an evaluation result in JSON, found invalid JSON: "
-                             f"{err}); delete it and evaluate again") from None
+        record = read_record(path, "an evaluation result", "evaluate again")
         if "policy" in record and "method" not in record:
             raise ValueError(f"{path}: expected the method's name under the key 'method', found it under 'policy' "
                              "(the format before the rename): rename that key to 'method', or evaluate again")

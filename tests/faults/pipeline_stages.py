@@ -3,8 +3,8 @@ subprocess, then again in its own process).
 
     python -m tests.faults.pipeline_stages DATA BC_PRESET OUT
 
-Collection copies the prepared dataset DATA into ``<OUT>/data``; pretraining, residual PPO, SB3 and the
-comparison only append their names to ``<OUT>/calls.txt`` (as collection does). BC (act-vision on InsertHole,
+Collection copies the prepared dataset DATA into ``<OUT>/data``; pretraining, the probes, residual PPO, SB3
+and the comparison only append their names to ``<OUT>/calls.txt`` (as collection does). BC (act-vision on InsertHole,
 on BC_PRESET) is the recipe's own; the stage markers and the skipping are the pipeline's.
 """
 
@@ -12,7 +12,7 @@ import shutil
 import sys
 from pathlib import Path
 
-from recipes import collect, compare, pipeline, pretrain, rl, sb3_baseline
+from recipes import collect, compare, pipeline, pretrain, probe, rl, sb3_baseline
 
 
 def stand_in(patch, data: Path, out: Path) -> None:
@@ -27,7 +27,7 @@ def stand_in(patch, data: Path, out: Path) -> None:
         return main
 
     patch(collect, "main", record("collect", lambda args: shutil.copytree(data, args.out)))
-    for module, name in ((pretrain, "pretrain"), (rl, "rl"), (sb3_baseline, "sb3"), (compare, "compare")):
+    for module, name in ((pretrain, "pretrain"), (probe, "probe"), (rl, "rl"), (sb3_baseline, "sb3"), (compare, "compare")):
         patch(module, "main", record(name))
 
 

@@ -36,8 +36,8 @@ def test_a_killed_stage_resumes_inside_itself_and_the_finished_ones_are_skipped(
     pipeline.main(pipeline_args(preset, out))  # the same command again
     printed = capsys.readouterr().out
     assert all(f"== {name}: done before, skipped" in printed for name in ("collect", "stage1", "stage2"))
-    assert calls(out) == ["collect", "pretrain", "pretrain", "rl", "sb3", "compare"]
-    assert len(list((out / "stages").glob("*.json"))) == 7
+    assert calls(out) == ["collect", "pretrain", "pretrain", "probe", "rl", "sb3", "compare"]
+    assert len(list((out / "stages").glob("*.json"))) == 8
     assert RunInfo.read(stage).resumed_at == at_kill["step"]
     assert json.loads((stage / "checkpoint" / "trainer.json").read_text())["step"] == STEPS
 

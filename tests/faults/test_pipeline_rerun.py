@@ -6,16 +6,16 @@ import json
 
 import pytest
 
-from recipes import bc, collect, compare, pipeline, pretrain, rl, sb3_baseline
+from recipes import bc, collect, compare, pipeline, pretrain, probe, rl, sb3_baseline
 
-STAGES = ["collect", "stage1", "stage2", "bc-LiftBottle-act-vision", "rl-LiftBottle", "sb3-LiftBottle", "compare"]
+STAGES = ["collect", "stage1", "stage2", "bc-LiftBottle-act-vision", "probe-LiftBottle", "rl-LiftBottle", "sb3-LiftBottle", "compare"]
 
 
 @pytest.fixture
 def ran(monkeypatch):
     """The stages' recipes replaced by stubs that record the Args they were called with."""
     calls = []
-    for module in (collect, pretrain, bc, rl, sb3_baseline, compare):
+    for module in (collect, pretrain, bc, probe, rl, sb3_baseline, compare):
         monkeypatch.setattr(module, "main", lambda args, m=module.__name__: calls.append((m, args)))
     return calls
 
@@ -28,8 +28,8 @@ def args(out, **overrides):
 
 def test_a_changed_preset_is_refused_before_anything_is_written(tmp_path, ran):
     pipeline.main(args(tmp_path))
-    assert [m.split(".")[-1] for m, _ in ran] == ["collect", "pretrain", "pretrain", "bc", "rl", "sb3_baseline",
-                                                   "compare"]
+    assert [m.split(".")[-1] for m, _ in ran] == ["collect", "pretrain", "pretrain", "bc", "probe", "rl",
+                                                   "sb3_baseline", "compare"]
     assert sorted(p.stem for p in (tmp_path / "stages").glob("*.json")) == sorted(STAGES)
     marker = json.loads((tmp_path / "stages" / "bc-LiftBottle-act-vision.json").read_text())
     assert marker["args"]["steps"] == 4 and marker["args"]["task"] == "LiftBottle" and "threads" not in marker["args"]

@@ -1,5 +1,5 @@
 """The main job end to end on a tiny budget: every stage runs, the report's numbers are those of the
-per-episode files, and a second run skips the finished stages."""
+per-episode files (the probe tables those of the probe files), and a second run skips the finished stages."""
 
 import json
 import subprocess
@@ -29,6 +29,9 @@ heldout_per_task = 2
 stage1_steps = 2
 stage2_steps = 2
 bc_steps = 2
+probe_episodes = 3
+probe_replays = 2
+probe_heldout = 1
 rl_preset = "{rl}"
 rl_frames = 512
 sb3_frames = 256
@@ -41,11 +44,13 @@ threads = 1
 
 def _per_episode(out: Path) -> dict:
     """Every per-episode record of a main job's folder, by path: the evaluations' episodes (the result files name
-    their folder, so only their episodes), the RL evaluations' and the training episodes of RL and SB3."""
+    their folder, so only their episodes), the RL evaluations' and the training episodes of RL and SB3, and the
+    probes' held-out episode scores (their settings name the folder)."""
     task = out / "LiftBottle"
     files = [*(out / "report" / "results").rglob("*.json"), *(task / "rl" / "evals").glob("*.json")]
     records = {str(p.relative_to(out)): json.loads(p.read_text())["episodes"] for p in files}
-    return records | {str(p.relative_to(out)): p.read_text() for p in task.glob("*/episodes.csv")}
+    probes = {str(p.relative_to(out)): json.loads(p.read_text())["hidden"] for p in (task / "probe" / "probes").glob("*.json")}
+    return records | probes | {str(p.relative_to(out)): p.read_text() for p in task.glob("*/episodes.csv")}
 
 
 def _mean(values):
@@ -93,17 +98,27 @@ def test_main_job_writes_a_report_computed_from_its_episode_files(tmp_path):
     assert (out / "report" / "curves_LiftBottle.png").stat().st_size > 0
     assert list((out / "report" / "videos").glob("*/LiftBottle_100000.mp4"))
     assert "(videos/act-vt-muse-tuned/LiftBottle_100000.mp4)" in text
+    # The probe tables: every feature, each cell the mean of its file's held-out episode scores.
+    assert "## Probes of the hidden variables" in text and "### LiftBottle: com_offset (R²)" in text
+    for feature in ("camera", "proprio", "tactile", "vt_muse", "act_tactile_tokens"):
+        record = json.loads((out / "LiftBottle" / "probe" / "probes" / f"{feature}.json").read_text())
+        for label, cell in record["hidden"]["mass"]["bins"].items():
+            scores = [e["score"] for e in cell["episodes"]]
+            assert f"| {feature} ({record['dim']}) | " in text and len(scores) == 2  # sequence 2's two replays
+        first = record["hidden"]["mass"]["bins"][record["bins"][1]]["episodes"]
+        row = next(line for line in text.split("### LiftBottle: mass")[1].splitlines() if line.startswith(f"| {feature} ("))
+        assert f"{_mean([e['score'] for e in first]):.2f} [" in row
 
     again = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stderr[-3000:]
-    assert again.stdout.count("done before, skipped") == len(list((out / "stages").glob("*.json"))) == 9
+    assert again.stdout.count("done before, skipped") == len(list((out / "stages").glob("*.json"))) == 10
 
     # A second run into another folder, on the same machine: every per-episode result is the same (evaluations,
     # residual PPO's learning curve, the training episodes of residual PPO and SB3).
     twin = tmp_path / "twin"
     second = subprocess.run([*cmd[:-1], str(twin)], cwd=ROOT, capture_output=True, text=True, timeout=800)
     assert second.returncode == 0, second.stderr[-3000:]
-    assert _per_episode(twin) == _per_episode(out) and len(_per_episode(out)) == 5 + 3 + 2
+    assert _per_episode(twin) == _per_episode(out) and len(_per_episode(out)) == 5 + 3 + 5 + 2
 
     # Known outcomes (2 BC steps succeed nowhere): the report stage, run again, must follow the files.
     known = {"act-vt-muse": [True, False, True], "act-vt-muse-tuned": [True, True, True],
