@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import asdict, dataclass, field
+from itertools import groupby
 from pathlib import Path
 from typing import Literal
 
@@ -101,11 +102,13 @@ def main(args: Args) -> Path:
     # ---------------------------------------------------------------- replays and their features
     sequences = record_sequences(env, [args.seed + i for i in range(args.episodes)], args.noise)
     replays, rows = [], {name: [] for name in features.names}
-    for replay in counterfactual_replays(env, sequences, args.replays, args.seed):
-        for name, x in features(replay.steps).items():
-            rows[name].append(x)  # (T + 1, D)
-        replay.steps = {}  # the frames are not kept: their features are
-        replays.append(replay)
+    for _, group in groupby(counterfactual_replays(env, sequences, args.replays, args.seed), key=lambda r: r.sequence):
+        group = list(group)  # one sequence's replays: their features in one batch
+        for replay, computed in zip(group, features([r.steps for r in group])):
+            for name, x in computed.items():
+                rows[name].append(x)  # (T + 1, D)
+            replay.steps = {}  # the frames are not kept: their features are
+        replays += group
     env.close()
     probe_rows = ProbeRows.of(replays)
     write_atomic(out / "episodes.json", json.dumps({"task": task.name, "settings": settings,

@@ -69,7 +69,8 @@ def _pool_maps(x: np.ndarray, size: tuple[int, int]) -> torch.Tensor:
 
 
 class ProbeFeatures:
-    """Computes every feature it can for a replay's steps: ``features(steps) -> {name: (T, D) float32}``.
+    """Computes every feature it can for replays' steps: ``features([steps, ...]) -> [{name: (T, D) float32}, ...]``,
+    one dict per replay. The replays of a call go through the encoder together (one batch per step).
 
     Args:
         config: the raw features' reduction.
@@ -99,7 +100,15 @@ class ProbeFeatures:
         return [*BASE_FEATURES, *self.config.extras, *(["vt_muse"] if self.transform else []),
                 *(["act_tactile_tokens"] if self.policy else [])]
 
-    def __call__(self, steps: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
+    def __call__(self, replays: list[dict[str, np.ndarray]]) -> list[dict[str, torch.Tensor]]:
+        out = [self._raw(steps) for steps in replays]
+        if self.transform is not None:
+            for features, vt in zip(out, self._vt_muse(replays)):
+                features["vt_muse"] = vt
+        return [{k: v.float() for k, v in features.items()} for features in out]
+
+    def _raw(self, steps: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
+        """Every feature but ``vt_muse`` of one replay."""
         cfg, (h, w) = self.config, steps["tactile_left"].shape[1:3]
         tactile_size = (max(1, h // cfg.tactile_pool), max(1, w // cfg.tactile_pool))
         T = len(steps["proprio"])
@@ -111,24 +120,27 @@ class ProbeFeatures:
         }
         for extra in cfg.extras:
             out[extra] = torch.cat([_pool_maps(steps[f"{extra}_{s}"], tactile_size) for s in ("left", "right")], 1)
-        if self.transform is not None:
-            out["vt_muse"] = self._vt_muse(steps)
         if self.policy is not None:
             keys = self.policy.config.observation_keys
             out["act_tactile_tokens"] = torch.cat([
-                self.policy.tactile_tokens({k: steps[k][i:i + 64] for k in keys}).flatten(1).cpu()  # (b, ht 2wt D)
-                for i in range(0, T, 64)])
-        return {k: v.float() for k, v in out.items()}
+                self.policy.tactile_tokens({k: steps[k][i:i + 128] for k in keys}).flatten(1).cpu()  # (b, ht 2wt D)
+                for i in range(0, T, 128)])
+        return out
 
     @torch.no_grad()
-    def _vt_muse(self, steps: dict[str, np.ndarray]) -> torch.Tensor:
-        """(T, Z): the transform's features of the replay as one trajectory (``VTMuseTransform.forward``)."""
+    def _vt_muse(self, replays: list[dict[str, np.ndarray]]) -> list[torch.Tensor]:
+        """(T_r, Z) per replay: the transform's features of the replays as one batch of trajectories
+        (``VTMuseTransform.forward``), each padded to the longest by repeating its last frame (the windows are
+        causal: a step's feature never reads a later frame)."""
         cfg, keys = self.transform.encoder.cfg, ("rgb", "tactile_left", "tactile_right")
-        found = (steps["rgb"].shape[1], tuple(steps["tactile_left"].shape[1:3]))
+        found = (replays[0]["rgb"].shape[1], tuple(replays[0]["tactile_left"].shape[1:3]))
         if found != (cfg.image_size, tuple(cfg.tactile_size)):
             raise ValueError(f"the encoder reads {cfg.image_size}-pixel camera images and {tuple(cfg.tactile_size)} "
                              f"tactile images, the replays hold {found[0]} and {found[1]}: replay with the encoder's "
                              f"image_size and tactile_shape")
-        T = len(steps["rgb"])
-        trajectory = TensorDict({k: torch.as_tensor(steps[k])[None] for k in keys}, batch_size=[1, T])  # (1, T)
-        return self.transform(trajectory).get("vt_feature")[0].cpu()  # (T, Z)
+        lengths = [len(steps["rgb"]) for steps in replays]
+        pad = [np.minimum(np.arange(max(lengths)), n - 1) for n in lengths]  # (T,) frame index per replay
+        trajectories = TensorDict({k: torch.as_tensor(np.stack([steps[k][i] for steps, i in zip(replays, pad)]))
+                                   for k in keys}, batch_size=[len(replays), max(lengths)])  # (R, T)
+        features = self.transform(trajectories).get("vt_feature").cpu()  # (R, T, Z)
+        return [f[:n] for f, n in zip(features, lengths)]

@@ -36,8 +36,11 @@ def test_every_feature_against_an_independent_computation(tmp_path, steps):
     features = ProbeFeatures(config, "PullOutKey", encoder_dir, tmp_path / "policy")
     assert features.names == ["camera", "proprio", "tactile", "tactile_depth", "tactile_shear", "vt_muse",
                               "act_tactile_tokens"]
-    out = features(steps)
+    shorter = {k: v[:7] for k, v in steps.items()}  # a batch of two replays, one shorter: padded, then cut
+    out, short = features([steps, shorter])
     T = len(steps["rgb"])
+    assert all(torch.equal(short[k], out[k][:7]) for k in out if k != "vt_muse")
+    torch.testing.assert_close(short["vt_muse"], out["vt_muse"][:7], rtol=1e-5, atol=1e-6)  # batch 2 as batch 2
     assert {k: tuple(v.shape) for k, v in out.items()} == {
         "camera": (T, 3 * 4 * 4), "proprio": (T, 3 * 22), "tactile": (T, 2 * 3 * 4 * 4), "tactile_depth": (T, 2 * 16),
         "tactile_shear": (T, 2 * 2 * 16), "vt_muse": (T, cfg.latent_dim), "act_tactile_tokens": out["act_tactile_tokens"].shape}
