@@ -18,7 +18,9 @@ def _plan(tmp_path, ablations):
 def test_without_ablations_the_plan_is_the_main_job(tmp_path):
     stages = _plan(tmp_path, [])
     assert list(stages) == ["collect", "stage1", "stage2", "bc-LiftBottle-act-vision", "bc-LiftBottle-act-vt-muse",
-                            "rl-LiftBottle", "sb3-LiftBottle", "compare"]
+                            "probe-LiftBottle", "rl-LiftBottle", "sb3-LiftBottle", "compare"]
+    assert stages["probe-LiftBottle"].encoder == str(tmp_path / "encoder" / "stage2")
+    assert stages["probe-LiftBottle"].policy is None  # act-visuotactile not cloned: no tokens to probe
     assert stages["bc-LiftBottle-act-vt-muse"].encoder == str(tmp_path / "encoder" / "stage2")
     assert stages["bc-LiftBottle-act-vision"].encoder is None
     assert stages["sb3-LiftBottle"].encoder == str(tmp_path / "encoder" / "stage2")
@@ -48,6 +50,8 @@ def test_each_ablation_pretrains_only_what_it_changes_and_is_cloned_on_its_own_e
     for name, encoder in expected.items():
         bc = stages[f"bc-LiftBottle-act-vt-muse-{name}"]
         assert (bc.variant, bc.encoder, bc.out) == ("act-vt-muse", str(encoder), str(tmp_path / "LiftBottle" / "bc" / f"act-vt-muse-{name}"))
+    # The probes read the job's own encoder, not an ablated one.
+    assert stages["probe-LiftBottle"].encoder == str(enc / "stage2")
     # Every pretraining stage writes its own folder, and the comparison is told about the ablations.
     outs = [a.out for n, a in stages.items() if n.startswith("stage")]
     assert len(outs) == len(set(outs)) == 2 + 1 + 2 + 1 + 2
