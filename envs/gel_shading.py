@@ -43,7 +43,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from envs.tactile import MAX_SHEAR_MM
+from envs import _sensor
 
 #: The GelSight Mini's active area (mm): along the finger (rows) x across (cols).
 PAD_MM = (18.6, 14.3)
@@ -58,33 +58,6 @@ MARKER_GRID = (9, 7)
 MARKER_RADIUS_MM = 0.45
 MARKER_ALPHA = np.float32(0.7)
 
-# The three lights normalised: red (0, a, c), green (a, 0, c), blue (0, -a, c).
-_A = np.float32(1.0 / np.sqrt(1.0 + 0.344**2))  # float32 scalars keep the arithmetic in float32
-_C = np.float32(0.344) * _A
-_COLOUR, _KD, _KS = np.float32(155.0), np.float32(0.6), np.float32(0.1)  # shininess 5
-
-
-def _shade(nx: np.ndarray, ny: np.ndarray, nz: np.ndarray) -> np.ndarray:
-    """Phong intensity of unit normals (each component (h, w)) -> (h, w, 3) RGB, float32."""
-    n_dot_l = np.empty((3, *nx.shape), np.float32)  # (3 lights, h, w)
-    np.multiply(ny, _A, out=n_dot_l[0])
-    np.multiply(nx, _A, out=n_dot_l[1])
-    np.negative(n_dot_l[0], out=n_dot_l[2])
-    n_dot_l += _C * nz
-    r_dot_v = n_dot_l * (nz + nz) - _C  # R.V with R = 2 (n.L) n - L and V = (0, 0, 1)
-    np.maximum(r_dot_v, 1e-6, out=r_dot_v)  # (not 0: its 5th power would be subnormal, and slow)
-    np.maximum(n_dot_l, 0, out=n_dot_l)
-    specular = r_dot_v * r_dot_v
-    specular *= specular
-    specular *= r_dot_v  # (R.V) ** 5
-    rgb = _KD * n_dot_l + _KS * specular
-    rgb *= _COLOUR
-    return rgb.transpose(1, 2, 0)  # (h, w, 3), a view
-
-
-_FLAT = _shade(*(np.full((1, 1), v, np.float32) for v in (0.0, 0.0, 1.0)))[0, 0]  # (3,)
-
-
 def gel_background(shape: tuple[int, int]) -> np.ndarray:
     """The lit elastomer without contact or markers, (h, w, 3) float32: a soft vignette and tint."""
     h, w = shape
@@ -93,12 +66,6 @@ def gel_background(shape: tuple[int, int]) -> np.ndarray:
     base = np.array([118.0, 128.0, 140.0])
     tint = np.stack([6.0 * xx, -6.0 * yy, 4.0 * yy], axis=-1)
     return (base * vignette[..., None] + tint).astype(np.float32)
-
-
-def tint(depth_mm: np.ndarray) -> np.ndarray:
-    """The darkening (h, w, 3) float32 of the pressed gel, grey levels (see the module docstring)."""
-    d = depth_mm[..., None]
-    return TINT_CONTACT * (1.0 - np.exp(d * np.float32(-1.0 / TINT_DEPTH_MM))) + TINT_PER_MM * d
 
 
 def _pitch(shape: tuple[int, int], mm_per_pixel=None) -> tuple[float, float]:
@@ -111,7 +78,8 @@ def _pitch(shape: tuple[int, int], mm_per_pixel=None) -> tuple[float, float]:
 class GelMarkers:
     """The printed marker grid: ``MARKER_GRID`` dots on a regular grid, drawn as Gaussian dots
     (sigma = 0.6 x radius) and carried by the shear field: the mask at pixel x is the rest mask at
-    ``x - u(x)`` (backward warping, as the gel's material at x came from x - u).
+    ``x - u(x)`` (backward warping, as the gel's material at x came from x - u; bilinear, outside the
+    image the mask is 0), in C (``envs._sensor``; ``GelShader`` carries the markers the same way).
 
     Args:
         shape: (h, w) of the image.
@@ -134,105 +102,50 @@ class GelMarkers:
         mask = np.minimum((np.exp(-0.5 * er * er)[:, :, None] * np.exp(-0.5 * ec * ec)[:, None, :]).sum(axis=0), 1.0)
         mask[mask < 1e-12] = 0.0  # no subnormal float32 (they would slow every product down)
         self.rest_mask = mask.astype(np.float32)
-        #: What the markers leave of the light, (h, w): 1 - MARKER_ALPHA * mask; and the same in each
-        #: of the four channels ``GelShader`` renders in (RGB and padding), (h, w, 4).
+        #: What the markers leave of the light, (h, w): 1 - MARKER_ALPHA * mask (1 outside the image).
         self.rest_factor = (1.0 - MARKER_ALPHA * self.rest_mask).astype(np.float32)
-        self.rest_factor4 = np.ascontiguousarray(np.repeat(self.rest_factor[..., None], 4, axis=-1))
-        # The warps sample copies of the mask and the factor with a margin of their border value (0
-        # and 1) as wide as the largest field (``MAX_SHEAR_MM``) moves a sample, so that every
-        # sample's neighbourhood lies inside the copy (OpenCV's fast path; a larger field still
-        # reads the constant border).
-        m = int(np.ceil(MAX_SHEAR_MM / min(self.mm_per_pixel))) + 2
-        self._padded_mask = np.pad(self.rest_mask, m, constant_values=0.0)
-        self._padded_factor4 = np.pad(self.rest_factor4, ((m, m), (m, m), (0, 0)), constant_values=1.0)
-        # Flat (h w 2,) per pixel (col, row): its own position in the copies, and the pixels per mm
-        # of a field's (x, z) (flat, so that the arithmetic runs one long loop).
-        gr, gc = np.meshgrid(np.arange(h, dtype=np.float32), np.arange(w, dtype=np.float32), indexing="ij")
-        self._grid = np.stack([gc, gr], axis=-1).reshape(-1) + np.float32(m)
-        self._neg_inv_pitch = np.tile(np.array([-1.0 / self.mm_per_pixel[1], -1.0 / self.mm_per_pixel[0]], np.float32), h * w)
-
-    def _warp(self, padded: np.ndarray, shear_mm: np.ndarray, border: float) -> np.ndarray:
-        """An image (its padded copy, (H, W) or (H, W, 4)) sampled at ``x - u(x)`` for each of the
-        fields (P, h, w, 2): (P, h, w) or (P, h, w, 4)."""
-        n, h, w = shear_mm.shape[0], *self.shape
-        maps = shear_mm.reshape(n, -1) * self._neg_inv_pitch  # (P, h w 2): (col, row) offsets in pixels
-        maps += self._grid  # each pixel's own (col, row)
-        out = cv2.remap(padded, maps.reshape(n * h, w, 2), None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=(border,) * 4)
-        return out.reshape(n, h, w, *padded.shape[2:])
+        #: Pixels per mm along the columns (a field's x) and the rows (its z).
+        self.per_mm = (1.0 / self.mm_per_pixel[1], 1.0 / self.mm_per_pixel[0])
 
     def mask(self, shear_mm: np.ndarray | None) -> np.ndarray:
         """(h, w) float32 in [0, 1], 1 at a dot's centre, under the field (h, w, 2) (at rest if None)."""
-        return self.rest_mask if shear_mm is None else self._warp(self._padded_mask, shear_mm[None], 0.0)[0]
-
-    def factor(self, shear_mm: np.ndarray) -> np.ndarray:
-        """(P, h, w, 4) float32: ``1 - MARKER_ALPHA * mask`` under each of the fields (P, h, w, 2),
-        in each of the four channels ``GelShader`` renders in."""
-        return self._warp(self._padded_factor4, shear_mm, 1.0)
+        if shear_mm is None:
+            return self.rest_mask
+        out = np.empty(self.shape, np.float32)
+        _sensor.warp(self.rest_mask, np.ascontiguousarray(shear_mm, np.float32), 1, *self.per_mm, 0.0, *self.shape, out)
+        return out
 
 
 def no_contact_image(shape: tuple[int, int], mm_per_pixel=None) -> np.ndarray:
     """The tactile image a pad shows without contact and without noise, (h, w, 3) uint8: the
     background with the markers at rest (GelSight Mini pitch unless ``mm_per_pixel`` is given)."""
     shape = tuple(shape)
-    markers = GelMarkers(shape, _pitch(shape, mm_per_pixel))
-    return _to_uint8(gel_background(shape) * markers.rest_factor[..., None])
+    return GelShader(shape, _pitch(shape, mm_per_pixel)).render(np.zeros(shape, np.float32))
 
 
-#: The look-up tables' ranges: surface slopes (mm/mm) in [-SLOPE_MAX, SLOPE_MAX], depths in [0, 4] mm.
-SLOPE_MAX, SLOPE_BINS = 3.0, 121
-DEPTH_MAX_MM, DEPTH_BINS = 4.0, 401
 #: The pixel noise's bank holds this many images' worth of normal samples (``GelShader``).
 NOISE_BANK_IMAGES = 16
 
 
-def _rgba(rgb: np.ndarray) -> np.ndarray:
-    """(..., 3) -> (..., 4) float32 with a zero fourth channel: OpenCV's remap has a SIMD path (with
-    exact bilinear weights) for four float channels, not for three, so the shader's look-ups work
-    in RGB plus padding (BENCHMARKS.md, suite v1)."""
-    return np.ascontiguousarray(np.concatenate([rgb, np.zeros((*rgb.shape[:-1], 1), rgb.dtype)], axis=-1), dtype=np.float32)
-
-
-def _phong_table() -> np.ndarray:
-    """(SLOPE_BINS, SLOPE_BINS, 4) float32: the Phong difference from flat (RGB, padding), indexed
-    [dy bin, dx bin]."""
-    slopes = np.linspace(-SLOPE_MAX, SLOPE_MAX, SLOPE_BINS, dtype=np.float32)
-    dy, dx = np.meshgrid(slopes, slopes, indexing="ij")
-    nz = 1.0 / np.sqrt(dx * dx + dy * dy + 1.0)
-    return _rgba(_shade(dx * nz, dy * nz, nz) - _FLAT)
-
-
-def _tint_table() -> np.ndarray:
-    """(3, DEPTH_BINS, 4) float32: ``tint(d)`` (RGB, padding) for d on a regular grid over [0,
-    DEPTH_MAX_MM], three times (read at row 0: the rows below keep the bilinear look-up clear of
-    the table's border, which keeps OpenCV on its fast path)."""
-    d = np.linspace(0.0, DEPTH_MAX_MM, DEPTH_BINS, dtype=np.float32)[None, :]
-    return np.repeat(_rgba(tint(d)), 3, axis=0)
-
-
-_PHONG_TABLE = _phong_table()
-_TINT_TABLE = _tint_table()
-
-
-def _blur_kernels(sigma_px: float, bins_per_px: float) -> tuple[np.ndarray, np.ndarray]:
-    """Correlation kernels along one image axis, (k, 1) float32 each: the Gaussian blur of
+def _blur_kernels(sigma_px: float, per_px: float) -> tuple[np.ndarray, np.ndarray]:
+    """Correlation kernels along one image axis, (k,) float32 each: the Gaussian blur of
     ``sigma_px`` (``2 ceil(2 sigma) + 1`` taps, summing to 1), and the central difference of the
-    blurred map, ``(B[i + 1] - B[i - 1]) / 2``, times ``bins_per_px`` (two taps longer)."""
+    blurred map, ``(B[i + 1] - B[i - 1]) / 2``, times ``per_px`` (pixels per mm: a slope in mm per
+    mm; two taps longer)."""
     taps = 2 * int(np.ceil(2.0 * sigma_px)) + 1
     smooth = cv2.getGaussianKernel(taps, sigma_px)[:, 0]  # (taps,) float64
-    slope = np.convolve(smooth, [-0.5 * bins_per_px, 0.0, 0.5 * bins_per_px])  # (taps + 2,)
-    return smooth.astype(np.float32)[:, None], slope.astype(np.float32)[:, None]
+    slope = np.convolve(smooth, [-0.5 * per_px, 0.0, 0.5 * per_px])  # (taps + 2,)
+    return smooth.astype(np.float32), slope.astype(np.float32)
 
 
 class GelShader:
     """Renders indentation maps (and shear fields) of one size into tactile RGB images.
 
-    The Phong term and the tint are evaluated through look-up tables, by ``cv2.remap``: the
-    documented formulas, tabulated, as Taxim tabulates its calibrated polynomial (and cheaper than
-    evaluating them per pixel), interpolated bilinearly: ``_PHONG_TABLE`` over the two slopes, 0.05
-    per bin, slopes beyond +-3 clamped; ``_TINT_TABLE`` over the depth, 0.01 mm per bin. The image
-    is built in four channels (RGB and padding, ``_rgba``) and the padding dropped at the end. Each
-    pad's blur and slopes are one separable filter per slope (the Gaussian, and the central
-    difference of the blurred map); the look-ups and the rest run on all pads at once.
+    Each image is one pass in C (``envs._sensor.shade``) that evaluates the module docstring's
+    formulas per pixel in float32: the blurred indentation's two slopes (each a separable
+    correlation, the Gaussian and the central difference of the blurred map, borders replicated),
+    the normal, Phong minus flat, the tint, the background, the markers carried by the shear
+    (``GelMarkers``' warp), the noise, and the rounding to uint8 (nearest, half to even, saturated).
 
     The pixel noise is read from a bank of ``NOISE_BANK_IMAGES`` images' worth of normal samples
     (``noise_std`` times a standard normal, rounded to whole grey levels: the image is rounded
@@ -253,22 +166,26 @@ class GelShader:
         self.markers = GelMarkers(self.shape, self.mm_per_pixel)
         self.background = gel_background(self.shape)  # without markers
         self.rest_image = self.background * self.markers.rest_factor[..., None]  # float32
-        self._background4 = _rgba(self.background)  # (h, w, 4)
-        self._rest_u8 = _to_uint8(self.rest_image)
-        # The blur's sigma in pixels, and the slope per mm -> a bin of the Phong table.
+        # The blur's sigma in pixels, and the slopes in mm per mm.
         sigma_r, sigma_c = (BLUR_MM / p for p in self.mm_per_pixel)
-        per_slope = (SLOPE_BINS - 1) / (2.0 * SLOPE_MAX)
-        smooth_c, slope_c = _blur_kernels(sigma_c, per_slope / self.mm_per_pixel[1])
-        smooth_r, slope_r = _blur_kernels(sigma_r, per_slope / self.mm_per_pixel[0])
-        self._kernels_x = (slope_c, smooth_r)  # (along the columns, along the rows): the slope along x
-        self._kernels_y = (smooth_c, slope_r)  # the slope along y
-        self._slope_delta = 0.5 * (SLOPE_BINS - 1)  # the table's bin of slope 0
-        self._tint_scale = np.float32((DEPTH_BINS - 1) / DEPTH_MAX_MM)
+        smooth_c, slope_c = _blur_kernels(sigma_c, 1.0 / self.mm_per_pixel[1])
+        smooth_r, slope_r = _blur_kernels(sigma_r, 1.0 / self.mm_per_pixel[0])
+        self._kernels = (smooth_c, slope_c, smooth_r, slope_r)
         h, w = self.shape
         if self.noise_std > 0:  # whole grey levels (int16: a quarter of float32's memory traffic)
             normal = np.random.default_rng(0).standard_normal(NOISE_BANK_IMAGES * h * w * 3)
             self._noise = np.rint(self.noise_std * normal).astype(np.int16)
-        self._work = {}  # n -> _Work buffers for n pads
+        self._rest_u8 = self._shade(np.zeros((1, h, w), np.float32), None, None)[0]
+
+    def _shade(self, depth: np.ndarray, shear: np.ndarray | None, noise: np.ndarray | None) -> np.ndarray:
+        """``envs._sensor.shade``: (P, h, w) indentation, (P, h, w, 2) fields or None, P h w 3
+        whole grey levels or None -> (P, h, w, 3) uint8."""
+        h, w = self.shape
+        out = np.empty((depth.shape[0], h, w, 3), np.uint8)
+        _sensor.shade(np.ascontiguousarray(depth, np.float32), None if shear is None else np.ascontiguousarray(shear, np.float32),
+                      noise, self.background, self.markers.rest_factor, *self.markers.per_mm, *self._kernels,
+                      TINT_CONTACT, TINT_PER_MM, TINT_DEPTH_MM, h, w, out)
+        return out
 
     def render(self, depth_mm: np.ndarray, rng: np.random.Generator | None = None, shear_mm: np.ndarray | None = None) -> np.ndarray:
         """Indentation in mm, (h, w) or (P, h, w) for P pads (and optionally the shear fields in mm,
@@ -277,6 +194,7 @@ class GelShader:
         depth = depth_mm[None] if single else depth_mm
         if depth.shape[1:] != self.shape:
             raise ValueError(f"indentation map of shape {self.shape} expected, got {depth_mm.shape}")
+        shear = None
         if shear_mm is not None:
             shear = shear_mm[None] if single else shear_mm
             if shear.shape != (*depth.shape, 2):
@@ -289,50 +207,12 @@ class GelShader:
                 f"{depth.shape[0]}: render them in groups"
             )
         n, (h, w) = depth.shape[0], self.shape
-        if not depth.any():
-            # No contact, so no shear either (the field is zero without contact).
-            if self.noise_std == 0:
-                return (self._rest_u8 if single else np.broadcast_to(self._rest_u8, (n, h, w, 3))).copy()
-            rgb = np.broadcast_to(self.rest_image, (n, h, w, 3))
-        else:
-            work = self._work.get(n)
-            if work is None:
-                work = self._work[n] = _Work(n, h, w)
-            # (Every intermediate goes into the same preallocated buffers at every step.)
-            for p in range(n):  # the blurred indentation's slopes, as bins of the Phong table
-                cv2.sepFilter2D(depth[p], cv2.CV_32F, *self._kernels_x, dst=work.bx[p], delta=self._slope_delta, borderType=cv2.BORDER_REPLICATE)
-                cv2.sepFilter2D(depth[p], cv2.CV_32F, *self._kernels_y, dst=work.by[p], delta=self._slope_delta, borderType=cv2.BORDER_REPLICATE)
-            image = cv2.remap(_PHONG_TABLE, work.bx.reshape(n * h, w), work.by.reshape(n * h, w), cv2.INTER_LINEAR, dst=work.image, borderMode=cv2.BORDER_REPLICATE)
-            index = np.multiply(depth.reshape(n * h, w), self._tint_scale, out=work.index)
-            image -= cv2.remap(_TINT_TABLE, index, work.zeros, cv2.INTER_LINEAR, dst=work.tint, borderMode=cv2.BORDER_REPLICATE)
-            image = image.reshape(n, h, w, 4)
-            image += self._background4
-            # The markers (a zero field warps them to exactly their rest).
-            image *= self.markers.rest_factor4 if shear_mm is None else self.markers.factor(shear)
-            rgb = cv2.cvtColor(image.reshape(n * h, w, 4), cv2.COLOR_RGBA2RGB).reshape(n, h, w, 3)  # the padding dropped
-        if self.noise_std == 0:
-            out = _to_uint8(rgb)
-        else:
+        noise = None
+        if self.noise_std > 0:
             size = n * h * w * 3
             start = int(rng.random() * (self._noise.size - size + 1))  # the window's offset
-            out = _to_uint8(rgb, self._noise[start : start + size])
+            noise = self._noise[start : start + size]
+        elif not depth.any():  # no contact, so no shear either (the field is zero without contact)
+            return (self._rest_u8 if single else np.broadcast_to(self._rest_u8, (n, h, w, 3))).copy()
+        out = self._shade(depth, shear, noise)
         return out[0] if single else out
-
-
-class _Work:
-    """``GelShader.render``'s intermediate buffers for ``n`` pads of ``h`` x ``w`` pixels."""
-
-    def __init__(self, n: int, h: int, w: int):
-        self.bx = np.empty((n, h, w), np.float32)  # Phong table coordinates: the slope along x
-        self.by = np.empty((n, h, w), np.float32)  # and along y
-        self.index = np.empty((n * h, w), np.float32)  # the tint table's column
-        self.zeros = np.zeros((n * h, w), np.float32)  # and its row
-        self.image = np.empty((n * h, w, 4), np.float32)  # the Phong difference, then the image
-        self.tint = np.empty((n * h, w, 4), np.float32)
-
-
-def _to_uint8(image: np.ndarray, noise: np.ndarray | None = None) -> np.ndarray:
-    """``image`` (float32, any shape) plus ``noise`` (integers, as many values) rounded to the
-    nearest integer (half to even) and saturated to [0, 255], uint8 of ``image``'s shape, in one pass."""
-    flat = image.reshape(1, -1)  # one channel: OpenCV adds a scalar to the first channel only
-    return cv2.add(flat, 0.0 if noise is None else noise.reshape(1, -1), dtype=cv2.CV_8U).reshape(image.shape)

@@ -60,6 +60,7 @@ import cv2
 import mujoco
 import numpy as np
 
+from envs import _sensor
 from envs.tactile import MAX_SHEAR_MM, GelPadSensor
 
 #: Decay length (mm) of the displacement outside the contact.
@@ -83,15 +84,16 @@ class ShearFields:
         self._surface_y = [1000.0 * p.inward * p.half_size[1] for p in self.pads]  # mm, gel surface, pad frame
         first = self.pads[0]
         # Pixel positions on the gel surface, mm, pad frame, (1, N) each; the same for all pads.
-        self._x = first.pixel_x.reshape(1, -1).copy()
-        self._z = first.pixel_z.reshape(1, -1).copy()
+        self._x = first.pixel_x.reshape(-1).copy()
+        self._z = first.pixel_z.reshape(-1).copy()
         pitch = 0.5 * (first.mm_per_pixel[0] + first.mm_per_pixel[1])  # mm per pixel
         # exp(-dist / DECAY_MM) at the lower edges of 1/16-pixel bins (1 inside the contact), out
         # to 12 decay lengths.
         bins = np.arange(int(12 * DECAY_MM / pitch * _STEPS) + 1) / _STEPS
         self._weights = np.exp(-bins * pitch / DECAY_MM).astype(np.float32)
         self._coeffs = np.zeros((3, 2 * len(self.pads)), np.float32)
-        self._dist = np.zeros((len(self.pads), rows, cols), np.float32)  # distance transforms, px
+        self._peaks = np.zeros(len(self.pads))  # each pad's largest displacement inside its contact, mm
+        self._gain = np.zeros(len(self.pads), np.float32)  # each field's factor: 0 = no live field
         self.reset()
 
     def reset(self) -> None:
@@ -125,25 +127,18 @@ class ShearFields:
             (-m0[1] * y - t[0], -m2[1] * y - t[2]),
         )
 
-    def _affine(self, coeffs: np.ndarray) -> np.ndarray:
-        """``x c[0] + z c[1] + c[2]`` per pixel, (k, N) planes, elementwise (a BLAS product's
-        rounding can depend on memory alignment; the observation must not)."""
-        u = coeffs[0][:, None] * self._x
-        u += coeffs[1][:, None] * self._z
-        u += coeffs[2][:, None]
-        return u
-
     def update(self, data: mujoco.MjData, depth: np.ndarray) -> np.ndarray:
         """The fields (P, rows, cols, 2) float32 mm for the current state and indentation maps
-        (P, rows, cols)."""
+        (P, rows, cols). The per-pixel work (the affine field, its peak inside the contact, the
+        decay outside it, the clip) is in C (``envs._sensor``), in float32."""
         n_pads, (rows, cols) = len(self.pads), self.shape
-        contact = depth > 0.0  # (P, rows, cols)
-        active = contact.any(axis=(1, 2)).tolist()
+        n = rows * cols
+        depth = np.ascontiguousarray(depth, np.float32)
         self._coeffs[:] = 0.0
         live = []
         for p, pad in enumerate(self.pads):
             body = pad.partner_body
-            if body < 0 or not active[p]:
+            if body < 0 or not depth[p].any():
                 self._body[p] = -1
                 continue
             rot, pos = self._pose(data, p, body)
@@ -154,17 +149,12 @@ class ShearFields:
             live.append((p, rot, pos))
         if not live:
             return np.zeros((n_pads, rows, cols, 2), np.float32)
-        planes = self._affine(self._coeffs).reshape(n_pads, 2, -1)  # (P, 2 = x, z, N)
-        square = planes * planes
-        norm2 = np.add(square[:, 0], square[:, 1], out=square[:, 0])  # (P, N)
-        norm2 *= contact.reshape(n_pads, -1)
-        peaks = np.sqrt(norm2.max(axis=1)).tolist()
-        # exp(-dist / DECAY_MM) outside the contact, for all pads at once: the distance (px) to the
-        # nearest contact pixel, 0 inside the contact and on the pads without a live field (whose
-        # weight, the table's first entry, is exactly 1).
-        dist = self._dist
-        decay = False
+        peaks = self._peaks
+        _sensor.shear_peaks(depth, self._coeffs, self._x, self._z, n_pads, n, peaks)  # (P,) mm inside the contact
+        gain = self._gain
+        gain[:] = 0.0
         for p, rot, pos in live:
+            gain[p] = 1.0
             if peaks[p] > STICK_MM:  # slip: move the anchor towards the pose now
                 keep = STICK_MM / peaks[p]  # the fraction of the relative motion that stays
                 rel = np.empty((3, 3))
@@ -176,24 +166,11 @@ class ShearFields:
                 self._r0[p] = anchor
                 self._c0[p] = self._c0[p] + (1.0 - keep) * (pos - self._c0[p])
                 self._set_coeffs(p, rot, pos)
-                field = self._affine(self._coeffs[:, 2 * p : 2 * p + 2])  # (2, N)
-                norm = float(np.sqrt(((field * field).sum(axis=0) * contact[p].ravel()).max()))
-                if norm > STICK_MM:  # the rotation's lever arm made the step approximate: scale exactly
-                    field *= STICK_MM / norm
-                planes[p] = field
-            if not contact[p].all():
-                if not decay:
-                    dist[:] = 0.0
-                    decay = True
-                # 5x5 mask: within 2 % of the Euclidean distance.
-                cv2.distanceTransform((~contact[p]).view(np.uint8), cv2.DIST_L2, 5, dst=dist[p])
-        if decay:
-            # From a table at 1/16 pixel (SIMD exp loops round some elements differently from call
-            # to call; the observation must not change).
-            index = (dist.reshape(n_pads, 1, -1) * np.float32(_STEPS)).astype(np.intp)
-            np.minimum(index, self._weights.size - 1, out=index)
-            planes *= self._weights[index]  # (P, 2, N) x (P, 1, N)
-        u = np.ascontiguousarray(planes.transpose(0, 2, 1)).reshape(n_pads, rows, cols, 2)  # (P, rows, cols, 2)
-        np.maximum(u, -MAX_SHEAR_MM, out=u)  # np.clip's values, without its Python wrapper
-        np.minimum(u, MAX_SHEAR_MM, out=u)
+        if any(peaks[p] > STICK_MM for p, _, _ in live):
+            _sensor.shear_peaks(depth, self._coeffs, self._x, self._z, n_pads, n, peaks)  # after the anchors moved
+            for p, _, _ in live:
+                if peaks[p] > STICK_MM:  # the rotation's lever arm made the step approximate: scale exactly
+                    gain[p] = STICK_MM / peaks[p]
+        u = np.empty((n_pads, rows, cols, 2), np.float32)
+        _sensor.shear_field(depth, self._coeffs, gain, self._x, self._z, self._weights, n_pads, _STEPS, MAX_SHEAR_MM, rows, cols, u)
         return u

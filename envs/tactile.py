@@ -54,7 +54,8 @@ grid before the force balance, hits and misses interpolated apart (normalised in
 an outline lies halfway between a hit and a miss; ``ray_pitch_mm=0`` casts one ray per pixel. A pad
 with no contact in MuJoCo's list (of the current positions: the env runs ``mj_collision`` after the
 sub-steps) or with no measured force reads exactly zero without a ray. ``GelPads`` reads the two
-pads of a gripper together, one NumPy operation for both.
+pads of a gripper together: the rays by MuJoCo, then everything after them (gaps, perspective,
+interpolation, force balance) in one C pass per pad (``envs._sensor.indent``).
 
 Image convention (both pads alike): row i runs along the finger from its tip (row 0) towards the
 palm, column j runs along the pad's x axis. Seen from the object, the left image is the mirror of the
@@ -63,9 +64,10 @@ right one, as two facing sensors are.
 
 from __future__ import annotations
 
-import cv2
 import mujoco
 import numpy as np
+
+from envs import _sensor
 
 #: Geom groups the rays see: 0 (visible collision geoms) and 3 (collision geoms hidden from the
 #: camera); not 1 (the gripper itself, which can never be inside the other pad's gel) nor 2 (visual).
@@ -76,7 +78,6 @@ GEL_MODULUS_MPA = 0.5
 RAY_PITCH_MM = 0.8
 #: Largest in-plane gel displacement (mm) of the shear fields, per component (``envs.shear``).
 MAX_SHEAR_MM = 1.5
-_FAR = 1.0e3  # mm, the gap of a ray that hit nothing
 
 
 def winkler_depth(gap_mm: np.ndarray, force_n: float, stiffness: float, pixel_area: float, thickness: float) -> np.ndarray:
@@ -88,8 +89,11 @@ def winkler_depth(gap_mm: np.ndarray, force_n: float, stiffness: float, pixel_ar
     Solves ``stiffness * pixel_area * sum(clip(s - gap, 0, thickness)) = force_n`` for ``s`` (sort
     the gaps, water-fill).
     """
+    gap = np.ascontiguousarray(gap_mm, np.float32)
     volume = np.array([max(force_n, 0.0) / (stiffness * pixel_area)])
-    return winkler_depths(gap_mm.reshape(1, -1).astype(np.float32), volume, thickness).reshape(gap_mm.shape)
+    out = np.empty(gap.shape, np.float32)
+    _sensor.winkler(gap, 1, gap.size, volume, thickness, out)
+    return out
 
 
 class GelPadSensor:
@@ -177,8 +181,8 @@ class GelPadSensor:
 
 
 class GelPads:
-    """The pads of one gripper, read together (one NumPy operation serves all pads; they share
-    their shape and ray grid). Per control step: ``capture`` right after the physics sub-steps,
+    """The pads of one gripper, read together (one C call serves all pads; they share their shape
+    and ray grid). Per control step: ``capture`` right after the physics sub-steps,
     then ``read`` on the state of the current positions (after ``mj_collision``).
 
     Args:
@@ -199,26 +203,16 @@ class GelPads:
         self._static_geoms = frozenset(np.flatnonzero(model.body_weldid[model.geom_bodyid] == 0).tolist())  # welded to the world
         self._force6 = np.zeros(6)
         self.normal_force = np.zeros(n_pads)
-        self._geomid = np.empty((n_pads, rr * rc), np.int32)
-        self._dist = np.full((n_pads, rr * rc), -1.0)  # MuJoCo's miss, finite (a pad never cast must not read NaN)
-        self._pair = np.zeros((n_pads, rr * rc, 4), np.float32)  # see _gap
-        self._scale = np.empty((n_pads, rows, cols), np.float32)
-        self._gap_a = np.stack([p._cos * 1000.0 for p in self.pads])  # gap (mm) = dist * a - b
+        self._geomid = np.full((n_pads, rr * rc), -1, np.int32)  # the rays' hits (-1: none) and distances (m)
+        self._dist = np.zeros((n_pads, rr * rc))
+        # gap (mm) = dist * a - b, per pad and ray
+        self._gap_a = np.stack([p._cos * 1000.0 for p in self.pads])
         self._gap_b = np.stack([(p._t0 * p._cos + p.thickness) * 1000.0 for p in self.pads])
-        self._gap_floor = np.float32(-0.5 / first._inv_surface_mm)
-        self._inv_surface_mm = first._inv_surface_mm
-        # Remap coordinates (col x, row y) into the pads' ray grids stacked along the rows, flat
-        # (P rows cols,): offsets from each grid's centre, the centres, each pad's row bounds.
-        # Stacked (2 = x, y, P rows cols) float32, so that both coordinates take one operation.
-        pads_index = np.repeat(np.arange(n_pads), rows * cols).astype(np.float32)
-        m = n_pads * rows * cols
-        self._offsets_xy = np.stack([np.tile(first._offsets[..., 0].ravel(), n_pads), np.tile(first._offsets[..., 1].ravel(), n_pads)])
-        self._centres_xy = np.stack([np.full(m, (rc - 1) / 2.0, np.float32), (rr - 1) / 2.0 + rr * pads_index])
-        self._low_xy = np.stack([np.zeros(m, np.float32), rr * pads_index])
-        self._high_xy = np.stack([np.full(m, rc - 1.0, np.float32), rr * pads_index + (rr - 1.0)])
+        self._gap_floor = float(-0.5 / first._inv_surface_mm)  # the perspective's gaps are floored here (mm)
+        self._inv_surface_mm = float(first._inv_surface_mm)
+        self._offsets = np.ascontiguousarray(first._offsets, np.float32)  # (rows, cols, 2 = x, y) from the ray grid's centre
         self._thickness_mm = first._thickness_mm
         self._volume_scale = np.array([1.0 / (p.stiffness * p.pixel_area) for p in self.pads])  # mm per N
-        self._counts = np.arange(1, rows * cols + 1, dtype=np.float64)
 
     def capture(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Record each pad's total normal contact force (N) and its main partner body (the one
@@ -247,52 +241,13 @@ class GelPads:
             pad.normal_force = self.normal_force[p] = totals[p]
             pad.partner_body = partner[p]
 
-    def _gap(self, model: mujoco.MjModel, data: mujoco.MjData, touching: list[bool], static: bool) -> np.ndarray:
-        """Gap (mm) between each pad's undeformed gel surface and the nearest object, (P, rows,
-        cols) float32: negative inside the gel, ``1000`` where nothing is near (and for the pads
-        that ``touching`` marks False, whose rays are not cast). ``static``: whether a static geom
-        touches a pad (then the rays test them)."""
+    def _cast(self, model: mujoco.MjModel, data: mujoco.MjData, touching: list[bool], static: bool) -> None:
+        """Cast the rays of the pads that ``touching`` marks into ``_geomid`` and ``_dist`` (the
+        others keep what they last read: ``envs._sensor.indent`` ignores them). ``static``: whether
+        a static geom touches a pad (then the rays test them)."""
         for p, pad in enumerate(self.pads):
             if touching[p]:
                 pad.cast(model, data, static, self._geomid[p], self._dist[p])
-            else:
-                self._geomid[p] = -1
-        hit = self._geomid >= 0  # (P, N)
-        # Gap from the undeformed surface, mm: (dist - t0) cos - thickness. A hit behind the back
-        # face is an object MuJoCo let deeper than the gel (light bodies, hard grips): kept. Rays
-        # end about a gel thickness outside the surface.
-        # Normalised interpolation: (gap * hit, hit) interpolated together, so that a pixel between
-        # hits and misses takes the hits' gap, and the object's outline lies halfway between them
-        # (two more channels, zero: OpenCV's remap has a SIMD path, with exact bilinear weights,
-        # for four float channels).
-        pair = self._pair  # (P, N, 4)
-        np.multiply(self._dist * self._gap_a - self._gap_b, hit, out=pair[..., 0], casting="unsafe")
-        pair[..., 1] = hit
-        # Undo the sensor camera's perspective: a hit at gap g lies laterally at (1 + g / D) times
-        # its pixel's surface point (D: camera to surface), so the value that belongs to a pixel is
-        # the one measured 1 / (1 + g / D) as far out (one fixed-point step; misses: 1; the scale
-        # upsampled pad by pad). The same remap upsamples each ray grid to the image grid (the
-        # grids stacked along the rows; the coordinates clamped to each pad's own grid).
-        first = self.pads[0]
-        (rr, rc), (rows, cols), n_pads = first.ray_shape, first.shape, len(self.pads)
-        scale = np.maximum(pair[..., 0], self._gap_floor)  # (P, N)
-        scale *= self._inv_surface_mm
-        scale += 1.0
-        np.reciprocal(scale, out=scale)
-        if (rr, rc) != (rows, cols):
-            for p in range(n_pads):
-                cv2.resize(scale[p].reshape(rr, rc), (cols, rows), dst=self._scale[p], interpolation=cv2.INTER_LINEAR)
-            scale = self._scale  # (P, rows, cols)
-        maps = self._offsets_xy * scale.reshape(-1)  # (2 = x, y, P rows cols): both coordinates in one pass
-        maps += self._centres_xy
-        np.maximum(maps, self._low_xy, out=maps)  # np.clip's values, without its Python wrapper
-        np.minimum(maps, self._high_xy, out=maps)
-        out = cv2.remap(pair.reshape(n_pads * rr, rc, 4), maps[0].reshape(n_pads * rows, cols), maps[1].reshape(n_pads * rows, cols),
-                        cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        weight = out[..., 1]
-        gap = out[..., 0] / np.maximum(weight, np.float32(0.5))
-        gap[weight < 0.5] = _FAR
-        return gap.reshape(n_pads, rows, cols)
 
     def read(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
         """Indentation maps in millimetres, (P, rows, cols) float32, 0 = no contact."""
@@ -309,29 +264,8 @@ class GelPads:
         touching = [v > 0.0 for v in volume]
         if not any(touching):
             return np.zeros((n_pads, rows, cols), np.float32)
-        gap = self._gap(model, data, touching, static).reshape(n_pads, -1)
-        return winkler_depths(gap, np.array(volume), self._thickness_mm, self._counts).reshape(n_pads, rows, cols)
-
-
-def winkler_depths(gap_mm: np.ndarray, volume_mm: np.ndarray, thickness: float, counts: np.ndarray | None = None) -> np.ndarray:
-    """``winkler_depth`` for several pads at once: ``gap_mm`` (P, N) float32, ``volume_mm`` (P,) the
-    sum of the depths each pad must reach (``F / (k A_px)``); returns (P, N) float32."""
-    n_pads, n = gap_mm.shape
-    g = np.sort(gap_mm, axis=1)  # misses (1000 mm) last
-    # Running sums along each row (OpenCV's integral image, faster than np.cumsum here).
-    integral = cv2.integral(g, sdepth=cv2.CV_64F)  # (P + 1, N + 1)
-    s_all = integral[1:, 1:] - integral[:-1, 1:]
-    s_all += volume_mm[:, None]
-    s_all /= np.arange(1, n + 1, dtype=np.float64) if counts is None else counts[:n]
-    # The offset if exactly the first m pixels carry load, valid while it stays below the next gap
-    # (monotone in m); capped where the deepest point bottoms out. Per pad on NumPy scalars (the
-    # same float64 and float32 arithmetic as whole-array operations).
-    valid = s_all[:, :-1] <= g[:, 1:]
-    offsets = []
-    for p, (k, volume) in enumerate(zip(valid.argmax(axis=1).tolist(), volume_mm.tolist())):
-        k = k if valid[p, k] else n - 1
-        offsets.append(min(s_all[p, k], g[p, 0] + thickness) if volume > 0.0 else -np.inf)
-    out = np.array(offsets, np.float32)[:, None] - gap_mm
-    np.maximum(out, 0.0, out=out)  # np.clip's values, without its Python wrapper
-    np.minimum(out, thickness, out=out)
-    return out
+        self._cast(model, data, touching, static)
+        (rr, rc), depth = self.pads[0].ray_shape, np.empty((n_pads, rows, cols), np.float32)
+        _sensor.indent(self._dist, self._geomid, self._gap_a, self._gap_b, np.array(volume), self._offsets, rr, rc, rows, cols,
+                       self._gap_floor, self._inv_surface_mm, self._thickness_mm, depth)
+        return depth

@@ -5,7 +5,7 @@ import pytest
 
 import envs
 from envs.base import ASSETS
-from envs.gel_shading import MARKER_ALPHA, GelShader, no_contact_image, tint
+from envs.gel_shading import MARKER_ALPHA, GelShader, no_contact_image
 from envs.rotations import rotvec_to_quat
 
 from tests.envs.scene_env import SceneEnv
@@ -166,7 +166,6 @@ def test_shading_follows_the_documented_model():
 
     darkening = 22.0 * (1 - np.exp(-0.4 / 0.25)), 27.0 * (1 - np.exp(-0.4 / 0.25)), 32.0 * (1 - np.exp(-0.4 / 0.25))
     darkening = np.array(darkening) + 0.4 * np.array([10.0, 12.0, 14.0])
-    np.testing.assert_allclose(tint(np.full((1, 1), 0.4, np.float32))[0, 0], darkening, rtol=1e-5)
     marker = 1.0 - float(MARKER_ALPHA) * shader.markers.rest_mask[4, 4]
     expected = (shader.background[4, 4] + phong(n) - phong(np.array([0.0, 0.0, 1.0])) - darkening) * marker
     # Interior of a constant slope: blurring a constant difference changes nothing.
@@ -247,7 +246,7 @@ def test_a_pad_pressed_on_a_static_geom_feels_it(tmp_path):
 @pytest.mark.xfail(strict=True, reason="found by this test: pressed on a static geom, each pad also reads a "
                    "phantom imprint along its fingertip row (row 0, every column), which a moving block of the same "
                    "shape does not give (test_both_pads_index_their_images_alike); the static ray path (envs/tactile.py "
-                   "GelPads._gap with static=True) needs a look")
+                   "GelPads._cast with static=True) needs a look")
 def test_a_static_geom_leaves_no_imprint_where_it_does_not_touch(tmp_path):
     env, obs, covered = _pressed_on_the_post(tmp_path)
     for side in env.pads:

@@ -1,0 +1,660 @@
+/* The gel sensor's per-step chains in C: indentation, shear and shading (``envs._sensor``).
+ *
+ * One pass per chain over each pad's pixels, instead of the dozens of NumPy and OpenCV calls that
+ * each started cold after the physics and the camera's rendering (BENCHMARKS.md, suite v1). The
+ * Python modules keep the specifications (``envs.tactile``, ``envs.shear``, ``envs.gel_shading``)
+ * and the scalar work (contact scans, poses, anchors); these functions take their arrays through
+ * the buffer protocol (C-contiguous, checked for type and size) and write into the caller's.
+ *
+ * Arithmetic: float32 where the arrays are float32, double where the specification sums in double;
+ * IEEE operations only (no fast-math, no contraction into FMA: built with -ffp-contract=off), so
+ * vectorised and scalar code give the same bits and an observation is the same in every process.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <stdint.h>
+#include <string.h>
+
+/* ------------------------------------------------------------------------------------------ */
+/* Buffers */
+
+typedef struct {
+    Py_buffer view;
+    int held;
+} Buf;
+
+/* Gets ``obj``'s buffer as ``n`` C-contiguous items of type ``fmt`` ('f', 'd', 'i', 'h', 'B'). */
+static int get_buf(PyObject *obj, Buf *b, char fmt, Py_ssize_t n, int writable, const char *name) {
+    b->held = 0;
+    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
+    if (PyObject_GetBuffer(obj, &b->view, flags) < 0) {
+        PyErr_Format(PyExc_ValueError,
+                     "%s: expected a C-contiguous%s array, found %R; fix: pass np.ascontiguousarray(...)",
+                     name, writable ? " writable" : "", (PyObject *)Py_TYPE(obj));
+        return -1;
+    }
+    b->held = 1;
+    const char *f = b->view.format ? b->view.format : "B";
+    if (f[0] == '<' || f[0] == '=' || f[0] == '@') f++;
+    char found = f[0];
+    if (fmt == 'i' && found == 'l' && b->view.itemsize == 4) found = 'i';
+    if (found != fmt || f[1] != '\0') {
+        PyErr_Format(PyExc_TypeError, "%s: expected items of type '%c' (struct format), found '%s'; fix: convert with .astype",
+                     name, fmt, b->view.format ? b->view.format : "B");
+        return -1;
+    }
+    if (b->view.len != n * b->view.itemsize) {
+        PyErr_Format(PyExc_ValueError, "%s: expected %zd items, found %zd; fix: pass arrays of the sensor's shapes",
+                     name, n, (Py_ssize_t)(b->view.len / b->view.itemsize));
+        return -1;
+    }
+    return 0;
+}
+
+/* The number of ``itemsize``-byte items in ``obj``'s buffer, or -1 with an error set. */
+static Py_ssize_t item_count(PyObject *obj, Py_ssize_t itemsize, const char *name) {
+    Py_buffer v;
+    if (PyObject_GetBuffer(obj, &v, PyBUF_C_CONTIGUOUS) < 0) {
+        PyErr_Format(PyExc_ValueError, "%s: expected a C-contiguous array, found %R; fix: pass np.ascontiguousarray(...)", name,
+                     (PyObject *)Py_TYPE(obj));
+        return -1;
+    }
+    Py_ssize_t n = v.len / itemsize;
+    PyBuffer_Release(&v);
+    return n;
+}
+
+static void release(Buf *bufs, int n) {
+    for (int i = 0; i < n; i++)
+        if (bufs[i].held) PyBuffer_Release(&bufs[i].view);
+}
+
+/* ------------------------------------------------------------------------------------------ */
+/* Bilinear sampling (OpenCV's INTER_LINEAR weights, exact) */
+
+/* ``src`` (rows, cols) at (x = col, y = row), both already clamped into the grid (BORDER_REPLICATE). */
+static inline float sample_clamped(const float *src, int rows, int cols, float x, float y) {
+    int x0 = (int)x, y0 = (int)y; /* x, y >= 0: truncation is floor */
+    if (x0 > cols - 2) x0 = cols > 1 ? cols - 2 : 0;
+    if (y0 > rows - 2) y0 = rows > 1 ? rows - 2 : 0;
+    int x1 = cols > 1 ? x0 + 1 : 0, y1 = rows > 1 ? y0 + 1 : 0;
+    float fx = x - (float)x0, fy = y - (float)y0;
+    const float *r0 = src + (Py_ssize_t)y0 * cols, *r1 = src + (Py_ssize_t)y1 * cols;
+    float top = r0[x0] * (1.0f - fx) + r0[x1] * fx;
+    float bottom = r1[x0] * (1.0f - fx) + r1[x1] * fx;
+    return top * (1.0f - fy) + bottom * fy;
+}
+
+/* ``src`` (rows, cols) at (x, y), taps outside the grid reading ``border`` (BORDER_CONSTANT). */
+static inline float sample_constant(const float *src, int rows, int cols, float x, float y, float border) {
+    if (!(x > -1.0f && x < (float)cols && y > -1.0f && y < (float)rows)) return border; /* both taps outside */
+    int x0 = (int)x, y0 = (int)y;
+    x0 -= x < (float)x0; /* floor */
+    y0 -= y < (float)y0;
+    float fx = x - (float)x0, fy = y - (float)y0;
+    float v[4];
+    for (int k = 0; k < 4; k++) {
+        int xi = x0 + (k & 1), yi = y0 + (k >> 1);
+        v[k] = (xi >= 0 && xi < cols && yi >= 0 && yi < rows) ? src[(Py_ssize_t)yi * cols + xi] : border;
+    }
+    float top = v[0] * (1.0f - fx) + v[1] * fx;
+    float bottom = v[2] * (1.0f - fx) + v[3] * fx;
+    return top * (1.0f - fy) + bottom * fy;
+}
+
+/* ------------------------------------------------------------------------------------------ */
+/* Indentation: gaps from the rays, perspective, normalised interpolation, Winkler solve */
+
+#define FAR_MM 1000.0f
+
+/* Sorts ``n`` floats ascending (LSD radix sort, 4 passes of 8 bits, on their order-preserving bit
+ * patterns: linear in n, whatever the values). ``tmp``: n floats of scratch. */
+static void sort_floats(float *v, float *tmp, Py_ssize_t n) {
+    uint32_t *a = (uint32_t *)v, *b = (uint32_t *)tmp;
+    for (Py_ssize_t i = 0; i < n; i++) a[i] = (a[i] & 0x80000000u) ? ~a[i] : (a[i] | 0x80000000u);
+    Py_ssize_t count[256];
+    for (int s = 0; s < 32; s += 8) {
+        memset(count, 0, sizeof(count));
+        for (Py_ssize_t i = 0; i < n; i++) count[(a[i] >> s) & 255u]++;
+        Py_ssize_t total = 0;
+        for (int k = 0; k < 256; k++) {
+            Py_ssize_t c = count[k];
+            count[k] = total;
+            total += c;
+        }
+        for (Py_ssize_t i = 0; i < n; i++) b[count[(a[i] >> s) & 255u]++] = a[i];
+        uint32_t *t = a;
+        a = b;
+        b = t;
+    }
+    /* four passes: the sorted keys are back in ``v`` */
+    for (Py_ssize_t i = 0; i < n; i++) a[i] = (a[i] & 0x80000000u) ? (a[i] & 0x7fffffffu) : ~a[i];
+}
+
+/* The Winkler layer's rigid offset for one pad from its ``n`` gaps: the water level s with
+ * sum(max(s - g, 0)) = volume (> 0), capped at the deepest gap plus the thickness (``envs.tactile``'s
+ * module docstring): sort the gaps, and the level if exactly the first k pixels carry load, (sum of
+ * their gaps + volume) / k (summed in double), is the answer for the first k where it stays below
+ * the next gap. Only the gaps below the cap can carry load (a level that reaches the cap is capped),
+ * so only those are sorted. ``work``: 2 n floats of scratch. */
+static float winkler_offset(const float *gap, Py_ssize_t n, double volume, float thickness, float *work) {
+    float g0 = gap[0];
+    for (Py_ssize_t i = 1; i < n; i++) g0 = gap[i] < g0 ? gap[i] : g0;
+    double cap = (double)g0 + (double)thickness;
+    Py_ssize_t m = 0;
+    for (Py_ssize_t i = 0; i < n; i++)
+        if ((double)gap[i] < cap) work[m++] = gap[i];
+    sort_floats(work, work + n, m);
+    double sum = 0.0;
+    for (Py_ssize_t k = 0; k < m; k++) {
+        sum += (double)work[k];
+        double s = (sum + volume) / (double)(k + 1);
+        if (k + 1 < m && s <= (double)work[k + 1]) return (float)s;
+        if (k + 1 == m) return (float)(s < cap ? s : cap); /* the next gap is at or beyond the cap */
+    }
+    return (float)cap; /* (not reached: the deepest gap is below the cap) */
+}
+
+/* Depths (n,) of one pad from its gaps (n,): ``work`` 2 n floats of scratch. */
+static void winkler_pad(const float *gap, Py_ssize_t n, double volume, float thickness, float *depth, float *work) {
+    if (!(volume > 0.0) || n < 1) {
+        memset(depth, 0, (size_t)n * sizeof(float));
+        return;
+    }
+    float offset = winkler_offset(gap, n, volume, thickness, work);
+    for (Py_ssize_t i = 0; i < n; i++) {
+        float d = offset - gap[i];
+        depth[i] = d < 0.0f ? 0.0f : (d > thickness ? thickness : d);
+    }
+}
+
+/* winkler(gap (P, N) f32, volume (P,) f64, thickness, out (P, N) f32) */
+static PyObject *py_winkler(PyObject *self, PyObject *args) {
+    PyObject *o_gap, *o_vol, *o_out;
+    Py_ssize_t pads, n;
+    float thickness;
+    if (!PyArg_ParseTuple(args, "OnnOfO", &o_gap, &pads, &n, &o_vol, &thickness, &o_out)) return NULL;
+    Buf b[4];
+    memset(b, 0, sizeof(b));
+    PyObject *result = NULL;
+    if (get_buf(o_gap, &b[0], 'f', pads * n, 0, "gap") || get_buf(o_vol, &b[1], 'd', pads, 0, "volume") ||
+        get_buf(o_out, &b[2], 'f', pads * n, 1, "out"))
+        goto done;
+    float *work = PyMem_Malloc((size_t)(2 * n > 1 ? 2 * n : 1) * sizeof(float));
+    if (!work) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    const float *gap = b[0].view.buf;
+    const double *vol = b[1].view.buf;
+    float *out = b[2].view.buf;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t p = 0; p < pads; p++) winkler_pad(gap + p * n, n, vol[p], thickness, out + p * n, work);
+    Py_END_ALLOW_THREADS
+    PyMem_Free(work);
+    result = Py_None;
+    Py_INCREF(result);
+done:
+    release(b, 4);
+    return result;
+}
+
+/* indent(dist (P, R) f64, geomid (P, R) i32, gap_a (P, R) f64, gap_b (P, R) f64, volume (P,) f64,
+ *        offsets (rows cols 2) f32, rr, rc, rows, cols, gap_floor, inv_surface, thickness,
+ *        out (P, rows, cols) f32)
+ * Per pad with volume > 0 (the others read zero): each ray's gap ``dist a - b`` (mm; 0 and weight 0
+ * for a miss), its perspective scale ``1 / (1 + max(gap, floor) inv_surface)``; per image pixel the
+ * scale bilinearly upsampled (at the pixel's own ray-grid position), the pixel's sample position
+ * ``centre + offset * scale`` (clamped to the grid), the (gap, weight) pair interpolated there
+ * (normalised interpolation: gap / weight, a miss where weight < 0.5), and the Winkler solve. */
+static PyObject *py_indent(PyObject *self, PyObject *args) {
+    PyObject *o_dist, *o_geom, *o_a, *o_b, *o_vol, *o_off, *o_out;
+    int rr, rc, rows, cols;
+    float gap_floor, inv_surface, thickness;
+    if (!PyArg_ParseTuple(args, "OOOOOOiiiifffO", &o_dist, &o_geom, &o_a, &o_b, &o_vol, &o_off, &rr, &rc, &rows, &cols,
+                          &gap_floor, &inv_surface, &thickness, &o_out))
+        return NULL;
+    Buf b[7];
+    memset(b, 0, sizeof(b));
+    PyObject *result = NULL;
+    Py_ssize_t pads = item_count(o_vol, sizeof(double), "volume");
+    if (pads < 0) goto done;
+    Py_ssize_t nr = (Py_ssize_t)rr * rc, ni = (Py_ssize_t)rows * cols;
+    if (rr < 1 || rc < 1 || rows < 1 || cols < 1) {
+        PyErr_Format(PyExc_ValueError, "indent: expected positive grid sizes, found rays %dx%d, image %dx%d; fix: check the pad's shape",
+                     rr, rc, rows, cols);
+        goto done;
+    }
+    if (get_buf(o_dist, &b[0], 'd', pads * nr, 0, "dist") || get_buf(o_geom, &b[1], 'i', pads * nr, 0, "geomid") ||
+        get_buf(o_a, &b[2], 'd', pads * nr, 0, "gap_a") || get_buf(o_b, &b[3], 'd', pads * nr, 0, "gap_b") ||
+        get_buf(o_vol, &b[4], 'd', pads, 0, "volume") || get_buf(o_off, &b[5], 'f', ni * 2, 0, "offsets") ||
+        get_buf(o_out, &b[6], 'f', pads * ni, 1, "out"))
+        goto done;
+    /* scratch: the (gap, weight) grids, the scale grid, the image's gaps, the sort's 2 N */
+    float *work = PyMem_Malloc((size_t)(3 * nr + 3 * ni) * sizeof(float));
+    if (!work) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    const double *dist = b[0].view.buf, *ga = b[2].view.buf, *gb = b[3].view.buf, *vol = b[4].view.buf;
+    const int32_t *geom = b[1].view.buf;
+    const float *off = b[5].view.buf;
+    float *out = b[6].view.buf;
+    Py_BEGIN_ALLOW_THREADS
+    float *g = work, *w = work + nr, *sc = work + 2 * nr, *gap = work + 3 * nr, *sort = gap + ni;
+    const float cx = 0.5f * (float)(rc - 1), cy = 0.5f * (float)(rr - 1);
+    const float hx = (float)(rc - 1), hy = (float)(rr - 1);
+    for (Py_ssize_t p = 0; p < pads; p++) {
+        float *depth = out + p * ni;
+        if (!(vol[p] > 0.0)) {
+            memset(depth, 0, (size_t)ni * sizeof(float));
+            continue;
+        }
+        const double *d = dist + p * nr, *a = ga + p * nr, *bb = gb + p * nr;
+        const int32_t *id = geom + p * nr;
+        for (Py_ssize_t i = 0; i < nr; i++) {
+            int hit = id[i] >= 0;
+            float gi = hit ? (float)(d[i] * a[i] - bb[i]) : 0.0f;
+            g[i] = gi;
+            w[i] = hit ? 1.0f : 0.0f;
+            float s = (gi > gap_floor ? gi : gap_floor) * inv_surface + 1.0f;
+            sc[i] = 1.0f / s;
+        }
+        for (Py_ssize_t i = 0; i < ni; i++) {
+            float ox = off[2 * i], oy = off[2 * i + 1];
+            float px = cx + ox, py = cy + oy; /* the pixel's own position in the ray grid */
+            px = px < 0.0f ? 0.0f : (px > hx ? hx : px);
+            py = py < 0.0f ? 0.0f : (py > hy ? hy : py);
+            float s = sample_clamped(sc, rr, rc, px, py);
+            float x = cx + ox * s, y = cy + oy * s;
+            x = x < 0.0f ? 0.0f : (x > hx ? hx : x);
+            y = y < 0.0f ? 0.0f : (y > hy ? hy : y);
+            float weight = sample_clamped(w, rr, rc, x, y);
+            gap[i] = weight < 0.5f ? FAR_MM : sample_clamped(g, rr, rc, x, y) / weight;
+        }
+        winkler_pad(gap, ni, vol[p], thickness, depth, sort);
+    }
+    Py_END_ALLOW_THREADS
+    PyMem_Free(work);
+    result = Py_None;
+    Py_INCREF(result);
+done:
+    release(b, 7);
+    return result;
+}
+
+/* ------------------------------------------------------------------------------------------ */
+/* Shear */
+
+/* The affine field of pad p at pixel i: ``c[0] x + c[1] z + c[2]`` for the x and the z component
+ * (``coeffs`` (3, 2 P): columns 2 p and 2 p + 1). */
+#define AFFINE(c, pads, p, k, x, z) ((c)[2 * (p) + (k)] * (x) + (c)[2 * (pads) + 2 * (p) + (k)] * (z) + (c)[4 * (pads) + 2 * (p) + (k)])
+
+/* shear_peaks(depth (P, N) f32, coeffs (3, 2 P) f32, x (N,) f32, z (N,) f32, out (P,) f64):
+ * each pad's largest displacement (mm) inside its contact (depth > 0), 0 without contact. */
+static PyObject *py_shear_peaks(PyObject *self, PyObject *args) {
+    PyObject *o_depth, *o_c, *o_x, *o_z, *o_out;
+    Py_ssize_t pads, n;
+    if (!PyArg_ParseTuple(args, "OOOOnnO", &o_depth, &o_c, &o_x, &o_z, &pads, &n, &o_out)) return NULL;
+    Buf b[5];
+    memset(b, 0, sizeof(b));
+    PyObject *result = NULL;
+    if (get_buf(o_depth, &b[0], 'f', pads * n, 0, "depth") || get_buf(o_c, &b[1], 'f', 6 * pads, 0, "coeffs") ||
+        get_buf(o_x, &b[2], 'f', n, 0, "x") || get_buf(o_z, &b[3], 'f', n, 0, "z") || get_buf(o_out, &b[4], 'd', pads, 1, "out"))
+        goto done;
+    const float *depth = b[0].view.buf, *c = b[1].view.buf, *x = b[2].view.buf, *z = b[3].view.buf;
+    double *out = b[4].view.buf;
+    for (Py_ssize_t p = 0; p < pads; p++) {
+        float peak = 0.0f;
+        const float *d = depth + p * n;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            if (!(d[i] > 0.0f)) continue;
+            float ux = AFFINE(c, pads, p, 0, x[i], z[i]), uz = AFFINE(c, pads, p, 1, x[i], z[i]);
+            float norm2 = ux * ux + uz * uz;
+            if (norm2 > peak) peak = norm2;
+        }
+        out[p] = (double)sqrtf(peak);
+    }
+    result = Py_None;
+    Py_INCREF(result);
+done:
+    release(b, 5);
+    return result;
+}
+
+/* The 5 x 5 chamfer distance (OpenCV's DIST_L2 mask 5: steps 1, 1.4, 2.1969, summed in float32 as
+ * OpenCV does) from each pixel to the nearest one with ``depth > 0``, (rows, cols) f32 in pixels;
+ * ``pad``: (rows + 4) (cols + 4) floats of scratch. */
+static void chamfer5(const float *depth, int rows, int cols, float *dist, float *pad) {
+    const float a = 1.0f, bd = 1.4f, c = 2.1969f, far = 1.0e30f;
+    int W = cols + 4;
+    for (int i = 0; i < (rows + 4) * W; i++) pad[i] = far;
+    for (int r = 0; r < rows; r++)
+        for (int q = 0; q < cols; q++) pad[(r + 2) * W + q + 2] = depth[r * cols + q] > 0.0f ? 0.0f : far;
+    for (int r = 2; r < rows + 2; r++) /* forward: neighbours above and to the left */
+        for (int q = 2; q < cols + 2; q++) {
+            float *v = pad + r * W + q, m = *v, t;
+#define RELAX(dr, dq, wt) t = v[(dr) * W + (dq)] + (wt); if (t < m) m = t;
+            RELAX(-2, -1, c) RELAX(-2, 1, c) RELAX(-1, -2, c) RELAX(-1, -1, bd) RELAX(-1, 0, a) RELAX(-1, 1, bd)
+            RELAX(-1, 2, c) RELAX(0, -1, a)
+            *v = m;
+        }
+    for (int r = rows + 1; r >= 2; r--) /* backward: below and to the right */
+        for (int q = cols + 1; q >= 2; q--) {
+            float *v = pad + r * W + q, m = *v, t;
+            RELAX(2, 1, c) RELAX(2, -1, c) RELAX(1, 2, c) RELAX(1, 1, bd) RELAX(1, 0, a) RELAX(1, -1, bd) RELAX(1, -2, c)
+            RELAX(0, 1, a)
+#undef RELAX
+            *v = m;
+        }
+    for (int r = 0; r < rows; r++)
+        for (int q = 0; q < cols; q++) dist[r * cols + q] = pad[(r + 2) * W + q + 2];
+}
+
+/* shear_field(depth (P, rows, cols) f32, coeffs (3, 2 P) f32, gain (P,) f32, x (N,) f32,
+ *             z (N,) f32, weights (K,) f32, steps, limit, rows, cols, out (P, N, 2) f32)
+ * Each pad's field: the affine displacement times ``gain`` (0: no live field, zero), multiplied
+ * outside the contact by ``weights[floor(steps dist)]`` (the table's last entry beyond it; dist the
+ * chamfer distance in pixels to the contact), clipped to +-limit, (x, z) interleaved. */
+static PyObject *py_shear_field(PyObject *self, PyObject *args) {
+    PyObject *o_depth, *o_c, *o_g, *o_x, *o_z, *o_wt, *o_out;
+    Py_ssize_t pads;
+    int steps, rows, cols;
+    float limit;
+    if (!PyArg_ParseTuple(args, "OOOOOOnifiiO", &o_depth, &o_c, &o_g, &o_x, &o_z, &o_wt, &pads, &steps, &limit, &rows, &cols,
+                          &o_out))
+        return NULL;
+    Buf b[7];
+    memset(b, 0, sizeof(b));
+    PyObject *result = NULL;
+    Py_ssize_t n = (Py_ssize_t)rows * cols;
+    Py_ssize_t nw = item_count(o_wt, sizeof(float), "weights");
+    if (nw < 0) goto done;
+    if (nw < 1 || rows < 1 || cols < 1) {
+        PyErr_Format(PyExc_ValueError, "shear_field: expected a non-empty weight table and image, found %zd weights, %dx%d; fix: check ShearFields",
+                     nw, rows, cols);
+        goto done;
+    }
+    if (get_buf(o_depth, &b[0], 'f', pads * n, 0, "depth") || get_buf(o_c, &b[1], 'f', 6 * pads, 0, "coeffs") ||
+        get_buf(o_g, &b[2], 'f', pads, 0, "gain") || get_buf(o_x, &b[3], 'f', n, 0, "x") || get_buf(o_z, &b[4], 'f', n, 0, "z") ||
+        get_buf(o_wt, &b[5], 'f', nw, 0, "weights") || get_buf(o_out, &b[6], 'f', pads * n * 2, 1, "out"))
+        goto done;
+    float *work = PyMem_Malloc((size_t)(n + (rows + 4) * (cols + 4)) * sizeof(float));
+    if (!work) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    const float *depth = b[0].view.buf, *c = b[1].view.buf, *gain = b[2].view.buf, *x = b[3].view.buf, *z = b[4].view.buf;
+    const float *wt = b[5].view.buf;
+    float *out = b[6].view.buf;
+    const float fsteps = (float)steps, last = (float)(nw - 1);
+    Py_BEGIN_ALLOW_THREADS
+    float *dist = work, *pad = work + n;
+    for (Py_ssize_t p = 0; p < pads; p++) {
+        const float *d = depth + p * n;
+        float *u = out + p * n * 2, k = gain[p];
+        if (k == 0.0f) {
+            memset(u, 0, (size_t)n * 2 * sizeof(float));
+            continue;
+        }
+        int all = 1;
+        for (Py_ssize_t i = 0; i < n && all; i++) all = d[i] > 0.0f;
+        if (!all) chamfer5(d, rows, cols, dist, pad);
+        for (Py_ssize_t i = 0; i < n; i++) {
+            float ux = AFFINE(c, pads, p, 0, x[i], z[i]), uz = AFFINE(c, pads, p, 1, x[i], z[i]);
+            if (k != 1.0f) {
+                ux *= k;
+                uz *= k;
+            }
+            if (!all) {
+                float f = dist[i] * fsteps; /* the table's bin, truncated; beyond the table its last entry */
+                float wgt = wt[f < last ? (Py_ssize_t)f : nw - 1];
+                ux *= wgt;
+                uz *= wgt;
+            }
+            u[2 * i] = ux < -limit ? -limit : (ux > limit ? limit : ux);
+            u[2 * i + 1] = uz < -limit ? -limit : (uz > limit ? limit : uz);
+        }
+    }
+    Py_END_ALLOW_THREADS
+    PyMem_Free(work);
+    result = Py_None;
+    Py_INCREF(result);
+done:
+    release(b, 7);
+    return result;
+}
+
+/* ------------------------------------------------------------------------------------------ */
+/* Shading and markers */
+
+/* The Phong model's constants (``envs.gel_shading``): lights red (0, A, C), green (A, 0, C), blue
+ * (0, -A, C), A = 1 / sqrt(1 + 0.344^2), C = 0.344 A; 155 (0.6 max(n.L, 0) + 0.1 max(R.V, 0)^5). */
+static float LIGHT_A, LIGHT_C;
+#define COLOUR 155.0f
+#define KD 0.6f
+#define KS 0.1f
+
+/* One light's Phong intensity from its n.L and 2 n_z (R.V = 2 (n.L) n_z - L_z with V = (0, 0, 1)). */
+static inline float phong1(float ndl, float nz2) {
+    float rv = ndl * nz2 - LIGHT_C;
+    rv = rv > 1e-6f ? rv : 1e-6f; /* (not 0: its 5th power would be subnormal, and slow) */
+    float sq = rv * rv;
+    float diffuse = ndl > 0.0f ? ndl : 0.0f;
+    return (KD * diffuse + KS * (sq * sq * rv)) * COLOUR;
+}
+
+/* The three lights' Phong intensities of the unit normal (nx, ny, nz): red, green, blue. */
+static inline void phong(float nx, float ny, float nz, float *r, float *g, float *b) {
+    float cz = LIGHT_C * nz, nz2 = nz + nz;
+    *r = phong1(LIGHT_A * ny + cz, nz2);
+    *g = phong1(LIGHT_A * nx + cz, nz2);
+    *b = phong1(-(LIGHT_A * ny) + cz, nz2);
+}
+
+/* The correlation of each row of ``src`` (h, w) with ``taps`` (odd) weights, borders replicated,
+ * into ``dst``; ``line``: w + taps - 1 floats of scratch. Each output sums its taps in order from
+ * 0.0f (the loops run over the pixels innermost, so that they vectorise without reordering a sum). */
+static void filter_rows(const float *src, float *dst, int h, int w, const float *kern, int taps, float *line) {
+    int half = taps / 2;
+    for (int r = 0; r < h; r++) {
+        const float *s = src + (Py_ssize_t)r * w;
+        float *o = dst + (Py_ssize_t)r * w;
+        for (int j = 0; j < w + 2 * half; j++) {
+            int q = j - half;
+            line[j] = s[q < 0 ? 0 : (q >= w ? w - 1 : q)];
+        }
+        for (int q = 0; q < w; q++) o[q] = 0.0f;
+        for (int t = 0; t < taps; t++) {
+            const float k = kern[t], *l = line + t;
+            for (int q = 0; q < w; q++) o[q] += k * l[q];
+        }
+    }
+}
+
+/* The same along the columns of ``src`` (h, w): whole rows at a time. */
+static void filter_cols(const float *src, float *dst, int h, int w, const float *kern, int taps) {
+    int half = taps / 2;
+    for (int r = 0; r < h; r++) {
+        float *o = dst + (Py_ssize_t)r * w;
+        for (int q = 0; q < w; q++) o[q] = 0.0f;
+        for (int t = 0; t < taps; t++) {
+            int rr = r + t - half;
+            rr = rr < 0 ? 0 : (rr >= h ? h - 1 : rr);
+            const float k = kern[t], *l = src + (Py_ssize_t)rr * w;
+            for (int q = 0; q < w; q++) o[q] += k * l[q];
+        }
+    }
+}
+
+/* Per pixel of the slopes (sx, sy), mm per mm: the normal normalise(sx, sy, 1) and its Phong
+ * shading minus a flat gel's, into three planes (one loop that vectorises). */
+static void shade_normals(const float *restrict sx, const float *restrict sy, float *restrict r, float *restrict g,
+                          float *restrict b, Py_ssize_t n, const float flat[3]) {
+    const float f0 = flat[0], f1 = flat[1], f2 = flat[2];
+    for (Py_ssize_t i = 0; i < n; i++) {
+        float gx = sx[i], gy = sy[i];
+        float nz = 1.0f / sqrtf(gx * gx + gy * gy + 1.0f);
+        float vr, vg, vb;
+        phong(gx * nz, gy * nz, nz, &vr, &vg, &vb);
+        r[i] = vr - f0;
+        g[i] = vg - f1;
+        b[i] = vb - f2;
+    }
+}
+
+/* shade(depth (P, h, w) f32, shear (P, h, w, 2) f32 or None, noise (P h w 3,) i16 or None,
+ *       background (h, w, 3) f32, factor (h, w) f32, inv_pitch_col, inv_pitch_row,
+ *       smooth_c, slope_c, smooth_r, slope_r (taps each, f32), tint_contact (3,), tint_per_mm (3,)
+ *       f32, tint_depth_mm, h, w, out (P, h, w, 3) u8)
+ * Per pixel: the slopes of the blurred indentation (sx = slope_c along the columns then smooth_r
+ * along the rows; sy = smooth_c then slope_r), the normal (sx, sy, 1) normalised, its Phong
+ * shading minus a flat gel's, the tint of the depth subtracted, the background added, times the
+ * marker factor sampled at x - u(x) (1 outside the image), plus the noise, rounded to the nearest
+ * integer (half to even) and saturated to [0, 255]. */
+static PyObject *py_shade(PyObject *self, PyObject *args) {
+    PyObject *o_depth, *o_shear, *o_noise, *o_bg, *o_fac, *o_k[4], *o_tc, *o_tm, *o_out;
+    float inv_pc, inv_pr, tint_depth;
+    int h, w;
+    if (!PyArg_ParseTuple(args, "OOOOOffOOOOOOfiiO", &o_depth, &o_shear, &o_noise, &o_bg, &o_fac, &inv_pc, &inv_pr, &o_k[0],
+                          &o_k[1], &o_k[2], &o_k[3], &o_tc, &o_tm, &tint_depth, &h, &w, &o_out))
+        return NULL;
+    Buf b[13];
+    memset(b, 0, sizeof(b));
+    PyObject *result = NULL;
+    Py_ssize_t n = (Py_ssize_t)h * w, pads = item_count(o_depth, sizeof(float), "depth");
+    if (pads < 0) goto done;
+    pads = n > 0 ? pads / n : 0;
+    if (pads < 1) {
+        PyErr_Format(PyExc_ValueError, "shade: expected at least one %dx%d indentation map; fix: pass (P, h, w) float32", h, w);
+        goto done;
+    }
+    int taps[4];
+    for (int k = 0; k < 4; k++) {
+        Py_ssize_t t = item_count(o_k[k], sizeof(float), "kernel");
+        if (t < 0) goto done;
+        taps[k] = (int)t;
+        if (taps[k] % 2 == 0) {
+            PyErr_Format(PyExc_ValueError, "shade: expected kernels of an odd number of taps, found %d; fix: check _blur_kernels", taps[k]);
+            goto done;
+        }
+    }
+    int has_shear = o_shear != Py_None, has_noise = o_noise != Py_None;
+    if (get_buf(o_depth, &b[0], 'f', pads * n, 0, "depth") ||
+        (has_shear && get_buf(o_shear, &b[1], 'f', pads * n * 2, 0, "shear")) ||
+        (has_noise && get_buf(o_noise, &b[2], 'h', pads * n * 3, 0, "noise")) ||
+        get_buf(o_bg, &b[3], 'f', n * 3, 0, "background") || get_buf(o_fac, &b[4], 'f', n, 0, "factor") ||
+        get_buf(o_k[0], &b[5], 'f', taps[0], 0, "smooth_c") || get_buf(o_k[1], &b[6], 'f', taps[1], 0, "slope_c") ||
+        get_buf(o_k[2], &b[7], 'f', taps[2], 0, "smooth_r") || get_buf(o_k[3], &b[8], 'f', taps[3], 0, "slope_r") ||
+        get_buf(o_tc, &b[9], 'f', 3, 0, "tint_contact") || get_buf(o_tm, &b[10], 'f', 3, 0, "tint_per_mm") ||
+        get_buf(o_out, &b[11], 'B', pads * n * 3, 1, "out"))
+        goto done;
+    int max_taps = 0;
+    for (int k = 0; k < 4; k++) max_taps = taps[k] > max_taps ? taps[k] : max_taps;
+    float *work = PyMem_Malloc((size_t)(9 * n + w + max_taps) * sizeof(float));
+    if (!work) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    const float *depth = b[0].view.buf, *shear = has_shear ? b[1].view.buf : NULL, *bg = b[3].view.buf, *fac = b[4].view.buf;
+    const int16_t *noise = has_noise ? b[2].view.buf : NULL;
+    const float *smooth_c = b[5].view.buf, *slope_c = b[6].view.buf, *smooth_r = b[7].view.buf, *slope_r = b[8].view.buf;
+    const float *tc = b[9].view.buf, *tm = b[10].view.buf;
+    uint8_t *out = b[11].view.buf;
+    Py_BEGIN_ALLOW_THREADS
+    float *rx = work, *ry = work + n, *sx = work + 2 * n, *sy = work + 3 * n, *ex = work + 4 * n, *mk = work + 5 * n;
+    float *shade3[3] = {work + 6 * n, work + 7 * n, work + 8 * n}, *line = work + 9 * n;
+    float flat[3];
+    phong(0.0f, 0.0f, 1.0f, &flat[0], &flat[1], &flat[2]);
+    const float neg_inv_depth = -1.0f / tint_depth, magic = 12582912.0f; /* 1.5 2^23: adding it rounds to an integer */
+    for (Py_ssize_t p = 0; p < pads; p++) {
+        const float *d = depth + p * n;
+        filter_rows(d, rx, h, w, slope_c, taps[1], line); /* the slope along x: the difference along the columns, */
+        filter_cols(rx, sx, h, w, smooth_r, taps[2]);      /* the blur along the rows */
+        filter_rows(d, ry, h, w, smooth_c, taps[0], line); /* the slope along y */
+        filter_cols(ry, sy, h, w, slope_r, taps[3]);
+        shade_normals(sx, sy, shade3[0], shade3[1], shade3[2], n, flat);
+        for (Py_ssize_t i = 0; i < n; i++) ex[i] = d[i] > 0.0f ? 1.0f - expf(d[i] * neg_inv_depth) : 0.0f;
+        const float *u = shear ? shear + p * n * 2 : NULL;
+        if (u) {
+            for (int r = 0; r < h; r++)
+                for (int q = 0; q < w; q++) {
+                    Py_ssize_t i = (Py_ssize_t)r * w + q;
+                    mk[i] = sample_constant(fac, h, w, (float)q - u[2 * i] * inv_pc, (float)r - u[2 * i + 1] * inv_pr, 1.0f);
+                }
+        } else {
+            memcpy(mk, fac, (size_t)n * sizeof(float));
+        }
+        const int16_t *nz16 = noise ? noise + p * n * 3 : NULL;
+        uint8_t *o = out + p * n * 3;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            for (int k = 0; k < 3; k++) {
+                float tint = tc[k] * ex[i] + tm[k] * d[i];
+                float v = (shade3[k][i] - tint + bg[3 * i + k]) * mk[i];
+                if (nz16) v += (float)nz16[3 * i + k];
+                /* saturated to [0, 255] (integers, so before or after the rounding alike), then rounded
+                 * to the nearest integer, half to even (the default rounding mode, by the magic number) */
+                v = v > 0.0f ? v : 0.0f;
+                v = v < 255.0f ? v : 255.0f;
+                o[3 * i + k] = (uint8_t)(int)((v + magic) - magic);
+            }
+        }
+    }
+    Py_END_ALLOW_THREADS
+    PyMem_Free(work);
+    result = Py_None;
+    Py_INCREF(result);
+done:
+    release(b, 13);
+    return result;
+}
+
+/* warp(src (h, w) f32, shear (P, h, w, 2) f32, inv_pitch_col, inv_pitch_row, border, h, w,
+ *      out (P, h, w) f32): ``src`` sampled bilinearly at x - u(x) for each field (taps outside
+ * read ``border``): the markers carried by the shear, as ``shade`` carries them. */
+static PyObject *py_warp(PyObject *self, PyObject *args) {
+    PyObject *o_src, *o_shear, *o_out;
+    float inv_pc, inv_pr, border;
+    int h, w;
+    Py_ssize_t pads;
+    if (!PyArg_ParseTuple(args, "OOnfffiiO", &o_src, &o_shear, &pads, &inv_pc, &inv_pr, &border, &h, &w, &o_out)) return NULL;
+    Buf b[3];
+    memset(b, 0, sizeof(b));
+    PyObject *result = NULL;
+    Py_ssize_t n = (Py_ssize_t)h * w;
+    if (get_buf(o_src, &b[0], 'f', n, 0, "src") || get_buf(o_shear, &b[1], 'f', pads * n * 2, 0, "shear") ||
+        get_buf(o_out, &b[2], 'f', pads * n, 1, "out"))
+        goto done;
+    const float *src = b[0].view.buf, *u = b[1].view.buf;
+    float *out = b[2].view.buf;
+    for (Py_ssize_t p = 0; p < pads; p++)
+        for (int r = 0; r < h; r++)
+            for (int q = 0; q < w; q++) {
+                Py_ssize_t i = p * n + (Py_ssize_t)r * w + q;
+                out[i] = sample_constant(src, h, w, (float)q - u[2 * i] * inv_pc, (float)r - u[2 * i + 1] * inv_pr, border);
+            }
+    result = Py_None;
+    Py_INCREF(result);
+done:
+    release(b, 3);
+    return result;
+}
+
+static PyMethodDef methods[] = {
+    {"indent", py_indent, METH_VARARGS, "Indentation maps of the pads from their rays (see the C source)."},
+    {"winkler", py_winkler, METH_VARARGS, "The Winkler layer's depths from gaps and volumes (see the C source)."},
+    {"shear_peaks", py_shear_peaks, METH_VARARGS, "Each pad's largest displacement inside its contact."},
+    {"shear_field", py_shear_field, METH_VARARGS, "The pads' shear fields: affine, decayed, clipped."},
+    {"shade", py_shade, METH_VARARGS, "Tactile RGB images from indentation, shear and noise."},
+    {"warp", py_warp, METH_VARARGS, "An image carried by shear fields (backward warp)."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_sensor", "The gel sensor's per-step chains in C.", -1, methods};
+
+PyMODINIT_FUNC PyInit__sensor(void) {
+    LIGHT_A = (float)(1.0 / sqrt(1.0 + 0.344 * 0.344));
+    LIGHT_C = 0.344f * LIGHT_A;
+    return PyModule_Create(&module);
+}
