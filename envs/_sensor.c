@@ -70,6 +70,25 @@ static void release(Buf *bufs, int n) {
         if (bufs[i].held) PyBuffer_Release(&bufs[i].view);
 }
 
+/* One scratch buffer for every call, kept and grown as needed: the calls hold the GIL (they are a
+ * few microseconds) and never nest, and a buffer allocated afresh each call faulted its pages in
+ * again every step (glibc returns the freed top of the heap to the system). */
+static float *scratch_buf = NULL;
+static size_t scratch_len = 0;
+
+static float *scratch(size_t floats) {
+    if (floats > scratch_len) {
+        float *buf = PyMem_Realloc(scratch_buf, floats * sizeof(float));
+        if (!buf) {
+            PyErr_NoMemory();
+            return NULL;
+        }
+        scratch_buf = buf;
+        scratch_len = floats;
+    }
+    return scratch_buf;
+}
+
 /* ------------------------------------------------------------------------------------------ */
 /* Bilinear sampling (OpenCV's INTER_LINEAR weights, exact) */
 
@@ -101,6 +120,22 @@ static inline float sample_constant(const float *src, int rows, int cols, float 
     float top = v[0] * (1.0f - fx) + v[1] * fx;
     float bottom = v[2] * (1.0f - fx) + v[3] * fx;
     return top * (1.0f - fy) + bottom * fy;
+}
+
+/* ``sample_constant`` of an image ``src`` (rows, cols) whose outer ``margin`` pixels hold ``border``
+ * (so that the usual sample needs no test per tap), at (x, y) of the image inside the margin. */
+static inline float sample_padded(const float *src, int rows, int cols, int margin, float x, float y, float border) {
+    x += (float)margin;
+    y += (float)margin;
+    if (x >= 0.0f && x < (float)(cols - 1) && y >= 0.0f && y < (float)(rows - 1)) {
+        int x0 = (int)x, y0 = (int)y;
+        float fx = x - (float)x0, fy = y - (float)y0;
+        const float *r0 = src + (Py_ssize_t)y0 * cols + x0, *r1 = r0 + cols;
+        float top = r0[0] * (1.0f - fx) + r0[1] * fx;
+        float bottom = r1[0] * (1.0f - fx) + r1[1] * fx;
+        return top * (1.0f - fy) + bottom * fy;
+    }
+    return sample_constant(src, rows, cols, x, y, border);
 }
 
 /* ------------------------------------------------------------------------------------------ */
@@ -181,18 +216,12 @@ static PyObject *py_winkler(PyObject *self, PyObject *args) {
     if (get_buf(o_gap, &b[0], 'f', pads * n, 0, "gap") || get_buf(o_vol, &b[1], 'd', pads, 0, "volume") ||
         get_buf(o_out, &b[2], 'f', pads * n, 1, "out"))
         goto done;
-    float *work = PyMem_Malloc((size_t)(2 * n > 1 ? 2 * n : 1) * sizeof(float));
-    if (!work) {
-        PyErr_NoMemory();
-        goto done;
-    }
+    float *work = scratch((size_t)(2 * n > 1 ? 2 * n : 1));
+    if (!work) goto done;
     const float *gap = b[0].view.buf;
     const double *vol = b[1].view.buf;
     float *out = b[2].view.buf;
-    Py_BEGIN_ALLOW_THREADS
     for (Py_ssize_t p = 0; p < pads; p++) winkler_pad(gap + p * n, n, vol[p], thickness, out + p * n, work);
-    Py_END_ALLOW_THREADS
-    PyMem_Free(work);
     result = Py_None;
     Py_INCREF(result);
 done:
@@ -232,16 +261,12 @@ static PyObject *py_indent(PyObject *self, PyObject *args) {
         get_buf(o_out, &b[6], 'f', pads * ni, 1, "out"))
         goto done;
     /* scratch: the (gap, weight) grids, the scale grid, the image's gaps, the sort's 2 N */
-    float *work = PyMem_Malloc((size_t)(3 * nr + 3 * ni) * sizeof(float));
-    if (!work) {
-        PyErr_NoMemory();
-        goto done;
-    }
+    float *work = scratch((size_t)(3 * nr + 3 * ni));
+    if (!work) goto done;
     const double *dist = b[0].view.buf, *ga = b[2].view.buf, *gb = b[3].view.buf, *vol = b[4].view.buf;
     const int32_t *geom = b[1].view.buf;
     const float *off = b[5].view.buf;
     float *out = b[6].view.buf;
-    Py_BEGIN_ALLOW_THREADS
     float *g = work, *w = work + nr, *sc = work + 2 * nr, *gap = work + 3 * nr, *sort = gap + ni;
     const float cx = 0.5f * (float)(rc - 1), cy = 0.5f * (float)(rr - 1);
     const float hx = (float)(rc - 1), hy = (float)(rr - 1);
@@ -275,8 +300,6 @@ static PyObject *py_indent(PyObject *self, PyObject *args) {
         }
         winkler_pad(gap, ni, vol[p], thickness, depth, sort);
     }
-    Py_END_ALLOW_THREADS
-    PyMem_Free(work);
     result = Py_None;
     Py_INCREF(result);
 done:
@@ -323,33 +346,115 @@ done:
     return result;
 }
 
+/* shear_pose(pad_mat (9,) f64, pad_pos (3,) f64, body_mat (9,) f64, body_pos (3,) f64,
+ *            rot (9,) f64, pos (3,) f64): the body's rotation and position (mm) in the pad's frame,
+ * rot = Rpad^T Rbody, pos = Rpad^T (xbody - xpad) 1000 (row-major 3 x 3 matrices). */
+static PyObject *py_shear_pose(PyObject *self, PyObject *args) {
+    PyObject *o[6];
+    if (!PyArg_ParseTuple(args, "OOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5])) return NULL;
+    Buf b[6];
+    memset(b, 0, sizeof(b));
+    PyObject *result = NULL;
+    static const char *names[6] = {"pad_mat", "pad_pos", "body_mat", "body_pos", "rot", "pos"};
+    for (int i = 0; i < 6; i++)
+        if (get_buf(o[i], &b[i], 'd', i % 2 ? 3 : 9, i >= 4, names[i])) goto done;
+    const double *rp = b[0].view.buf, *xp = b[1].view.buf, *rb = b[2].view.buf, *xb = b[3].view.buf;
+    double *rot = b[4].view.buf, *pos = b[5].view.buf;
+    double rel[3] = {(xb[0] - xp[0]) * 1000.0, (xb[1] - xp[1]) * 1000.0, (xb[2] - xp[2]) * 1000.0};
+    for (int i = 0; i < 3; i++) {
+        for (int j = 0; j < 3; j++) rot[3 * i + j] = rp[i] * rb[j] + rp[3 + i] * rb[3 + j] + rp[6 + i] * rb[6 + j];
+        pos[i] = rp[i] * rel[0] + rp[3 + i] * rel[1] + rp[6 + i] * rel[2];
+    }
+    result = Py_None;
+    Py_INCREF(result);
+done:
+    release(b, 6);
+    return result;
+}
+
+/* shear_coeffs(r0 (9,) f64, c0 (3,) f64, rot (9,) f64, pos (3,) f64, surface_y, p, pads,
+ *              coeffs (3, 2 P) f32): pad p's displacement u = q - q0 (x and z) of a surface point
+ * q = (x, surface_y, z), q0 = m q + t, m = R0 R^T, t = c0 - m c, as an affine map of (x, z, 1)
+ * into columns 2 p, 2 p + 1 of ``coeffs``. */
+static PyObject *py_shear_coeffs(PyObject *self, PyObject *args) {
+    PyObject *o[4], *o_out;
+    double y;
+    Py_ssize_t p, pads;
+    if (!PyArg_ParseTuple(args, "OOOOdnnO", &o[0], &o[1], &o[2], &o[3], &y, &p, &pads, &o_out)) return NULL;
+    Buf b[5];
+    memset(b, 0, sizeof(b));
+    PyObject *result = NULL;
+    static const char *names[4] = {"r0", "c0", "rot", "pos"};
+    for (int i = 0; i < 4; i++)
+        if (get_buf(o[i], &b[i], 'd', i % 2 ? 3 : 9, 0, names[i])) goto done;
+    if (get_buf(o_out, &b[4], 'f', 6 * pads, 1, "coeffs")) goto done;
+    if (p < 0 || p >= pads) {
+        PyErr_Format(PyExc_ValueError, "shear_coeffs: expected a pad index in [0, %zd), found %zd; fix: pass the pad's index", pads, p);
+        goto done;
+    }
+    const double *r0 = b[0].view.buf, *c0 = b[1].view.buf, *r = b[2].view.buf, *c = b[3].view.buf;
+    float *out = b[4].view.buf;
+    double m[9], t[3];
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) m[3 * i + j] = r0[3 * i] * r[3 * j] + r0[3 * i + 1] * r[3 * j + 1] + r0[3 * i + 2] * r[3 * j + 2];
+    for (int i = 0; i < 3; i++) t[i] = c0[i] - (m[3 * i] * c[0] + m[3 * i + 1] * c[1] + m[3 * i + 2] * c[2]);
+    float *row0 = out + 2 * p, *row1 = out + 2 * pads + 2 * p, *row2 = out + 4 * pads + 2 * p;
+    row0[0] = (float)(1.0 - m[0]), row0[1] = (float)(-m[6]);
+    row1[0] = (float)(-m[2]), row1[1] = (float)(1.0 - m[8]);
+    row2[0] = (float)(-m[1] * y - t[0]), row2[1] = (float)(-m[7] * y - t[2]);
+    result = Py_None;
+    Py_INCREF(result);
+done:
+    release(b, 5);
+    return result;
+}
+
 /* The 5 x 5 chamfer distance (OpenCV's DIST_L2 mask 5: steps 1, 1.4, 2.1969, summed in float32 as
- * OpenCV does) from each pixel to the nearest one with ``depth > 0``, (rows, cols) f32 in pixels;
- * ``pad``: (rows + 4) (cols + 4) floats of scratch. */
-static void chamfer5(const float *depth, int rows, int cols, float *dist, float *pad) {
+ * OpenCV does) from each pixel to the nearest one with ``depth > 0``, (rows, cols) f32 in pixels,
+ * for ``k`` maps at once (``depths[j]`` -> ``dists[j]``); ``pad``: k (rows + 4) (cols + 4) floats
+ * of scratch. Each pass runs row by row: first the neighbours in the rows already done (across the
+ * whole row, so that it vectorises), then the one in the same row, in scan order, the k maps'
+ * scans side by side (each scan is a chain of dependent operations: together they overlap). A
+ * minimum does not round, so the order in which the candidates meet does not change it. */
+static void chamfer5(const float *const *depths, float *const *dists, int k, int rows, int cols, float *pad) {
     const float a = 1.0f, bd = 1.4f, c = 2.1969f, far = 1.0e30f;
-    int W = cols + 4;
-    for (int i = 0; i < (rows + 4) * W; i++) pad[i] = far;
-    for (int r = 0; r < rows; r++)
-        for (int q = 0; q < cols; q++) pad[(r + 2) * W + q + 2] = depth[r * cols + q] > 0.0f ? 0.0f : far;
-    for (int r = 2; r < rows + 2; r++) /* forward: neighbours above and to the left */
-        for (int q = 2; q < cols + 2; q++) {
-            float *v = pad + r * W + q, m = *v, t;
-#define RELAX(dr, dq, wt) t = v[(dr) * W + (dq)] + (wt); if (t < m) m = t;
-            RELAX(-2, -1, c) RELAX(-2, 1, c) RELAX(-1, -2, c) RELAX(-1, -1, bd) RELAX(-1, 0, a) RELAX(-1, 1, bd)
-            RELAX(-1, 2, c) RELAX(0, -1, a)
-            *v = m;
+    const int W = cols + 4;
+    const Py_ssize_t size = (Py_ssize_t)(rows + 4) * W;
+    for (int j = 0; j < k; j++) {
+        float *pj = pad + j * size;
+        for (Py_ssize_t i = 0; i < size; i++) pj[i] = far;
+        for (int r = 0; r < rows; r++)
+            for (int q = 0; q < cols; q++) pj[(r + 2) * W + q + 2] = depths[j][r * cols + q] > 0.0f ? 0.0f : far;
+    }
+#define RELAX(dr, dq, wt) { const float *nb = v + (dr) * W + (dq); for (int q = 0; q < cols; q++) { float t = nb[q] + (wt); v[q] = t < v[q] ? t : v[q]; } }
+    for (int r = 2; r < rows + 2; r++) { /* forward: neighbours above, then to the left */
+        for (int j = 0; j < k; j++) {
+            float *v = pad + j * size + r * W + 2;
+            RELAX(-2, -1, c) RELAX(-2, 1, c) RELAX(-1, -2, c) RELAX(-1, -1, bd) RELAX(-1, 0, a) RELAX(-1, 1, bd) RELAX(-1, 2, c)
         }
-    for (int r = rows + 1; r >= 2; r--) /* backward: below and to the right */
-        for (int q = cols + 1; q >= 2; q--) {
-            float *v = pad + r * W + q, m = *v, t;
+        for (int q = 0; q < cols; q++)
+            for (int j = 0; j < k; j++) {
+                float *v = pad + j * size + r * W + 2;
+                float t = v[q - 1] + a;
+                v[q] = t < v[q] ? t : v[q];
+            }
+    }
+    for (int r = rows + 1; r >= 2; r--) { /* backward: neighbours below, then to the right */
+        for (int j = 0; j < k; j++) {
+            float *v = pad + j * size + r * W + 2;
             RELAX(2, 1, c) RELAX(2, -1, c) RELAX(1, 2, c) RELAX(1, 1, bd) RELAX(1, 0, a) RELAX(1, -1, bd) RELAX(1, -2, c)
-            RELAX(0, 1, a)
-#undef RELAX
-            *v = m;
         }
-    for (int r = 0; r < rows; r++)
-        for (int q = 0; q < cols; q++) dist[r * cols + q] = pad[(r + 2) * W + q + 2];
+        for (int q = cols - 1; q >= 0; q--)
+            for (int j = 0; j < k; j++) {
+                float *v = pad + j * size + r * W + 2;
+                float t = v[q + 1] + a;
+                v[q] = t < v[q] ? t : v[q];
+            }
+    }
+#undef RELAX
+    for (int j = 0; j < k; j++)
+        for (int r = 0; r < rows; r++)
+            for (int q = 0; q < cols; q++) dists[j][r * cols + q] = pad[j * size + (r + 2) * W + q + 2];
 }
 
 /* shear_field(depth (P, rows, cols) f32, coeffs (3, 2 P) f32, gain (P,) f32, x (N,) f32,
@@ -380,34 +485,45 @@ static PyObject *py_shear_field(PyObject *self, PyObject *args) {
         get_buf(o_g, &b[2], 'f', pads, 0, "gain") || get_buf(o_x, &b[3], 'f', n, 0, "x") || get_buf(o_z, &b[4], 'f', n, 0, "z") ||
         get_buf(o_wt, &b[5], 'f', nw, 0, "weights") || get_buf(o_out, &b[6], 'f', pads * n * 2, 1, "out"))
         goto done;
-    float *work = PyMem_Malloc((size_t)(n + (rows + 4) * (cols + 4)) * sizeof(float));
-    if (!work) {
-        PyErr_NoMemory();
+    if (pads > 16) {
+        PyErr_Format(PyExc_ValueError, "shear_field: expected at most 16 pads, found %zd; fix: compute the fields in groups", pads);
         goto done;
     }
+    float *work = scratch((size_t)(pads * (n + (rows + 4) * (cols + 4))));
+    if (!work) goto done;
     const float *depth = b[0].view.buf, *c = b[1].view.buf, *gain = b[2].view.buf, *x = b[3].view.buf, *z = b[4].view.buf;
     const float *wt = b[5].view.buf;
     float *out = b[6].view.buf;
     const float fsteps = (float)steps, last = (float)(nw - 1);
-    Py_BEGIN_ALLOW_THREADS
-    float *dist = work, *pad = work + n;
+    /* the distances, for the live fields whose contact does not cover the pad */
+    const float *maps[16];
+    float *dists[16];
+    int decays[16] = {0}, k = 0;
     for (Py_ssize_t p = 0; p < pads; p++) {
         const float *d = depth + p * n;
-        float *u = out + p * n * 2, k = gain[p];
-        if (k == 0.0f) {
+        int all = 1;
+        for (Py_ssize_t i = 0; i < n && all; i++) all = d[i] > 0.0f;
+        if (gain[p] != 0.0f && !all) {
+            decays[p] = 1;
+            maps[k] = d;
+            dists[k++] = work + p * n;
+        }
+    }
+    chamfer5(maps, dists, k, rows, cols, work + pads * n);
+    for (Py_ssize_t p = 0; p < pads; p++) {
+        float *u = out + p * n * 2, g = gain[p];
+        const float *dist = work + p * n;
+        if (g == 0.0f) {
             memset(u, 0, (size_t)n * 2 * sizeof(float));
             continue;
         }
-        int all = 1;
-        for (Py_ssize_t i = 0; i < n && all; i++) all = d[i] > 0.0f;
-        if (!all) chamfer5(d, rows, cols, dist, pad);
         for (Py_ssize_t i = 0; i < n; i++) {
             float ux = AFFINE(c, pads, p, 0, x[i], z[i]), uz = AFFINE(c, pads, p, 1, x[i], z[i]);
-            if (k != 1.0f) {
-                ux *= k;
-                uz *= k;
+            if (g != 1.0f) {
+                ux *= g;
+                uz *= g;
             }
-            if (!all) {
+            if (decays[p]) {
                 float f = dist[i] * fsteps; /* the table's bin, truncated; beyond the table its last entry */
                 float wgt = wt[f < last ? (Py_ssize_t)f : nw - 1];
                 ux *= wgt;
@@ -417,8 +533,6 @@ static PyObject *py_shear_field(PyObject *self, PyObject *args) {
             u[2 * i + 1] = uz < -limit ? -limit : (uz > limit ? limit : uz);
         }
     }
-    Py_END_ALLOW_THREADS
-    PyMem_Free(work);
     result = Py_None;
     Py_INCREF(result);
 done:
@@ -505,7 +619,8 @@ static void shade_normals(const float *restrict sx, const float *restrict sy, fl
 }
 
 /* shade(depth (P, h, w) f32, shear (P, h, w, 2) f32 or None, noise (P h w 3,) i16 or None,
- *       background (h, w, 3) f32, factor (h, w) f32, inv_pitch_col, inv_pitch_row,
+ *       background (h, w, 3) f32, factor (h + 2 m, w + 2 m) f32 (a margin of m pixels of 1),
+ *       m, inv_pitch_col, inv_pitch_row,
  *       smooth_c, slope_c, smooth_r, slope_r (taps each, f32), tint_contact (3,), tint_per_mm (3,)
  *       f32, tint_depth_mm, h, w, out (P, h, w, 3) u8)
  * Per pixel: the slopes of the blurred indentation (sx = slope_c along the columns then smooth_r
@@ -516,8 +631,8 @@ static void shade_normals(const float *restrict sx, const float *restrict sy, fl
 static PyObject *py_shade(PyObject *self, PyObject *args) {
     PyObject *o_depth, *o_shear, *o_noise, *o_bg, *o_fac, *o_k[4], *o_tc, *o_tm, *o_out;
     float inv_pc, inv_pr, tint_depth;
-    int h, w;
-    if (!PyArg_ParseTuple(args, "OOOOOffOOOOOOfiiO", &o_depth, &o_shear, &o_noise, &o_bg, &o_fac, &inv_pc, &inv_pr, &o_k[0],
+    int h, w, margin;
+    if (!PyArg_ParseTuple(args, "OOOOOiffOOOOOOfiiO", &o_depth, &o_shear, &o_noise, &o_bg, &o_fac, &margin, &inv_pc, &inv_pr, &o_k[0],
                           &o_k[1], &o_k[2], &o_k[3], &o_tc, &o_tm, &tint_depth, &h, &w, &o_out))
         return NULL;
     Buf b[13];
@@ -544,7 +659,7 @@ static PyObject *py_shade(PyObject *self, PyObject *args) {
     if (get_buf(o_depth, &b[0], 'f', pads * n, 0, "depth") ||
         (has_shear && get_buf(o_shear, &b[1], 'f', pads * n * 2, 0, "shear")) ||
         (has_noise && get_buf(o_noise, &b[2], 'h', pads * n * 3, 0, "noise")) ||
-        get_buf(o_bg, &b[3], 'f', n * 3, 0, "background") || get_buf(o_fac, &b[4], 'f', n, 0, "factor") ||
+        get_buf(o_bg, &b[3], 'f', n * 3, 0, "background") || get_buf(o_fac, &b[4], 'f', (Py_ssize_t)(h + 2 * margin) * (w + 2 * margin), 0, "factor") ||
         get_buf(o_k[0], &b[5], 'f', taps[0], 0, "smooth_c") || get_buf(o_k[1], &b[6], 'f', taps[1], 0, "slope_c") ||
         get_buf(o_k[2], &b[7], 'f', taps[2], 0, "smooth_r") || get_buf(o_k[3], &b[8], 'f', taps[3], 0, "slope_r") ||
         get_buf(o_tc, &b[9], 'f', 3, 0, "tint_contact") || get_buf(o_tm, &b[10], 'f', 3, 0, "tint_per_mm") ||
@@ -552,17 +667,13 @@ static PyObject *py_shade(PyObject *self, PyObject *args) {
         goto done;
     int max_taps = 0;
     for (int k = 0; k < 4; k++) max_taps = taps[k] > max_taps ? taps[k] : max_taps;
-    float *work = PyMem_Malloc((size_t)(9 * n + w + max_taps) * sizeof(float));
-    if (!work) {
-        PyErr_NoMemory();
-        goto done;
-    }
+    float *work = scratch((size_t)(9 * n + w + max_taps));
+    if (!work) goto done;
     const float *depth = b[0].view.buf, *shear = has_shear ? b[1].view.buf : NULL, *bg = b[3].view.buf, *fac = b[4].view.buf;
     const int16_t *noise = has_noise ? b[2].view.buf : NULL;
     const float *smooth_c = b[5].view.buf, *slope_c = b[6].view.buf, *smooth_r = b[7].view.buf, *slope_r = b[8].view.buf;
     const float *tc = b[9].view.buf, *tm = b[10].view.buf;
     uint8_t *out = b[11].view.buf;
-    Py_BEGIN_ALLOW_THREADS
     float *rx = work, *ry = work + n, *sx = work + 2 * n, *sy = work + 3 * n, *ex = work + 4 * n, *mk = work + 5 * n;
     float *shade3[3] = {work + 6 * n, work + 7 * n, work + 8 * n}, *line = work + 9 * n;
     float flat[3];
@@ -581,10 +692,11 @@ static PyObject *py_shade(PyObject *self, PyObject *args) {
             for (int r = 0; r < h; r++)
                 for (int q = 0; q < w; q++) {
                     Py_ssize_t i = (Py_ssize_t)r * w + q;
-                    mk[i] = sample_constant(fac, h, w, (float)q - u[2 * i] * inv_pc, (float)r - u[2 * i + 1] * inv_pr, 1.0f);
+                    mk[i] = sample_padded(fac, h + 2 * margin, w + 2 * margin, margin, (float)q - u[2 * i] * inv_pc,
+                                          (float)r - u[2 * i + 1] * inv_pr, 1.0f);
                 }
         } else {
-            memcpy(mk, fac, (size_t)n * sizeof(float));
+            for (int r = 0; r < h; r++) memcpy(mk + (Py_ssize_t)r * w, fac + (Py_ssize_t)(r + margin) * (w + 2 * margin) + margin, (size_t)w * sizeof(float));
         }
         const int16_t *nz16 = noise ? noise + p * n * 3 : NULL;
         uint8_t *o = out + p * n * 3;
@@ -601,8 +713,6 @@ static PyObject *py_shade(PyObject *self, PyObject *args) {
             }
         }
     }
-    Py_END_ALLOW_THREADS
-    PyMem_Free(work);
     result = Py_None;
     Py_INCREF(result);
 done:
@@ -610,20 +720,21 @@ done:
     return result;
 }
 
-/* warp(src (h, w) f32, shear (P, h, w, 2) f32, inv_pitch_col, inv_pitch_row, border, h, w,
- *      out (P, h, w) f32): ``src`` sampled bilinearly at x - u(x) for each field (taps outside
- * read ``border``): the markers carried by the shear, as ``shade`` carries them. */
+/* warp(src (h + 2 m, w + 2 m) f32 (a margin of m pixels of ``border``), m, shear (P, h, w, 2) f32,
+ *      inv_pitch_col, inv_pitch_row, border, h, w, out (P, h, w) f32): the image sampled
+ * bilinearly at x - u(x) for each field (taps outside it read ``border``): the markers carried by
+ * the shear, as ``shade`` carries them. */
 static PyObject *py_warp(PyObject *self, PyObject *args) {
     PyObject *o_src, *o_shear, *o_out;
     float inv_pc, inv_pr, border;
-    int h, w;
+    int h, w, margin;
     Py_ssize_t pads;
-    if (!PyArg_ParseTuple(args, "OOnfffiiO", &o_src, &o_shear, &pads, &inv_pc, &inv_pr, &border, &h, &w, &o_out)) return NULL;
+    if (!PyArg_ParseTuple(args, "OiOnfffiiO", &o_src, &margin, &o_shear, &pads, &inv_pc, &inv_pr, &border, &h, &w, &o_out)) return NULL;
     Buf b[3];
     memset(b, 0, sizeof(b));
     PyObject *result = NULL;
     Py_ssize_t n = (Py_ssize_t)h * w;
-    if (get_buf(o_src, &b[0], 'f', n, 0, "src") || get_buf(o_shear, &b[1], 'f', pads * n * 2, 0, "shear") ||
+    if (get_buf(o_src, &b[0], 'f', (Py_ssize_t)(h + 2 * margin) * (w + 2 * margin), 0, "src") || get_buf(o_shear, &b[1], 'f', pads * n * 2, 0, "shear") ||
         get_buf(o_out, &b[2], 'f', pads * n, 1, "out"))
         goto done;
     const float *src = b[0].view.buf, *u = b[1].view.buf;
@@ -632,7 +743,8 @@ static PyObject *py_warp(PyObject *self, PyObject *args) {
         for (int r = 0; r < h; r++)
             for (int q = 0; q < w; q++) {
                 Py_ssize_t i = p * n + (Py_ssize_t)r * w + q;
-                out[i] = sample_constant(src, h, w, (float)q - u[2 * i] * inv_pc, (float)r - u[2 * i + 1] * inv_pr, border);
+                out[i] = sample_padded(src, h + 2 * margin, w + 2 * margin, margin, (float)q - u[2 * i] * inv_pc,
+                                       (float)r - u[2 * i + 1] * inv_pr, border);
             }
     result = Py_None;
     Py_INCREF(result);
@@ -644,6 +756,8 @@ done:
 static PyMethodDef methods[] = {
     {"indent", py_indent, METH_VARARGS, "Indentation maps of the pads from their rays (see the C source)."},
     {"winkler", py_winkler, METH_VARARGS, "The Winkler layer's depths from gaps and volumes (see the C source)."},
+    {"shear_pose", py_shear_pose, METH_VARARGS, "A body's pose in a pad's frame."},
+    {"shear_coeffs", py_shear_coeffs, METH_VARARGS, "A pad's affine displacement field from its anchor and pose."},
     {"shear_peaks", py_shear_peaks, METH_VARARGS, "Each pad's largest displacement inside its contact."},
     {"shear_field", py_shear_field, METH_VARARGS, "The pads' shear fields: affine, decayed, clipped."},
     {"shade", py_shade, METH_VARARGS, "Tactile RGB images from indentation, shear and noise."},

@@ -44,6 +44,7 @@ import cv2
 import numpy as np
 
 from envs import _sensor
+from envs.tactile import MAX_SHEAR_MM
 
 #: The GelSight Mini's active area (mm): along the finger (rows) x across (cols).
 PAD_MM = (18.6, 14.3)
@@ -106,13 +107,19 @@ class GelMarkers:
         self.rest_factor = (1.0 - MARKER_ALPHA * self.rest_mask).astype(np.float32)
         #: Pixels per mm along the columns (a field's x) and the rows (its z).
         self.per_mm = (1.0 / self.mm_per_pixel[1], 1.0 / self.mm_per_pixel[0])
+        # The warps sample copies of the mask and the factor with a margin of their border value (0
+        # and 1) as wide as the largest field (``MAX_SHEAR_MM``) moves a sample, so that a sample
+        # needs no test per tap (a larger field still reads the border value).
+        self.margin = int(np.ceil(MAX_SHEAR_MM / min(self.mm_per_pixel))) + 2
+        self.padded_mask = np.pad(self.rest_mask, self.margin, constant_values=0.0)
+        self.padded_factor = np.pad(self.rest_factor, self.margin, constant_values=1.0)
 
     def mask(self, shear_mm: np.ndarray | None) -> np.ndarray:
         """(h, w) float32 in [0, 1], 1 at a dot's centre, under the field (h, w, 2) (at rest if None)."""
         if shear_mm is None:
             return self.rest_mask
         out = np.empty(self.shape, np.float32)
-        _sensor.warp(self.rest_mask, np.ascontiguousarray(shear_mm, np.float32), 1, *self.per_mm, 0.0, *self.shape, out)
+        _sensor.warp(self.padded_mask, self.margin, np.ascontiguousarray(shear_mm, np.float32), 1, *self.per_mm, 0.0, *self.shape, out)
         return out
 
 
@@ -183,7 +190,7 @@ class GelShader:
         h, w = self.shape
         out = np.empty((depth.shape[0], h, w, 3), np.uint8)
         _sensor.shade(np.ascontiguousarray(depth, np.float32), None if shear is None else np.ascontiguousarray(shear, np.float32),
-                      noise, self.background, self.markers.rest_factor, *self.markers.per_mm, *self._kernels,
+                      noise, self.background, self.markers.padded_factor, self.markers.margin, *self.markers.per_mm, *self._kernels,
                       TINT_CONTACT, TINT_PER_MM, TINT_DEPTH_MM, h, w, out)
         return out
 

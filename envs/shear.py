@@ -103,29 +103,17 @@ class ShearFields:
         self._c0 = [np.zeros(3) for _ in range(n)]
 
     def _pose(self, data: mujoco.MjData, p: int, body: int) -> tuple[np.ndarray, np.ndarray]:
-        """The body's rotation and position (mm) in pad ``p``'s frame."""
-        # MuJoCo's plain C products (a BLAS product's rounding can depend on memory alignment, and
-        # the observation must be the same for the same seed).
+        """The body's rotation (3, 3) and position (3,) mm in pad ``p``'s frame (in C, plain
+        products: the observation must be the same for the same seed)."""
         g = self.pads[p].geom_id
-        rot_pad = data.geom_xmat[g].reshape(3, 3)
         rot, pos = np.empty((3, 3)), np.empty(3)
-        mujoco.mju_mulMatTMat(rot, rot_pad, data.xmat[body].reshape(3, 3))
-        mujoco.mju_mulMatTVec(pos, rot_pad, (data.xpos[body] - data.geom_xpos[g]) * 1000.0)
+        _sensor.shear_pose(data.geom_xmat[g], data.geom_xpos[g], data.xmat[body], data.xpos[body], rot, pos)
         return rot, pos
 
     def _set_coeffs(self, p: int, rot: np.ndarray, pos: np.ndarray) -> None:
         """Pad ``p``'s displacement ``u = p - p0`` (x and z), ``p0 = m p + t``, ``m = R0 R^T``,
         ``t = c0 - m c``, as an affine map of the pixel's (x, z, 1): columns 2p, 2p + 1."""
-        m, mc = np.empty((3, 3)), np.empty(3)
-        mujoco.mju_mulMatMatT(m, self._r0[p], rot)
-        mujoco.mju_mulMatVec(mc, m, pos)
-        (m0, m1, m2), t = m.tolist(), (self._c0[p] - mc).tolist()  # Python floats: the same doubles, cheaper
-        y = self._surface_y[p]
-        self._coeffs[:, 2 * p : 2 * p + 2] = (
-            (1.0 - m0[0], -m2[0]),
-            (-m0[2], 1.0 - m2[2]),
-            (-m0[1] * y - t[0], -m2[1] * y - t[2]),
-        )
+        _sensor.shear_coeffs(self._r0[p], self._c0[p], rot, pos, self._surface_y[p], p, len(self.pads), self._coeffs)
 
     def update(self, data: mujoco.MjData, depth: np.ndarray) -> np.ndarray:
         """The fields (P, rows, cols, 2) float32 mm for the current state and indentation maps
