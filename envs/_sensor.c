@@ -90,20 +90,7 @@ static float *scratch(size_t floats) {
 }
 
 /* ------------------------------------------------------------------------------------------ */
-/* Bilinear sampling (OpenCV's INTER_LINEAR weights, exact) */
-
-/* ``src`` (rows, cols) at (x = col, y = row), both already clamped into the grid (BORDER_REPLICATE). */
-static inline float sample_clamped(const float *src, int rows, int cols, float x, float y) {
-    int x0 = (int)x, y0 = (int)y; /* x, y >= 0: truncation is floor */
-    if (x0 > cols - 2) x0 = cols > 1 ? cols - 2 : 0;
-    if (y0 > rows - 2) y0 = rows > 1 ? rows - 2 : 0;
-    int x1 = cols > 1 ? x0 + 1 : 0, y1 = rows > 1 ? y0 + 1 : 0;
-    float fx = x - (float)x0, fy = y - (float)y0;
-    const float *r0 = src + (Py_ssize_t)y0 * cols, *r1 = src + (Py_ssize_t)y1 * cols;
-    float top = r0[x0] * (1.0f - fx) + r0[x1] * fx;
-    float bottom = r1[x0] * (1.0f - fx) + r1[x1] * fx;
-    return top * (1.0f - fy) + bottom * fy;
-}
+/* Bilinear sampling (OpenCV's INTER_LINEAR weights, exact: (1 - f) a + f b along x, then y) */
 
 /* ``src`` (rows, cols) at (x, y), taps outside the grid reading ``border`` (BORDER_CONSTANT). */
 static inline float sample_constant(const float *src, int rows, int cols, float x, float y, float border) {
@@ -261,15 +248,39 @@ static PyObject *py_indent(PyObject *self, PyObject *args) {
         get_buf(o_out, &b[6], 'f', pads * ni, 1, "out"))
         goto done;
     /* scratch: the (gap, weight) grids, the scale grid, the image's gaps, the sort's 2 N */
-    float *work = scratch((size_t)(3 * nr + 3 * ni));
+    float *work = scratch((size_t)(3 * nr + (Py_ssize_t)rr * cols + 4 * ni + 2 * (cols + rows)));
     if (!work) goto done;
     const double *dist = b[0].view.buf, *ga = b[2].view.buf, *gb = b[3].view.buf, *vol = b[4].view.buf;
     const int32_t *geom = b[1].view.buf;
     const float *off = b[5].view.buf;
     float *out = b[6].view.buf;
-    float *g = work, *w = work + nr, *sc = work + 2 * nr, *gap = work + 3 * nr, *sort = gap + ni;
+    /* scratch: the (gap, weight) pairs and the scale per ray, the scale upsampled along the rows,
+     * then to the image; each column's and row's bilinear taps; the image's gaps; the sort's 2 N */
+    float *gw = work, *sc = gw + 2 * nr, *srow = sc + nr, *simg = srow + (Py_ssize_t)rr * cols;
+    float *fxs = simg + ni, *fys = fxs + cols, *gap = fys + rows, *sort = gap + ni;
+    int32_t *x0s = (int32_t *)(sort + 2 * ni), *y0s = x0s + cols;
     const float cx = 0.5f * (float)(rc - 1), cy = 0.5f * (float)(rr - 1);
     const float hx = (float)(rc - 1), hy = (float)(rr - 1);
+    /* The scale is upsampled at each pixel's own position in the ray grid, which is separable: its
+     * column's x and its row's y (bilinear, one axis at a time; the coordinates are clamped into the
+     * grid, as OpenCV's BORDER_REPLICATE reads it). */
+    for (int q = 0; q < cols; q++) {
+        float px = cx + off[2 * q];
+        px = px < 0.0f ? 0.0f : (px > hx ? hx : px);
+        int x0 = (int)px;
+        if (x0 > rc - 2) x0 = rc > 1 ? rc - 2 : 0;
+        x0s[q] = x0;
+        fxs[q] = px - (float)x0;
+    }
+    for (int r = 0; r < rows; r++) {
+        float py = cy + off[2 * (Py_ssize_t)r * cols + 1];
+        py = py < 0.0f ? 0.0f : (py > hy ? hy : py);
+        int y0 = (int)py;
+        if (y0 > rr - 2) y0 = rr > 1 ? rr - 2 : 0;
+        y0s[r] = y0;
+        fys[r] = py - (float)y0;
+    }
+    const int dx1 = rc > 1, dy1 = rr > 1;
     for (Py_ssize_t p = 0; p < pads; p++) {
         float *depth = out + p * ni;
         if (!(vol[p] > 0.0)) {
@@ -281,22 +292,36 @@ static PyObject *py_indent(PyObject *self, PyObject *args) {
         for (Py_ssize_t i = 0; i < nr; i++) {
             int hit = id[i] >= 0;
             float gi = hit ? (float)(d[i] * a[i] - bb[i]) : 0.0f;
-            g[i] = gi;
-            w[i] = hit ? 1.0f : 0.0f;
+            gw[2 * i] = gi;
+            gw[2 * i + 1] = hit ? 1.0f : 0.0f;
             float s = (gi > gap_floor ? gi : gap_floor) * inv_surface + 1.0f;
             sc[i] = 1.0f / s;
         }
+        for (int y = 0; y < rr; y++) {
+            const float *row = sc + (Py_ssize_t)y * rc;
+            float *o = srow + (Py_ssize_t)y * cols;
+            for (int q = 0; q < cols; q++) o[q] = row[x0s[q]] * (1.0f - fxs[q]) + row[x0s[q] + dx1] * fxs[q];
+        }
+        for (int r = 0; r < rows; r++) {
+            const float *top = srow + (Py_ssize_t)y0s[r] * cols, *bottom = top + dy1 * cols, fy = fys[r];
+            float *o = simg + (Py_ssize_t)r * cols;
+            for (int q = 0; q < cols; q++) o[q] = top[q] * (1.0f - fy) + bottom[q] * fy;
+        }
         for (Py_ssize_t i = 0; i < ni; i++) {
-            float ox = off[2 * i], oy = off[2 * i + 1];
-            float px = cx + ox, py = cy + oy; /* the pixel's own position in the ray grid */
-            px = px < 0.0f ? 0.0f : (px > hx ? hx : px);
-            py = py < 0.0f ? 0.0f : (py > hy ? hy : py);
-            float s = sample_clamped(sc, rr, rc, px, py);
-            float x = cx + ox * s, y = cy + oy * s;
+            float s = simg[i];
+            float x = cx + off[2 * i] * s, y = cy + off[2 * i + 1] * s;
             x = x < 0.0f ? 0.0f : (x > hx ? hx : x);
             y = y < 0.0f ? 0.0f : (y > hy ? hy : y);
-            float weight = sample_clamped(w, rr, rc, x, y);
-            gap[i] = weight < 0.5f ? FAR_MM : sample_clamped(g, rr, rc, x, y) / weight;
+            int x0 = (int)x, y0 = (int)y; /* x, y >= 0: truncation is floor */
+            if (x0 > rc - 2) x0 = rc > 1 ? rc - 2 : 0;
+            if (y0 > rr - 2) y0 = rr > 1 ? rr - 2 : 0;
+            float fx = x - (float)x0, fy = y - (float)y0;
+            const float *t0 = gw + 2 * ((Py_ssize_t)y0 * rc + x0), *t1 = t0 + 2 * dx1;
+            const float *b0 = t0 + 2 * dy1 * rc, *b1 = b0 + 2 * dx1;
+            float wt = t0[1] * (1.0f - fx) + t1[1] * fx, wb = b0[1] * (1.0f - fx) + b1[1] * fx;
+            float weight = wt * (1.0f - fy) + wb * fy;
+            float gt = t0[0] * (1.0f - fx) + t1[0] * fx, gb_ = b0[0] * (1.0f - fx) + b1[0] * fx;
+            gap[i] = weight < 0.5f ? FAR_MM : (gt * (1.0f - fy) + gb_ * fy) / weight;
         }
         winkler_pad(gap, ni, vol[p], thickness, depth, sort);
     }

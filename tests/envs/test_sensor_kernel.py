@@ -1,0 +1,96 @@
+"""The C sensor kernel (``envs._sensor``) against small independent NumPy/OpenCV computations."""
+
+import cv2
+import numpy as np
+import pytest
+
+from envs import _sensor
+from envs.gel_shading import BLUR_MM, MARKER_ALPHA, TINT_CONTACT, TINT_DEPTH_MM, TINT_PER_MM, GelShader
+from envs.tactile import winkler_depth
+
+
+def water_level(gap: np.ndarray, volume: float, thickness: float) -> float:
+    """The Winkler offset by bisection on sum(clip(s - g, 0, inf)) = volume, capped at min(g) + h."""
+    lo, hi = float(gap.min()), float(gap.min()) + volume + 1.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if np.maximum(mid - gap.astype(np.float64), 0.0).sum() < volume else (lo, mid)
+    return min(lo, float(gap.min()) + thickness)
+
+
+@pytest.mark.parametrize("volume", [0.5, 40.0, 5000.0])
+def test_winkler_matches_a_bisection(volume):
+    rng = np.random.default_rng(1)
+    gap = rng.normal(1.0, 0.8, (24, 18)).astype(np.float32)
+    gap[:, :6] = 1000.0  # misses
+    depth = winkler_depth(gap, volume, 1.0, 1.0, 4.0)  # stiffness 1, pixel area 1: volume in mm
+    expected = np.clip(water_level(gap, volume, 4.0) - gap, 0.0, 4.0)
+    np.testing.assert_allclose(depth, expected, atol=2e-5)
+    if expected.max() < 4.0:  # not bottomed out: the force balance holds
+        assert depth.sum() == pytest.approx(volume, rel=1e-5)
+
+
+def test_chamfer_distance_is_opencvs():
+    """The shear's decay reads the distance to the contact: the same bins as cv2.distanceTransform."""
+    rows, cols = 48, 36
+    yy, xx = np.mgrid[:rows, :cols]
+    depth = np.zeros((2, rows, cols), np.float32)
+    depth[0][(yy - 10) ** 2 + (xx - 30) ** 2 < 30] = 1.0
+    depth[1][(yy > 30) & (xx < 12)] = 0.5
+    coeffs = np.zeros((3, 4), np.float32)
+    coeffs[2] = 1.0  # a field of 1 everywhere, times its weight
+    weights = np.arange(4096, dtype=np.float32)  # the weight is its bin
+    zero = np.zeros(rows * cols, np.float32)
+    out = np.empty((2, rows, cols, 2), np.float32)
+    _sensor.shear_field(depth, coeffs, np.ones(2, np.float32), zero, zero, weights, 2, 16, 1e9, rows, cols, out)
+    for p in range(2):
+        dist = cv2.distanceTransform((depth[p] == 0).astype(np.uint8), cv2.DIST_L2, 5)
+        np.testing.assert_array_equal(out[p, ..., 0], (dist * np.float32(16)).astype(np.intp))
+
+
+def test_shading_matches_the_formula_in_numpy():
+    """A whole image of a smooth imprint under a shear field, from the module docstring's formula."""
+    shape, pitch = (48, 36), (18.6 / 48, 14.3 / 36)
+    shader = GelShader(shape, pitch)
+    yy, xx = np.mgrid[: shape[0], : shape[1]].astype(np.float32)
+    depth = np.maximum(0.0, 1.2 - 0.01 * ((yy - 20) ** 2 + (xx - 15) ** 2)).astype(np.float32)
+    shear = np.stack([0.3 * np.ones(shape), -0.2 * np.ones(shape)], axis=-1).astype(np.float32)
+    # the slopes of the blurred indentation (mm per mm), borders replicated
+    sigma = [BLUR_MM / p for p in pitch]
+    size = [2 * int(np.ceil(2 * s)) + 1 for s in sigma]  # the shader's taps
+    blur = cv2.sepFilter2D(depth.astype(np.float64), -1, cv2.getGaussianKernel(size[1], sigma[1]), cv2.getGaussianKernel(size[0], sigma[0]),
+                           borderType=cv2.BORDER_REPLICATE)
+    padded = np.pad(blur, 1, mode="edge")
+    dx = (padded[1:-1, 2:] - padded[1:-1, :-2]) / (2 * pitch[1])
+    dy = (padded[2:, 1:-1] - padded[:-2, 1:-1]) / (2 * pitch[0])
+    normal = np.stack([dx, dy, np.ones_like(dx)], axis=-1)
+    normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
+    lights = np.array([[0.0, 1.0, 0.344], [1.0, 0.0, 0.344], [0.0, -1.0, 0.344]])
+    lights /= np.linalg.norm(lights, axis=1, keepdims=True)
+
+    def phong(n):
+        ndl = n @ lights.T
+        r_v = 2 * ndl * n[..., 2:] - lights[:, 2]
+        return 155 * (0.6 * np.maximum(ndl, 0) + 0.1 * np.maximum(r_v, 0) ** 5)
+
+    d = depth[..., None].astype(np.float64)
+    tint = TINT_CONTACT * (1 - np.exp(-d / TINT_DEPTH_MM)) + TINT_PER_MM * d
+    # markers at x - u(x), bilinear, 0 outside the image
+    mx = (xx - shear[..., 0] / pitch[1]).astype(np.float32)
+    my = (yy - shear[..., 1] / pitch[0]).astype(np.float32)
+    mask = cv2.remap(shader.markers.rest_mask, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+    np.testing.assert_allclose(shader.markers.mask(shear), mask, atol=1e-4)
+    expected = (shader.background + phong(normal) - phong(np.array([0.0, 0.0, 1.0])) - tint) * (1 - float(MARKER_ALPHA) * mask[..., None])
+    image = shader.render(depth, None, shear).astype(int)
+    diff = np.abs(image - np.clip(np.rint(expected), 0, 255))
+    assert diff.max() <= 1 and diff.mean() < 0.05, (diff.max(), diff.mean())
+
+
+def test_kernel_errors_say_what_was_expected():
+    gap = np.zeros(10, np.float64)  # float64 where float32 is expected
+    with pytest.raises(TypeError, match="expected items of type 'f'.*found 'd'.*fix"):
+        _sensor.winkler(gap, 1, 10, np.ones(1), 4.0, np.empty(10, np.float32))
+    with pytest.raises(ValueError, match="expected 12 items, found 10.*fix"):
+        _sensor.winkler(np.zeros(10, np.float32), 1, 12, np.ones(1), 4.0, np.empty(12, np.float32))
+    with pytest.raises(ValueError, match="C-contiguous"):
+        _sensor.winkler(np.zeros((10, 2), np.float32)[:, 0], 1, 10, np.ones(1), 4.0, np.empty(10, np.float32))
