@@ -154,28 +154,52 @@ static void sort_floats(float *v, float *tmp, Py_ssize_t n) {
     for (Py_ssize_t i = 0; i < n; i++) a[i] = (a[i] & 0x80000000u) ? (a[i] & 0x7fffffffu) : ~a[i];
 }
 
+/* sum(max(t - g, 0)) over ``n`` gaps, in float32 with 8 running sums (for a bound only). */
+static float volume_below(const float *gap, Py_ssize_t n, float t) {
+    float acc[8] = {0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f};
+    Py_ssize_t i = 0;
+    for (; i + 8 <= n; i += 8)
+        for (int j = 0; j < 8; j++) {
+            float d = t - gap[i + j];
+            acc[j] += d > 0.0f ? d : 0.0f;
+        }
+    for (; i < n; i++) {
+        float d = t - gap[i];
+        acc[0] += d > 0.0f ? d : 0.0f;
+    }
+    return ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
+}
+
 /* The Winkler layer's rigid offset for one pad from its ``n`` gaps: the water level s with
  * sum(max(s - g, 0)) = volume (> 0), capped at the deepest gap plus the thickness (``envs.tactile``'s
  * module docstring): sort the gaps, and the level if exactly the first k pixels carry load, (sum of
  * their gaps + volume) / k (summed in double), is the answer for the first k where it stays below
- * the next gap. Only the gaps below the cap can carry load (a level that reaches the cap is capped),
- * so only those are sorted. ``work``: 2 n floats of scratch. */
+ * the next gap. Only the gaps below the level can carry load, so only those below a bound of it
+ * are sorted: the cap (a level that reaches it is capped), halved towards the deepest gap while
+ * the volume below the half still exceeds ``volume`` (by a margin far above the float32 sum's
+ * rounding, so that the bound is safe). ``work``: 2 n floats of scratch. */
 static float winkler_offset(const float *gap, Py_ssize_t n, double volume, float thickness, float *work) {
     float g0 = gap[0];
     for (Py_ssize_t i = 1; i < n; i++) g0 = gap[i] < g0 ? gap[i] : g0;
     double cap = (double)g0 + (double)thickness;
+    double bound = cap;
+    for (int halving = 0; halving < 6; halving++) {
+        float half = (float)(g0 + 0.5 * (bound - g0));
+        if (!((double)volume_below(gap, n, half) > volume * 1.001 + 1e-6)) break;
+        bound = (double)half; /* the level lies below ``half`` */
+    }
     Py_ssize_t m = 0;
     for (Py_ssize_t i = 0; i < n; i++)
-        if ((double)gap[i] < cap) work[m++] = gap[i];
+        if ((double)gap[i] < bound) work[m++] = gap[i];
     sort_floats(work, work + n, m);
     double sum = 0.0;
     for (Py_ssize_t k = 0; k < m; k++) {
         sum += (double)work[k];
         double s = (sum + volume) / (double)(k + 1);
         if (k + 1 < m && s <= (double)work[k + 1]) return (float)s;
-        if (k + 1 == m) return (float)(s < cap ? s : cap); /* the next gap is at or beyond the cap */
+        if (k + 1 == m) return (float)(s < cap ? s : cap); /* the next gap is at or beyond the bound */
     }
-    return (float)cap; /* (not reached: the deepest gap is below the cap) */
+    return (float)cap; /* (not reached: the deepest gap is below the bound) */
 }
 
 /* Depths (n,) of one pad from its gaps (n,): ``work`` 2 n floats of scratch. */
