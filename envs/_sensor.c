@@ -65,9 +65,12 @@ static Py_ssize_t item_count(PyObject *obj, Py_ssize_t itemsize, const char *nam
     return n;
 }
 
-static void release(Buf *bufs, int n) {
+/* Releases the ``n`` buffers; None if the call went through (``ok``), else NULL (an error is set). */
+static PyObject *finish(Buf *bufs, int n, int ok) {
     for (int i = 0; i < n; i++)
         if (bufs[i].held) PyBuffer_Release(&bufs[i].view);
+    if (!ok) return NULL;
+    Py_RETURN_NONE;
 }
 
 /* One scratch buffer for every call, kept and grown as needed: the calls hold the GIL (they are a
@@ -223,7 +226,7 @@ static PyObject *py_winkler(PyObject *self, PyObject *args) {
     if (!PyArg_ParseTuple(args, "OnnOfO", &o_gap, &pads, &n, &o_vol, &thickness, &o_out)) return NULL;
     Buf b[4];
     memset(b, 0, sizeof(b));
-    PyObject *result = NULL;
+    int ok = 0;
     if (get_buf(o_gap, &b[0], 'f', pads * n, 0, "gap") || get_buf(o_vol, &b[1], 'd', pads, 0, "volume") ||
         get_buf(o_out, &b[2], 'f', pads * n, 1, "out"))
         goto done;
@@ -233,11 +236,9 @@ static PyObject *py_winkler(PyObject *self, PyObject *args) {
     const double *vol = b[1].view.buf;
     float *out = b[2].view.buf;
     for (Py_ssize_t p = 0; p < pads; p++) winkler_pad(gap + p * n, n, vol[p], thickness, out + p * n, work);
-    result = Py_None;
-    Py_INCREF(result);
+    ok = 1;
 done:
-    release(b, 4);
-    return result;
+    return finish(b, 4, ok);
 }
 
 /* indent(dist (P, R) f64, geomid (P, R) i32, gap_a (P, R) f64, gap_b (P, R) f64, volume (P,) f64,
@@ -257,7 +258,7 @@ static PyObject *py_indent(PyObject *self, PyObject *args) {
         return NULL;
     Buf b[7];
     memset(b, 0, sizeof(b));
-    PyObject *result = NULL;
+    int ok = 0;
     Py_ssize_t pads = item_count(o_vol, sizeof(double), "volume");
     if (pads < 0) goto done;
     Py_ssize_t nr = (Py_ssize_t)rr * rc, ni = (Py_ssize_t)rows * cols;
@@ -349,11 +350,9 @@ static PyObject *py_indent(PyObject *self, PyObject *args) {
         }
         winkler_pad(gap, ni, vol[p], thickness, depth, sort);
     }
-    result = Py_None;
-    Py_INCREF(result);
+    ok = 1;
 done:
-    release(b, 7);
-    return result;
+    return finish(b, 7, ok);
 }
 
 /* ------------------------------------------------------------------------------------------ */
@@ -371,7 +370,7 @@ static PyObject *py_shear_peaks(PyObject *self, PyObject *args) {
     if (!PyArg_ParseTuple(args, "OOOOnnO", &o_depth, &o_c, &o_x, &o_z, &pads, &n, &o_out)) return NULL;
     Buf b[5];
     memset(b, 0, sizeof(b));
-    PyObject *result = NULL;
+    int ok = 0;
     if (get_buf(o_depth, &b[0], 'f', pads * n, 0, "depth") || get_buf(o_c, &b[1], 'f', 6 * pads, 0, "coeffs") ||
         get_buf(o_x, &b[2], 'f', n, 0, "x") || get_buf(o_z, &b[3], 'f', n, 0, "z") || get_buf(o_out, &b[4], 'd', pads, 1, "out"))
         goto done;
@@ -388,11 +387,9 @@ static PyObject *py_shear_peaks(PyObject *self, PyObject *args) {
         }
         out[p] = (double)sqrtf(peak);
     }
-    result = Py_None;
-    Py_INCREF(result);
+    ok = 1;
 done:
-    release(b, 5);
-    return result;
+    return finish(b, 5, ok);
 }
 
 /* shear_pose(pad_mat (9,) f64, pad_pos (3,) f64, body_mat (9,) f64, body_pos (3,) f64,
@@ -403,7 +400,7 @@ static PyObject *py_shear_pose(PyObject *self, PyObject *args) {
     if (!PyArg_ParseTuple(args, "OOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5])) return NULL;
     Buf b[6];
     memset(b, 0, sizeof(b));
-    PyObject *result = NULL;
+    int ok = 0;
     static const char *names[6] = {"pad_mat", "pad_pos", "body_mat", "body_pos", "rot", "pos"};
     for (int i = 0; i < 6; i++)
         if (get_buf(o[i], &b[i], 'd', i % 2 ? 3 : 9, i >= 4, names[i])) goto done;
@@ -414,11 +411,9 @@ static PyObject *py_shear_pose(PyObject *self, PyObject *args) {
         for (int j = 0; j < 3; j++) rot[3 * i + j] = rp[i] * rb[j] + rp[3 + i] * rb[3 + j] + rp[6 + i] * rb[6 + j];
         pos[i] = rp[i] * rel[0] + rp[3 + i] * rel[1] + rp[6 + i] * rel[2];
     }
-    result = Py_None;
-    Py_INCREF(result);
+    ok = 1;
 done:
-    release(b, 6);
-    return result;
+    return finish(b, 6, ok);
 }
 
 /* shear_coeffs(r0 (9,) f64, c0 (3,) f64, rot (9,) f64, pos (3,) f64, surface_y, p, pads,
@@ -432,7 +427,7 @@ static PyObject *py_shear_coeffs(PyObject *self, PyObject *args) {
     if (!PyArg_ParseTuple(args, "OOOOdnnO", &o[0], &o[1], &o[2], &o[3], &y, &p, &pads, &o_out)) return NULL;
     Buf b[5];
     memset(b, 0, sizeof(b));
-    PyObject *result = NULL;
+    int ok = 0;
     static const char *names[4] = {"r0", "c0", "rot", "pos"};
     for (int i = 0; i < 4; i++)
         if (get_buf(o[i], &b[i], 'd', i % 2 ? 3 : 9, 0, names[i])) goto done;
@@ -451,11 +446,9 @@ static PyObject *py_shear_coeffs(PyObject *self, PyObject *args) {
     row0[0] = (float)(1.0 - m[0]), row0[1] = (float)(-m[6]);
     row1[0] = (float)(-m[2]), row1[1] = (float)(1.0 - m[8]);
     row2[0] = (float)(-m[1] * y - t[0]), row2[1] = (float)(-m[7] * y - t[2]);
-    result = Py_None;
-    Py_INCREF(result);
+    ok = 1;
 done:
-    release(b, 5);
-    return result;
+    return finish(b, 5, ok);
 }
 
 /* The 5 x 5 chamfer distance (OpenCV's DIST_L2 mask 5: steps 1, 1.4, 2.1969, summed in float32 as
@@ -521,7 +514,7 @@ static PyObject *py_shear_field(PyObject *self, PyObject *args) {
         return NULL;
     Buf b[7];
     memset(b, 0, sizeof(b));
-    PyObject *result = NULL;
+    int ok = 0;
     Py_ssize_t n = (Py_ssize_t)rows * cols;
     Py_ssize_t nw = item_count(o_wt, sizeof(float), "weights");
     if (nw < 0) goto done;
@@ -582,11 +575,9 @@ static PyObject *py_shear_field(PyObject *self, PyObject *args) {
             u[2 * i + 1] = uz < -limit ? -limit : (uz > limit ? limit : uz);
         }
     }
-    result = Py_None;
-    Py_INCREF(result);
+    ok = 1;
 done:
-    release(b, 7);
-    return result;
+    return finish(b, 7, ok);
 }
 
 /* ------------------------------------------------------------------------------------------ */
@@ -686,7 +677,7 @@ static PyObject *py_shade(PyObject *self, PyObject *args) {
         return NULL;
     Buf b[13];
     memset(b, 0, sizeof(b));
-    PyObject *result = NULL;
+    int ok = 0;
     Py_ssize_t n = (Py_ssize_t)h * w, pads = item_count(o_depth, sizeof(float), "depth");
     if (pads < 0) goto done;
     pads = n > 0 ? pads / n : 0;
@@ -762,11 +753,9 @@ static PyObject *py_shade(PyObject *self, PyObject *args) {
             }
         }
     }
-    result = Py_None;
-    Py_INCREF(result);
+    ok = 1;
 done:
-    release(b, 13);
-    return result;
+    return finish(b, 13, ok);
 }
 
 /* warp(src (h + 2 m, w + 2 m) f32 (a margin of m pixels of ``border``), m, shear (P, h, w, 2) f32,
@@ -781,7 +770,7 @@ static PyObject *py_warp(PyObject *self, PyObject *args) {
     if (!PyArg_ParseTuple(args, "OiOnfffiiO", &o_src, &margin, &o_shear, &pads, &inv_pc, &inv_pr, &border, &h, &w, &o_out)) return NULL;
     Buf b[3];
     memset(b, 0, sizeof(b));
-    PyObject *result = NULL;
+    int ok = 0;
     Py_ssize_t n = (Py_ssize_t)h * w;
     if (get_buf(o_src, &b[0], 'f', (Py_ssize_t)(h + 2 * margin) * (w + 2 * margin), 0, "src") || get_buf(o_shear, &b[1], 'f', pads * n * 2, 0, "shear") ||
         get_buf(o_out, &b[2], 'f', pads * n, 1, "out"))
@@ -795,11 +784,9 @@ static PyObject *py_warp(PyObject *self, PyObject *args) {
                 out[i] = sample_padded(src, h + 2 * margin, w + 2 * margin, margin, (float)q - u[2 * i] * inv_pc,
                                        (float)r - u[2 * i + 1] * inv_pr, border);
             }
-    result = Py_None;
-    Py_INCREF(result);
+    ok = 1;
 done:
-    release(b, 3);
-    return result;
+    return finish(b, 3, ok);
 }
 
 static PyMethodDef methods[] = {
