@@ -452,51 +452,33 @@ done:
 }
 
 /* The 5 x 5 chamfer distance (OpenCV's DIST_L2 mask 5: steps 1, 1.4, 2.1969, summed in float32 as
- * OpenCV does) from each pixel to the nearest one with ``depth > 0``, (rows, cols) f32 in pixels,
- * for ``k`` maps at once (``depths[j]`` -> ``dists[j]``); ``pad``: k (rows + 4) (cols + 4) floats
- * of scratch. Each pass runs row by row: first the neighbours in the rows already done (across the
- * whole row, so that it vectorises), then the one in the same row, in scan order, the k maps'
- * scans side by side (each scan is a chain of dependent operations: together they overlap). A
- * minimum does not round, so the order in which the candidates meet does not change it. */
-static void chamfer5(const float *const *depths, float *const *dists, int k, int rows, int cols, float *pad) {
+ * OpenCV does) from each pixel to the nearest one with ``depth > 0``, (rows, cols) f32 in pixels;
+ * ``pad``: (rows + 4) (cols + 4) floats of scratch. A minimum does not round, so the order in which
+ * a pixel's candidates meet does not change it. */
+static void chamfer5(const float *depth, int rows, int cols, float *dist, float *pad) {
     const float a = 1.0f, bd = 1.4f, c = 2.1969f, far = 1.0e30f;
     const int W = cols + 4;
-    const Py_ssize_t size = (Py_ssize_t)(rows + 4) * W;
-    for (int j = 0; j < k; j++) {
-        float *pj = pad + j * size;
-        for (Py_ssize_t i = 0; i < size; i++) pj[i] = far;
-        for (int r = 0; r < rows; r++)
-            for (int q = 0; q < cols; q++) pj[(r + 2) * W + q + 2] = depths[j][r * cols + q] > 0.0f ? 0.0f : far;
-    }
-#define RELAX(dr, dq, wt) { const float *nb = v + (dr) * W + (dq); for (int q = 0; q < cols; q++) { float t = nb[q] + (wt); v[q] = t < v[q] ? t : v[q]; } }
-    for (int r = 2; r < rows + 2; r++) { /* forward: neighbours above, then to the left */
-        for (int j = 0; j < k; j++) {
-            float *v = pad + j * size + r * W + 2;
-            RELAX(-2, -1, c) RELAX(-2, 1, c) RELAX(-1, -2, c) RELAX(-1, -1, bd) RELAX(-1, 0, a) RELAX(-1, 1, bd) RELAX(-1, 2, c)
+    for (int i = 0; i < (rows + 4) * W; i++) pad[i] = far;
+    for (int r = 0; r < rows; r++)
+        for (int q = 0; q < cols; q++) pad[(r + 2) * W + q + 2] = depth[r * cols + q] > 0.0f ? 0.0f : far;
+#define RELAX(dr, dq, wt) t = v[(dr) * W + (dq)] + (wt); m = t < m ? t : m;
+    for (int r = 2; r < rows + 2; r++) /* forward: neighbours above and to the left */
+        for (int q = 2; q < cols + 2; q++) {
+            float *v = pad + r * W + q, m = *v, t;
+            RELAX(-2, -1, c) RELAX(-2, 1, c) RELAX(-1, -2, c) RELAX(-1, -1, bd) RELAX(-1, 0, a) RELAX(-1, 1, bd)
+            RELAX(-1, 2, c) RELAX(0, -1, a)
+            *v = m;
         }
-        for (int q = 0; q < cols; q++)
-            for (int j = 0; j < k; j++) {
-                float *v = pad + j * size + r * W + 2;
-                float t = v[q - 1] + a;
-                v[q] = t < v[q] ? t : v[q];
-            }
-    }
-    for (int r = rows + 1; r >= 2; r--) { /* backward: neighbours below, then to the right */
-        for (int j = 0; j < k; j++) {
-            float *v = pad + j * size + r * W + 2;
+    for (int r = rows + 1; r >= 2; r--) /* backward: below and to the right */
+        for (int q = cols + 1; q >= 2; q--) {
+            float *v = pad + r * W + q, m = *v, t;
             RELAX(2, 1, c) RELAX(2, -1, c) RELAX(1, 2, c) RELAX(1, 1, bd) RELAX(1, 0, a) RELAX(1, -1, bd) RELAX(1, -2, c)
+            RELAX(0, 1, a)
+            *v = m;
         }
-        for (int q = cols - 1; q >= 0; q--)
-            for (int j = 0; j < k; j++) {
-                float *v = pad + j * size + r * W + 2;
-                float t = v[q + 1] + a;
-                v[q] = t < v[q] ? t : v[q];
-            }
-    }
 #undef RELAX
-    for (int j = 0; j < k; j++)
-        for (int r = 0; r < rows; r++)
-            for (int q = 0; q < cols; q++) dists[j][r * cols + q] = pad[j * size + (r + 2) * W + q + 2];
+    for (int r = 0; r < rows; r++)
+        for (int q = 0; q < cols; q++) dist[r * cols + q] = pad[(r + 2) * W + q + 2];
 }
 
 /* shear_field(depth (P, rows, cols) f32, coeffs (3, 2 P) f32, gain (P,) f32, x (N,) f32,
@@ -527,45 +509,30 @@ static PyObject *py_shear_field(PyObject *self, PyObject *args) {
         get_buf(o_g, &b[2], 'f', pads, 0, "gain") || get_buf(o_x, &b[3], 'f', n, 0, "x") || get_buf(o_z, &b[4], 'f', n, 0, "z") ||
         get_buf(o_wt, &b[5], 'f', nw, 0, "weights") || get_buf(o_out, &b[6], 'f', pads * n * 2, 1, "out"))
         goto done;
-    if (pads > 16) {
-        PyErr_Format(PyExc_ValueError, "shear_field: expected at most 16 pads, found %zd; fix: compute the fields in groups", pads);
-        goto done;
-    }
-    float *work = scratch((size_t)(pads * (n + (rows + 4) * (cols + 4))));
+    float *work = scratch((size_t)(n + (rows + 4) * (cols + 4)));
     if (!work) goto done;
     const float *depth = b[0].view.buf, *c = b[1].view.buf, *gain = b[2].view.buf, *x = b[3].view.buf, *z = b[4].view.buf;
     const float *wt = b[5].view.buf;
     float *out = b[6].view.buf;
     const float fsteps = (float)steps, last = (float)(nw - 1);
-    /* the distances, for the live fields whose contact does not cover the pad */
-    const float *maps[16];
-    float *dists[16];
-    int decays[16] = {0}, k = 0;
+    float *dist = work, *pad = work + n;
     for (Py_ssize_t p = 0; p < pads; p++) {
         const float *d = depth + p * n;
-        int all = 1;
-        for (Py_ssize_t i = 0; i < n && all; i++) all = d[i] > 0.0f;
-        if (gain[p] != 0.0f && !all) {
-            decays[p] = 1;
-            maps[k] = d;
-            dists[k++] = work + p * n;
-        }
-    }
-    chamfer5(maps, dists, k, rows, cols, work + pads * n);
-    for (Py_ssize_t p = 0; p < pads; p++) {
         float *u = out + p * n * 2, g = gain[p];
-        const float *dist = work + p * n;
         if (g == 0.0f) {
             memset(u, 0, (size_t)n * 2 * sizeof(float));
             continue;
         }
+        int decay = 0; /* whether the contact leaves part of the pad free */
+        for (Py_ssize_t i = 0; i < n && !decay; i++) decay = !(d[i] > 0.0f);
+        if (decay) chamfer5(d, rows, cols, dist, pad);
         for (Py_ssize_t i = 0; i < n; i++) {
             float ux = AFFINE(c, pads, p, 0, x[i], z[i]), uz = AFFINE(c, pads, p, 1, x[i], z[i]);
             if (g != 1.0f) {
                 ux *= g;
                 uz *= g;
             }
-            if (decays[p]) {
+            if (decay) {
                 float f = dist[i] * fsteps; /* the table's bin, truncated; beyond the table its last entry */
                 float wgt = wt[f < last ? (Py_ssize_t)f : nw - 1];
                 ux *= wgt;
