@@ -21,6 +21,14 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+try:  # the sensor's C kernel, built in place by scripts/setup.sh
+    from envs import _sensor  # noqa: E402, F401
+except ImportError as error:
+    raise ImportError(
+        "envs._sensor (the tactile sensor's C kernel, envs/_sensor.c) expected built next to its source, found "
+        f"none importable ({error}); fix: run `bash scripts/setup.sh` (or `python setup.py build_ext --inplace`)"
+    ) from error
+
 from envs.base import PROPRIO_DIM, VisuoTactileEnv, compose_frame  # noqa: E402
 from envs.config import EnvConfig  # noqa: E402
 from envs.episode import Episode, run_episode, run_expert  # noqa: E402
