@@ -42,6 +42,10 @@ log_every = 50
     "Not the cause: the commanded pose (now in proprio), the grip waits (now end when the fingers stop), the "
     "CVAE, image standardisation, the chunk sampler, train/eval mode. On 40 demos lr 1e-3 collapses the "
     "encoder's tokens to one vector (std across tokens 1e-5 after 4 layers): a post-norm stability limit. "
+    "Measured since (2026-12-15, s7): the demo's timed probe hold (the expert's PROBE_STEPS counter) gives rows 47-52 "
+    "whose proprio agrees to 1e-5 while their action chunks differ (the final lift starts at 52), so act-vision "
+    "queried inside the hold cannot tell when to lift and keeps holding; the replay also drops the lifts at 19-20 "
+    "and 43-44 that unique states precede (under-fitting; train L1 still falling, 0.068 at 1,500 steps). "
     "strict: fails as soon as the replay works, so the marker goes."))
 def test_bc_replays_its_demonstration(tmp_path):
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
