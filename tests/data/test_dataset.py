@@ -87,8 +87,12 @@ def test_publishing_is_atomic_and_refuses_to_overwrite(tmp_path, episode_files):
 
 
 def test_an_unfinished_dataset_is_named_as_such(tmp_path):
+    """The refusal names the unfinished folder a killed build left (and says nothing of one where there is none;
+    the test's own folder name holds "unfinished", so the match is on the folder's name)."""
+    with pytest.raises(DatasetError, match=r"no dataset at \S+ds$"):
+        open_dataset(tmp_path / "ds")
     (tmp_path / ".ds.tmp-123").mkdir()  # what a killed build leaves
-    with pytest.raises(DatasetError, match="unfinished"):
+    with pytest.raises(DatasetError, match=r"\(\.ds\.tmp-123 exists: an unfinished collection"):
         open_dataset(tmp_path / "ds")
 
 
@@ -125,6 +129,51 @@ def _damage_task(out):
     (out / "meta.json").write_text(json.dumps(meta))
 
 
+def _edit_meta(out, edit):
+    meta = json.loads((out / "meta.json").read_text())
+    edit(meta)
+    (out / "meta.json").write_text(json.dumps(meta))
+
+
+def _damage_column(out, key, row, value):
+    """Overwrite one row of a memmap file in place (sizes intact: only the quick structural checks can see it)."""
+    meta = json.loads((out / "meta.json").read_text())
+    column = np.memmap(out / "td" / f"{key}.memmap", dtype=meta["features"][key]["dtype"], mode="r+")
+    column[row] = value
+    column.flush()
+
+
+def _damage_no_meta(out):
+    (out / "meta.json").unlink()
+
+
+def _damage_episode_count(out):
+    _edit_meta(out, lambda m: m.__setitem__("n_episodes", m["n_episodes"] + 1))
+
+
+def _damage_first_start(out):  # every start moved by one row: contiguous, but not from row 0
+    _edit_meta(out, lambda m: [e.__setitem__("start", e["start"] + 1) for e in m["episodes"]])
+
+
+def _damage_empty_episode(out):  # a 0-step episode appended: the starts and the row count still agree
+    def edit(m):
+        m["episodes"].append({**m["episodes"][-1], "episode": 5, "start": m["n_rows"], "length": 0})
+        m["n_episodes"] += 1
+    _edit_meta(out, edit)
+
+
+def _damage_last_length(out):  # only the sum of the lengths disagrees with n_rows
+    _edit_meta(out, lambda m: m["episodes"][-1].__setitem__("length", m["episodes"][-1]["length"] - 1))
+
+
+def _damage_extra_first(out):  # every episode's first row marked, and one more
+    _damage_column(out, "is_first", 1, True)
+
+
+def _damage_task_id(out):  # a task index past the task list (2 of ["A", "B"])
+    _damage_column(out, "task_id", 0, 2)
+
+
 @pytest.mark.parametrize(
     "damage, message",
     [
@@ -132,8 +181,15 @@ def _damage_task(out):
         (_damage_meta_json, "not valid JSON"),
         (_damage_rows, "bytes"),
         (_damage_missing_key, "proprio.memmap is missing"),
-        (_damage_episode_table, "belongs to episode"),
+        (_damage_episode_table, "row 5 belongs to episode 1, the episode table says 0"),
         (_damage_task, "task_id"),
+        (_damage_no_meta, "meta.json is missing"),
+        (_damage_episode_count, "lists 5 episodes but says n_episodes=6"),
+        (_damage_first_start, "does not tile the 20 rows"),
+        (_damage_empty_episode, "does not tile the 20 rows"),
+        (_damage_last_length, "does not tile the 20 rows"),
+        (_damage_extra_first, "is_first does not mark exactly"),
+        (_damage_task_id, "task_id of the rows disagrees"),
     ],
 )
 def test_damaged_datasets_are_refused(tmp_path, episode_files, damage, message):
@@ -216,3 +272,50 @@ def test_a_format_1_dataset_still_opens(tmp_path, episode_files):
     (out / "meta.json").write_text(json.dumps(meta))
     with pytest.raises(DatasetError, match=r"format_version 0, this vtrl reads \[1, 2\]: collect or import"):
         open_dataset(out)
+
+
+def test_rows_are_the_rows_of_the_chosen_episodes(tmp_path, episode_files):
+    """``rows(task, split)`` against the rows' own ``episode`` column: the rows of exactly the chosen episodes, in
+    storage order, as int64 indices; an empty split gives an empty index (rows 12-17 of B's pretrain set are not
+    all rows from 0)."""
+    out = build(tmp_path, episode_files[0], bc_per_task=1, heldout_per_task=1)
+    ds = open_dataset(out)
+    assert ds.path == out
+    column = ds.td["episode"].tolist()
+    for task in (None, "A", "B"):
+        for split in (None, "bc", "pretrain", "heldout"):
+            chosen = {e.episode for e in ds.episodes(task, split)}
+            rows = ds.rows(task, split)
+            assert rows.dtype == torch.int64 and rows.tolist() == [r for r, ep in enumerate(column) if ep in chosen]
+    assert ds.rows("B", "bc").tolist() == [12, 13, 14, 15, 16, 17]
+    empty = ds.rows("B", "pretrain")
+    assert empty.shape == (0,) and empty.dtype == torch.int64 and ds.td[empty].batch_size == torch.Size([0])
+
+
+def test_a_missing_feature_is_named_with_what_the_dataset_has(tmp_path, episode_files):
+    """The refusal says what is missing and what the dataset holds instead (its features, not the bookkeeping
+    keys), so that the user can pick the right data."""
+    ds = open_dataset(build(tmp_path, episode_files[0]))
+    ds.require(["rgb", "action"], "a test")  # present: no error
+    with pytest.raises(DatasetError, match=r"a test needs the features \['rgb_wrist'\]") as refused:
+        ds.require(["rgb", "rgb_wrist"], "a test")
+    have = sorted(set(ds.features) - {"task_id", "episode", "step", "is_first", "is_last"})
+    assert f"it has {have})" in str(refused.value) and str(ds.path) in str(refused.value)
+
+
+def test_each_row_knows_its_episode_bounds(tmp_path, episode_files):
+    """``episode_start`` and ``episode_end`` (what windows and chunks clamp to) against the rows' own ``episode``
+    column; a one-step episode is a valid episode (its first row is its last)."""
+    files = [*episode_files[0], write_episode(tmp_path / "one.npz", make_steps(1, seed=7), "B", 7)]
+    ds = open_dataset(build(tmp_path, files))
+    column = ds.td["episode"].tolist()
+    first = [column.index(ep) for ep in column]
+    last = [len(column) - 1 - column[::-1].index(ep) for ep in column]
+    assert ds.episode_start.tolist() == first and ds.episode_end.tolist() == last
+    assert first[-1] == last[-1] == 20 and ds.meta["episodes"][-1]["length"] == 1
+
+
+def test_verify_takes_quick_or_full(tmp_path, episode_files):
+    out = build(tmp_path, episode_files[0])
+    with pytest.raises(ValueError, match=r"'quick' or 'full'.*'fast'"):
+        open_dataset(out, verify="fast")
