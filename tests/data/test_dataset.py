@@ -1,10 +1,13 @@
 """Episode files and datasets: exact round trips, atomic publishing, refusal of damaged data, splits."""
 
+import hashlib
 import json
+import shutil
 
 import numpy as np
 import pytest
 import torch
+from tensordict import TensorDict
 
 from encoders.atomic import unfinished
 from vtrl.data import DatasetError, EpisodeFileError, build_dataset, open_dataset, read_episode, write_episode
@@ -174,6 +177,32 @@ def _damage_task_id(out):  # a task index past the task list (2 of ["A", "B"])
     _damage_column(out, "task_id", 0, 2)
 
 
+def _damage_index_keys(out):  # a bookkeeping key dropped from the declared features
+    _edit_meta(out, lambda m: m["features"].pop("step"))
+
+
+def _damage_dtype(out):
+    _edit_meta(out, lambda m: m["features"]["rgb"].__setitem__("dtype", "uint9"))
+
+
+def _damage_td_index(out):  # tensordict's own index of the memmap files
+    (out / "td" / "meta.json").write_text("{not json")
+
+
+def _damage_td_key(out):  # the file is there, tensordict's index no longer lists it
+    index = json.loads((out / "td" / "meta.json").read_text())
+    index.pop("proprio")
+    (out / "td" / "meta.json").write_text(json.dumps(index))
+
+
+def _damage_pickle(out):
+    """A non-tensor entry that tensordict can only store by pickling: the project loads no pickle."""
+    td = TensorDict.load_memmap(out / "td").clone()
+    td.set_non_tensor("note", {"a", "b"})
+    shutil.rmtree(out / "td")
+    td.memmap_(out / "td")
+
+
 @pytest.mark.parametrize(
     "damage, message",
     [
@@ -190,6 +219,11 @@ def _damage_task_id(out):  # a task index past the task list (2 of ["A", "B"])
         (_damage_last_length, "does not tile the 20 rows"),
         (_damage_extra_first, "is_first does not mark exactly"),
         (_damage_task_id, "task_id of the rows disagrees"),
+        (_damage_index_keys, r"the keys \['step'\] are missing from 'features'"),
+        (_damage_dtype, "feature 'rgb' has dtype 'uint9', not a torch dtype"),
+        (_damage_td_index, "td cannot be loaded as a memory-mapped TensorDict"),
+        (_damage_td_key, "td has no 'proprio'"),
+        (_damage_pickle, "td cannot be loaded as a memory-mapped TensorDict: .*pickle"),
     ],
 )
 def test_damaged_datasets_are_refused(tmp_path, episode_files, damage, message):
@@ -206,7 +240,10 @@ def test_full_verification_catches_flipped_bytes(tmp_path, episode_files):
     data[5] ^= 0xFF
     f.write_bytes(bytes(data))
     open_dataset(out)  # sizes and structure are intact
-    with pytest.raises(DatasetError, match="checksum"):
+    recorded = json.loads((out / "meta.json").read_text())["checksums"]["action"]
+    found = hashlib.sha256(bytes(data)).hexdigest()  # the message names both digests, so they can be compared
+    with pytest.raises(DatasetError, match=f"action.memmap does not match its checksum in meta.json .sha256 expected "
+                                           f"{recorded[:16]}\\.\\.\\., found {found[:16]}\\.\\.\\.\\)"):
         open_dataset(out, verify="full")
 
 
