@@ -82,6 +82,8 @@ def test_publishing_is_atomic_and_refuses_to_overwrite(tmp_path, episode_files):
     assert not unfinished(out)
     with pytest.raises(DatasetError, match="exists already"):
         build(tmp_path, files)
+    with pytest.raises(DatasetError, match="no episodes to write"):
+        build_dataset([], tmp_path / "ds3", ["A"])
     broken = [files[0], tmp_path / "missing.npz"]
     with pytest.raises(FileNotFoundError, match="missing.npz"):
         build_dataset(broken, tmp_path / "ds2", ["A", "B"])
@@ -195,6 +197,12 @@ def _damage_td_key(out):  # the file is there, tensordict's index no longer list
     (out / "td" / "meta.json").write_text(json.dumps(index))
 
 
+def _damage_td_shape(out):  # tensordict's index gives proprio another shape of the same size
+    index = json.loads((out / "td" / "meta.json").read_text())
+    index["proprio"]["shape"] = [20, 11, 2]
+    (out / "td" / "meta.json").write_text(json.dumps(index))
+
+
 def _damage_pickle(out):
     """A non-tensor entry that tensordict can only store by pickling: the project loads no pickle."""
     td = TensorDict.load_memmap(out / "td").clone()
@@ -223,14 +231,16 @@ def _damage_pickle(out):
         (_damage_dtype, "feature 'rgb' has dtype 'uint9', not a torch dtype"),
         (_damage_td_index, "td cannot be loaded as a memory-mapped TensorDict"),
         (_damage_td_key, "td has no 'proprio'"),
+        (_damage_td_shape, r"proprio is \(20, 11, 2\) torch.float32, expected \(20, 22\) torch.float32"),
         (_damage_pickle, "td cannot be loaded as a memory-mapped TensorDict: .*pickle"),
     ],
 )
 def test_damaged_datasets_are_refused(tmp_path, episode_files, damage, message):
     out = build(tmp_path, episode_files[0])
     damage(out)
-    with pytest.raises(DatasetError, match=message):
+    with pytest.raises(DatasetError, match=message) as refused:
         open_dataset(out)
+    assert str(out) in str(refused.value)  # it names the dataset
 
 
 def test_full_verification_catches_flipped_bytes(tmp_path, episode_files):
