@@ -282,8 +282,8 @@ def test_the_suites_rows_are_the_documented_vocabulary(tmp_path, episode_files):
 
 
 def test_features_are_read_from_the_data(tmp_path):
-    """No depth or shear, a wrist camera and 9-D joint-space actions: the dataset declares what it holds,
-    and a consumer that needs a missing feature names it."""
+    """No depth or shear, a wrist camera and 9-D joint-space actions: the dataset declares what it holds
+    (a consumer that needs a missing feature names it: ``tests/data/test_samplers.py``)."""
     files = []
     for i in range(2):
         steps = {k: v for k, v in make_steps(3, seed=i).items() if "depth" not in k and "shear" not in k}
@@ -294,9 +294,6 @@ def test_features_are_read_from_the_data(tmp_path):
     assert ds.features["action"]["shape"] == [9] and ds.features["rgb_wrist"]["shape"] == [4, 4, 3]
     assert "tactile_depth_left" not in ds.features and "tactile_depth_left" not in ds.td.keys()
     np.testing.assert_array_equal(ds.td["action"][3:].numpy(), read_episode(files[1])[0]["action"])
-    from vtrl.data import WindowLoader
-    with pytest.raises(DatasetError, match=r"the encoder's windows needs the features \['tactile_depth_left'"):
-        WindowLoader(ds, ds.rows(), window=2, stride=1, batch_size=2)
 
 
 def test_episodes_with_different_features_are_refused(tmp_path, episode_files):
