@@ -9,7 +9,7 @@ from torchrl.envs import GymEnv
 
 import envs
 from vtrl.bc import save_training_state
-from vtrl.evaluation import EVAL_SEED_BASE, PolicyActor, evaluate, initial_conditions
+from vtrl.evaluation import EVAL_SEED_BASE, PolicyActor, evaluate, initial_conditions, load_policy
 from vtrl.run_info import RunInfo
 
 from ..policies.tiny_act import tiny_policy
@@ -53,6 +53,19 @@ def test_two_workers_give_the_same_records(policy_dir):
     one = evaluate(policy_dir, episodes=3, workers=1)
     two = evaluate(policy_dir, episodes=3, workers=2)
     assert returns_vary(one) and one["episodes"] == two["episodes"]
+
+
+def test_each_record_is_the_direct_episode_of_its_seed_and_the_result_says_what_ran(policy_dir):
+    """On another task than the policy's and other seeds: each record equals the episode loop run directly on that
+    task's env from that seed; the result names the task, the seeds, the checkpoint and how the policy executed."""
+    result = evaluate(policy_dir, task="PullOutKey", episodes=2, workers=1, seed_base=7)
+    assert result["task"] == "PullOutKey" and result["seeds"] == [7, 8] and result["videos"] == []
+    assert result["checkpoint"] == str(policy_dir.resolve()) and result["execution_override"] is None
+    assert result["execution"] == load_policy(policy_dir).execution()
+    env = envs.make_env("PullOutKey", **RunInfo.read(policy_dir).env)
+    actor = PolicyActor(load_policy(policy_dir), "PullOutKey")
+    assert result["episodes"] == [envs.run_episode(env, actor, s, reset=actor.reset).record() for s in (7, 8)]
+    assert returns_vary(result)
 
 
 def test_videos_need_a_folder(policy_dir):
