@@ -11,7 +11,7 @@ residual actor stay on the CPU (``PPOArgs``). ``--amp bf16`` autocasts the learn
 networks, ``--compile`` compiles the encoder's frame ViTs (``vtrl.training.device``).
 
 Reads top to bottom: config -> envs (``make_rl_env``: ``ParallelEnv`` workers, ``VTMuseTransform`` and
-``BaseActionTransform``) -> models (``ResidualAgent``) -> loss (``GAE``, ``ClipPPOLoss``) -> collector
+``BaseActionTransform``) -> models (``ResidualAgent``) -> learner (``Learner``: ``GAE``, ``ClipPPOLoss``) -> collector
 (``vtrl.rl.collectors``) -> the loop: collect, scale rewards (``ReturnScaler``), GAE, epochs of shuffled
 minibatches, log (``train/``, ``eval/``, ``perf/``), checkpoint, periodic evaluation.
 
@@ -150,6 +150,60 @@ def keep_rows_until(episodes_file: Path, frames: int) -> None:
         write_atomic(episodes_file, text.getvalue())
 
 
+class Learner:
+    """PPO's learner for ``agent``, as ``args`` sets it, on ``device``: ``gae`` (GAE: the advantage and the value
+    target), ``loss`` (TorchRL's ``ClipPPOLoss``: the clipped objective on ``residual``, the value loss clipped
+    around the old value, the entropy bonus), ``optimizer`` (Adam), ``scaler`` (the rewards' ``ReturnScaler``) and
+    ``buffer`` (the shuffled minibatches of a batch). ``update`` is one PPO update."""
+
+    def __init__(self, agent: ResidualAgent, args: Args, device: torch.device):
+        self.agent, self.args, self.device = agent, args, device
+        self.gae = GAE(gamma=args.gamma, lmbda=args.gae_lambda, value_network=agent.critic, average_gae=False)
+        self.loss = ClipPPOLoss(agent.actor, agent.critic, clip_epsilon=args.clip_epsilon,
+                                entropy_bonus=args.entropy_coeff > 0, entropy_coeff=args.entropy_coeff,
+                                critic_coeff=args.critic_coeff, normalize_advantage=args.normalize_advantage,
+                                clip_value=args.clip_epsilon if args.clip_value else None)
+        self.loss.set_keys(action=RESIDUAL_KEY, sample_log_prob=LOG_PROB_KEY)
+        self.optimizer = torch.optim.Adam(agent.parameters(), lr=args.lr)
+        self.scaler = ReturnScaler(args.gamma, args.num_envs * args.num_collectors)
+        self.buffer = ReplayBuffer(storage=LazyTensorStorage(args.frames_per_batch, device=device),
+                                   sampler=SamplerWithoutReplacement(), batch_size=args.minibatch_size)
+
+    def update(self, data, first: bool) -> dict[str, float]:
+        """One PPO update on a collected batch ``data`` (E, T) (``first``: the run's first): scale its rewards (in
+        place), write its advantages and value targets, then ``epochs`` passes of shuffled minibatches, each a step
+        along the summed losses' gradient clipped to ``max_grad_norm``; fold its states into the agent's input
+        statistics. Returns the means over the steps of the losses, clip fraction, KL, entropy and gradient norm."""
+        args, agent = self.args, self.agent
+        # The first batch enters the input statistics before its update (the zero-initialised actor's output did
+        # not depend on them); later batches after theirs.
+        if first:
+            agent.update_statistics(data)
+        if args.normalize_reward:
+            data.set(("next", "reward"), self.scaler(data.get(("next", "reward")), data.get(("next", "done"))))
+        with torch.no_grad():
+            self.gae(data)  # advantage, value_target: (E, T, 1)
+        self.buffer.empty()
+        self.buffer.extend(data.select(*LOSS_KEYS).reshape(-1))  # (F,)
+        sums: dict[str, float] = {}
+        steps = args.epochs * (args.frames_per_batch // args.minibatch_size)
+        for _ in range(steps):
+            with autocast(self.device, args.amp):
+                losses = self.loss(self.buffer.sample())
+            total = losses["loss_objective"] + losses["loss_critic"] + losses.get("loss_entropy", 0.0)
+            self.optimizer.zero_grad(set_to_none=True)
+            total.backward()
+            grad = torch.nn.utils.clip_grad_norm_(agent.parameters(), args.max_grad_norm)
+            self.optimizer.step()
+            for key in ("loss_objective", "loss_critic", "clip_fraction", "kl_approx", "entropy"):
+                if key in losses.keys():
+                    sums[key] = sums.get(key, 0.0) + float(losses[key].detach().mean()) / steps
+            sums["grad_norm"] = sums.get("grad_norm", 0.0) + float(grad) / steps
+        if not first:
+            agent.update_statistics(data)
+        return sums
+
+
 @locks_out
 def main(args: Args) -> Path:
     """Train; returns the final policy folder ``<out>/policy``."""
@@ -163,7 +217,6 @@ def main(args: Args) -> Path:
     if encoder is None:
         raise ValueError(f"the BC policy {policy_dir} ({bc_run.variant}) has no encoder: the residual reads "
                          "vt_feature, so pass the VT-MUSE encoder checkpoint (--encoder)")
-    envs_total = args.num_envs * args.num_collectors
     iterations = math.ceil(args.frames / args.frames_per_batch)
     eval_period = math.ceil(args.eval_every / args.frames_per_batch)  # iterations; 0: none
     run = RunInfo(stage="rl", seed=args.seed, settings={**args.settings(), "total_frames": args.frames}, task=task,
@@ -190,16 +243,8 @@ def main(args: Args) -> Path:
     actor = agent.policy if device.type == "cpu" else copy.deepcopy(agent.policy).cpu()
 
     # ---------------------------------------------------------------- loss
-    gae = GAE(gamma=args.gamma, lmbda=args.gae_lambda, value_network=agent.critic, average_gae=False)
-    loss_module = ClipPPOLoss(agent.actor, agent.critic, clip_epsilon=args.clip_epsilon,
-                              entropy_bonus=args.entropy_coeff > 0, entropy_coeff=args.entropy_coeff,
-                              critic_coeff=args.critic_coeff, normalize_advantage=args.normalize_advantage,
-                              clip_value=args.clip_epsilon if args.clip_value else None)
-    loss_module.set_keys(action=RESIDUAL_KEY, sample_log_prob=LOG_PROB_KEY)
-    optimizer = torch.optim.Adam(agent.parameters(), lr=args.lr)
-    scaler = ReturnScaler(args.gamma, envs_total)
-    buffer = ReplayBuffer(storage=LazyTensorStorage(args.frames_per_batch, device=device),
-                          sampler=SamplerWithoutReplacement(), batch_size=args.minibatch_size)
+    learner = Learner(agent, args, device)
+    optimizer, scaler = learner.optimizer, learner.scaler
 
     # ---------------------------------------------------------------- resume
     frames, iteration = 0, 0
@@ -252,32 +297,7 @@ def main(args: Args) -> Path:
                 if data.ndim > 2:  # (collectors, envs, time) from multi-process collectors
                     data = data.reshape(-1, data.shape[-1])  # (E, T)
                 data = data.to(device)
-                # The first batch enters the input statistics before its update (the zero-initialised actor's
-                # output did not depend on them); later batches after theirs.
-                if iteration == 0:
-                    agent.update_statistics(data)
-                if args.normalize_reward:
-                    data.set(("next", "reward"), scaler(data.get(("next", "reward")), data.get(("next", "done"))))
-                with torch.no_grad():
-                    gae(data)  # advantage, value_target: (E, T, 1)
-                buffer.empty()
-                buffer.extend(data.select(*LOSS_KEYS).reshape(-1))  # (F,)
-                sums: dict[str, float] = {}
-                steps = args.epochs * (args.frames_per_batch // args.minibatch_size)
-                for _ in range(steps):
-                    with autocast(device, args.amp):
-                        losses = loss_module(buffer.sample())
-                    total = losses["loss_objective"] + losses["loss_critic"] + losses.get("loss_entropy", 0.0)
-                    optimizer.zero_grad(set_to_none=True)
-                    total.backward()
-                    grad = torch.nn.utils.clip_grad_norm_(agent.parameters(), args.max_grad_norm)
-                    optimizer.step()
-                    for key in ("loss_objective", "loss_critic", "clip_fraction", "kl_approx", "entropy"):
-                        if key in losses.keys():
-                            sums[key] = sums.get(key, 0.0) + float(losses[key].detach().mean()) / steps
-                    sums["grad_norm"] = sums.get("grad_norm", 0.0) + float(grad) / steps
-                if iteration > 0:
-                    agent.update_statistics(data)
+                sums = learner.update(data, first=iteration == 0)
                 frames += data.numel()
                 iteration += 1
                 sync_weights(collector, actor, learner=agent.policy)
