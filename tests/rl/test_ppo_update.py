@@ -95,13 +95,22 @@ def reference_losses(agent, flat, args):
     return objective, critic, -args.entropy_coeff * entropy, entropy
 
 
-@pytest.mark.parametrize("first", [True, False])
-@pytest.mark.parametrize("normalize_reward", [True, False])
-def test_one_update_is_the_clipped_ppo_step_computed_directly(first, normalize_reward):
+def reference_diagnostics(agent, flat, args) -> tuple[float, float]:
+    """The logged clip fraction (ratios outside 1 +- eps) and approximate KL, mean(log pi_old - log pi)."""
+    loc, scale = agent.actor_net(*(flat[k] for k in OBSERVATION_KEYS))
+    log_ratio = Normal(loc, scale).log_prob(flat[RESIDUAL_KEY]).sum(-1) - flat[LOG_PROB_KEY]
+    outside = (log_ratio.exp() < 1 - args.clip_epsilon) | (log_ratio.exp() > 1 + args.clip_epsilon)
+    return float(outside.float().mean()), float(-log_ratio.mean())
+
+
+@pytest.mark.parametrize("first, normalize_reward, entropy_coeff", [(True, True, 0.03), (False, True, 0.03),
+                                                                      (True, False, 0.03), (False, False, 0.0)])
+def test_one_update_is_the_clipped_ppo_step_computed_directly(first, normalize_reward, entropy_coeff):
     """One minibatch of the whole batch: the advantages and targets are GAE's on the (scaled) rewards, the logged
-    losses are PPO's clipped ones, and the step is Adam's along their sum's gradient clipped to max_grad_norm. The
-    first batch enters the input statistics before its update, a later one after."""
-    args = make_args(normalize_reward=normalize_reward)
+    losses and diagnostics are PPO's clipped ones, and the step is Adam's along their sum's gradient clipped to
+    max_grad_norm (no entropy term, nor its log, with a zero weight). The first batch enters the input statistics
+    before its update, a later one after."""
+    args = make_args(normalize_reward=normalize_reward, entropy_coeff=entropy_coeff)
     agent = make_agent()
     if not first:  # statistics from an earlier batch
         agent.update_statistics(make_batch(agent).select("vt_feature", "proprio") * 0.5)
@@ -125,8 +134,13 @@ def test_one_update_is_the_clipped_ppo_step_computed_directly(first, normalize_r
     objective, critic, entropy_term, entropy = reference_losses(reference, flat, args)
     assert sums["loss_objective"] == pytest.approx(float(objective.detach()), rel=1e-5)
     assert sums["loss_critic"] == pytest.approx(float(critic.detach()), rel=1e-5)
-    assert sums["entropy"] == pytest.approx(float(entropy.detach()), rel=1e-5)
-    assert 0 < sums["clip_fraction"] < 1  # some ratios were clipped, not all
+    if entropy_coeff:
+        assert sums["entropy"] == pytest.approx(float(entropy.detach()), rel=1e-5)
+    else:
+        assert "entropy" not in sums and entropy_term == 0
+    clip_fraction, kl = reference_diagnostics(reference, flat, args)
+    assert sums["clip_fraction"] == pytest.approx(clip_fraction) and 0 < clip_fraction < 1  # some clipped, not all
+    assert sums["kl_approx"] == pytest.approx(kl, rel=1e-5, abs=1e-7)
     params = list(reference.parameters())
     grads = torch.autograd.grad(objective + critic + entropy_term, params, allow_unused=True)
     grads = [torch.zeros_like(p) if g is None else g for p, g in zip(params, grads, strict=True)]
