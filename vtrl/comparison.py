@@ -128,9 +128,9 @@ def budget_notes(curves: dict[str, Path], episodes: int) -> list[str]:
             lines.append(f"- {method}: no validation curve of two or more points at {path} (another logger, no "
                          f"held-out split, or too few steps).")
             continue
-        state = (f"still falling (more than {100 * STILL_FALLING:.0f} %): the policy is not trained to the end of what "
-                 f"this data gives" if trend["tail_fall"] > STILL_FALLING else
-                 f"levelling off (at most {100 * STILL_FALLING:.0f} %)")
+        state = (f"still falling, by more than {100 * STILL_FALLING:.0f} %: the policy is not trained to the end of "
+                 f"what this data gives" if trend["tail_fall"] > STILL_FALLING else
+                 f"levelling off, at most {100 * STILL_FALLING:.0f} %")
         lines.append(f"- {method}: held-out L1 {trend['first']:.3f} at step {trend['first_step']} -> {trend['last']:.3f} "
                      f"at step {trend['last_step']}, {100 * trend['tail_fall']:.1f} % lower over the last quarter "
                      f"of training ({state}).")
