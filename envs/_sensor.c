@@ -273,17 +273,18 @@ static PyObject *py_indent(PyObject *self, PyObject *args) {
         get_buf(o_out, &b[6], 'f', pads * ni, 1, "out"))
         goto done;
     /* scratch: the (gap, weight) grids, the scale grid, the image's gaps, the sort's 2 N */
-    float *work = scratch((size_t)(3 * nr + (Py_ssize_t)rr * cols + 4 * ni + 2 * (cols + rows)));
+    float *work = scratch((size_t)(3 * nr + (Py_ssize_t)rr * cols + 7 * ni + 2 * (cols + rows)));
     if (!work) goto done;
     const double *dist = b[0].view.buf, *ga = b[2].view.buf, *gb = b[3].view.buf, *vol = b[4].view.buf;
     const int32_t *geom = b[1].view.buf;
     const float *off = b[5].view.buf;
     float *out = b[6].view.buf;
     /* scratch: the (gap, weight) pairs and the scale per ray, the scale upsampled along the rows,
-     * then to the image; each column's and row's bilinear taps; the image's gaps; the sort's 2 N */
+     * then to the image; each column's and row's bilinear taps; the image's gaps; the sort's 2 N;
+     * each pixel's sample cell and fractions */
     float *gw = work, *sc = gw + 2 * nr, *srow = sc + nr, *simg = srow + (Py_ssize_t)rr * cols;
-    float *fxs = simg + ni, *fys = fxs + cols, *gap = fys + rows, *sort = gap + ni;
-    int32_t *x0s = (int32_t *)(sort + 2 * ni), *y0s = x0s + cols;
+    float *fxs = simg + ni, *fys = fxs + cols, *gap = fys + rows, *sort = gap + ni, *fx_img = sort + 2 * ni, *fy_img = fx_img + ni;
+    int32_t *x0s = (int32_t *)(fy_img + ni), *y0s = x0s + cols, *cell = y0s + rows;
     const float cx = 0.5f * (float)(rc - 1), cy = 0.5f * (float)(rr - 1);
     const float hx = (float)(rc - 1), hy = (float)(rr - 1);
     /* The scale is upsampled at each pixel's own position in the ray grid, which is separable: its
@@ -305,7 +306,7 @@ static PyObject *py_indent(PyObject *self, PyObject *args) {
         y0s[r] = y0;
         fys[r] = py - (float)y0;
     }
-    const int dx1 = rc > 1, dy1 = rr > 1;
+    const int dx1 = rc > 1, dy1 = rr > 1, last_x = rc > 1 ? rc - 2 : 0, last_y = rr > 1 ? rr - 2 : 0;
     for (Py_ssize_t p = 0; p < pads; p++) {
         float *depth = out + p * ni;
         if (!(vol[p] > 0.0)) {
@@ -332,16 +333,23 @@ static PyObject *py_indent(PyObject *self, PyObject *args) {
             float *o = simg + (Py_ssize_t)r * cols;
             for (int q = 0; q < cols; q++) o[q] = top[q] * (1.0f - fy) + bottom[q] * fy;
         }
+        /* Each pixel's sample position, its grid cell and fractions (one loop that vectorises), then
+         * the (gap, weight) pair interpolated there (the taps gathered). */
         for (Py_ssize_t i = 0; i < ni; i++) {
             float s = simg[i];
             float x = cx + off[2 * i] * s, y = cy + off[2 * i + 1] * s;
             x = x < 0.0f ? 0.0f : (x > hx ? hx : x);
             y = y < 0.0f ? 0.0f : (y > hy ? hy : y);
             int x0 = (int)x, y0 = (int)y; /* x, y >= 0: truncation is floor */
-            if (x0 > rc - 2) x0 = rc > 1 ? rc - 2 : 0;
-            if (y0 > rr - 2) y0 = rr > 1 ? rr - 2 : 0;
-            float fx = x - (float)x0, fy = y - (float)y0;
-            const float *t0 = gw + 2 * ((Py_ssize_t)y0 * rc + x0), *t1 = t0 + 2 * dx1;
+            x0 = x0 > last_x ? last_x : x0;
+            y0 = y0 > last_y ? last_y : y0;
+            cell[i] = y0 * rc + x0;
+            fx_img[i] = x - (float)x0;
+            fy_img[i] = y - (float)y0;
+        }
+        for (Py_ssize_t i = 0; i < ni; i++) {
+            float fx = fx_img[i], fy = fy_img[i];
+            const float *t0 = gw + 2 * (Py_ssize_t)cell[i], *t1 = t0 + 2 * dx1;
             const float *b0 = t0 + 2 * dy1 * rc, *b1 = b0 + 2 * dx1;
             float wt = t0[1] * (1.0f - fx) + t1[1] * fx, wb = b0[1] * (1.0f - fx) + b1[1] * fx;
             float weight = wt * (1.0f - fy) + wb * fy;
@@ -574,55 +582,130 @@ static inline void phong(float nx, float ny, float nz, float *r, float *g, float
     *b = phong1(-(LIGHT_A * ny) + cz, nz2);
 }
 
+/* A rectangle of pixels, rows r0..r1 and columns c0..c1 inclusive (empty when r0 > r1). */
+typedef struct {
+    int r0, r1, c0, c1;
+} Box;
+
 /* The correlation of each row of ``src`` (h, w) with ``taps`` (odd) weights, borders replicated,
- * into ``dst``; ``line``: w + taps - 1 floats of scratch. Each output sums its taps in order from
- * 0.0f (the loops run over the pixels innermost, so that they vectorise without reordering a sum). */
-static void filter_rows(const float *src, float *dst, int h, int w, const float *kern, int taps, float *line) {
-    int half = taps / 2;
-    for (int r = 0; r < h; r++) {
+ * into ``dst``, for the rows ``rows.r0..r1`` and the columns ``cols.c0..c1`` of ``out`` only (the
+ * rest of ``dst`` is left as it is); ``line``: w + taps - 1 floats of scratch. Each output sums its
+ * taps in order from 0.0f (the loops run over the pixels innermost, so that they vectorise without
+ * reordering a sum). */
+static void filter_rows(const float *src, float *dst, int w, const float *kern, int taps, float *line, Box out) {
+    int half = taps / 2, n = out.c1 - out.c0 + 1;
+    for (int r = out.r0; r <= out.r1; r++) {
         const float *s = src + (Py_ssize_t)r * w;
-        float *o = dst + (Py_ssize_t)r * w;
-        for (int j = 0; j < w + 2 * half; j++) {
-            int q = j - half;
+        float *o = dst + (Py_ssize_t)r * w + out.c0;
+        for (int j = 0; j < n + 2 * half; j++) {
+            int q = out.c0 + j - half;
             line[j] = s[q < 0 ? 0 : (q >= w ? w - 1 : q)];
         }
-        for (int q = 0; q < w; q++) o[q] = 0.0f;
+        for (int q = 0; q < n; q++) o[q] = 0.0f;
         for (int t = 0; t < taps; t++) {
             const float k = kern[t], *l = line + t;
-            for (int q = 0; q < w; q++) o[q] += k * l[q];
+            for (int q = 0; q < n; q++) o[q] += k * l[q];
         }
     }
 }
 
-/* The same along the columns of ``src`` (h, w): whole rows at a time. */
-static void filter_cols(const float *src, float *dst, int h, int w, const float *kern, int taps) {
-    int half = taps / 2;
-    for (int r = 0; r < h; r++) {
-        float *o = dst + (Py_ssize_t)r * w;
-        for (int q = 0; q < w; q++) o[q] = 0.0f;
+/* The same along the columns of ``src`` (h, w), for the pixels of ``out``, whole rows at a time;
+ * rows of ``src`` outside ``live.r0..r1`` are zero and skipped (adding a zero to a sum that starts
+ * at +0.0f never changes it, so the result is the full correlation's, bit for bit). */
+static void filter_cols(const float *src, float *dst, int h, int w, const float *kern, int taps, Box out, Box live) {
+    int half = taps / 2, n = out.c1 - out.c0 + 1;
+    for (int r = out.r0; r <= out.r1; r++) {
+        float *o = dst + (Py_ssize_t)r * w + out.c0;
+        for (int q = 0; q < n; q++) o[q] = 0.0f;
         for (int t = 0; t < taps; t++) {
             int rr = r + t - half;
             rr = rr < 0 ? 0 : (rr >= h ? h - 1 : rr);
-            const float k = kern[t], *l = src + (Py_ssize_t)rr * w;
-            for (int q = 0; q < w; q++) o[q] += k * l[q];
+            if (rr < live.r0 || rr > live.r1) continue;
+            const float k = kern[t], *l = src + (Py_ssize_t)rr * w + out.c0;
+            for (int q = 0; q < n; q++) o[q] += k * l[q];
         }
     }
 }
 
-/* Per pixel of the slopes (sx, sy), mm per mm: the normal normalise(sx, sy, 1) and its Phong
- * shading minus a flat gel's, into three planes (one loop that vectorises). */
-static void shade_normals(const float *restrict sx, const float *restrict sy, float *restrict r, float *restrict g,
-                          float *restrict b, Py_ssize_t n, const float flat[3]) {
-    const float f0 = flat[0], f1 = flat[1], f2 = flat[2];
-    for (Py_ssize_t i = 0; i < n; i++) {
-        float gx = sx[i], gy = sy[i];
-        float nz = 1.0f / sqrtf(gx * gx + gy * gy + 1.0f);
-        float vr, vg, vb;
-        phong(gx * nz, gy * nz, nz, &vr, &vg, &vb);
-        r[i] = vr - f0;
-        g[i] = vg - f1;
-        b[i] = vb - f2;
+/* Per pixel i of ``box`` (in an image ``w`` wide), into ``lit`` (n, 3) interleaved: from the slopes
+ * (sx, sy), mm per mm, the normal normalise(sx, sy, 1), its Phong shading minus a flat gel's, less
+ * the tint of the depth ``d`` (``tc[k] ex + tm[k] d`` per channel k, ex = 1 - exp(-d / tint_depth)
+ * where d > 0). ``row3``: 4 w floats of scratch. Per row, the shading runs in one loop over planes
+ * (it vectorises), the exponential only where d > 0, then the planes are interleaved. */
+static void shade_box(const float *restrict sx, const float *restrict sy, const float *restrict d, float neg_inv_depth,
+                      const float *restrict tc, const float *restrict tm, const float flat[3], int w, Box box,
+                      float *restrict row3, float *restrict lit) {
+    const int n = box.c1 - box.c0 + 1;
+    float *restrict pr = row3, *restrict pg = row3 + w, *restrict pb = row3 + 2 * w, *restrict ex = row3 + 3 * w;
+    for (int row = box.r0; row <= box.r1; row++) {
+        const Py_ssize_t start = (Py_ssize_t)row * w + box.c0;
+        const float *gx = sx + start, *gy = sy + start, *dr = d + start;
+        for (int q = 0; q < n; q++) {
+            float nz = 1.0f / sqrtf(gx[q] * gx[q] + gy[q] * gy[q] + 1.0f);
+            phong(gx[q] * nz, gy[q] * nz, nz, &pr[q], &pg[q], &pb[q]);
+        }
+        for (int q = 0; q < n; q++) ex[q] = dr[q] > 0.0f ? 1.0f - expf(dr[q] * neg_inv_depth) : 0.0f;
+        float *o = lit + 3 * start;
+        for (int q = 0; q < n; q++) {
+            o[3 * q] = (pr[q] - flat[0]) - (tc[0] * ex[q] + tm[0] * dr[q]);
+            o[3 * q + 1] = (pg[q] - flat[1]) - (tc[1] * ex[q] + tm[1] * dr[q]);
+            o[3 * q + 2] = (pb[q] - flat[2]) - (tc[2] * ex[q] + tm[2] * dr[q]);
+        }
     }
+}
+
+/* The smallest box holding every pixel of ``d`` (h, w) with ``d > 0`` (empty: r0 > r1). */
+static Box contact_box(const float *d, int h, int w) {
+    Box box = {h, -1, w, -1};
+    for (int r = 0; r < h; r++) {
+        const float *row = d + (Py_ssize_t)r * w;
+        int first = -1, last = -1;
+        for (int q = 0; q < w; q++)
+            if (row[q] > 0.0f) {
+                if (first < 0) first = q;
+                last = q;
+            }
+        if (first < 0) continue;
+        if (box.r0 > r) box.r0 = r;
+        box.r1 = r;
+        if (box.c0 > first) box.c0 = first;
+        if (box.c1 < last) box.c1 = last;
+    }
+    return box;
+}
+
+/* ``box`` grown by ``dr`` rows and ``dc`` columns, clipped to an (h, w) image. */
+static Box grow(Box box, int dr, int dc, int h, int w) {
+    Box g = {box.r0 - dr, box.r1 + dr, box.c0 - dc, box.c1 + dc};
+    if (g.r0 < 0) g.r0 = 0;
+    if (g.r1 > h - 1) g.r1 = h - 1;
+    if (g.c0 < 0) g.c0 = 0;
+    if (g.c1 > w - 1) g.c1 = w - 1;
+    return g;
+}
+
+/* The tactile image's ``m`` values (pixels times 3 channels, interleaved), u8: the shading less
+ * the tint ``lit``, the background added, times the marker factor ``mk`` (per value), plus the
+ * noise (whole grey levels, or none), saturated to [0, 255] (integers, so before or after the
+ * rounding alike) and rounded to the nearest integer, half to even (the default rounding mode, by
+ * the magic number). Every array runs in step, and the pointers are ``restrict`` (``out`` is a
+ * char type, which could alias anything): the loop vectorises. */
+static void compose(const float *restrict lit, const float *restrict bg, const float *restrict mk, const int16_t *restrict noise,
+                    uint8_t *restrict out, Py_ssize_t m) {
+    const float magic = 12582912.0f; /* 1.5 2^23: adding it rounds to an integer */
+#define VALUE(noisy)                                          \
+    {                                                         \
+        float v = (lit[j] + bg[j]) * mk[j];                   \
+        if (noisy) v += (float)noise[j];                      \
+        v = v > 0.0f ? v : 0.0f;                              \
+        v = v < 255.0f ? v : 255.0f;                          \
+        out[j] = (uint8_t)(int)((v + magic) - magic);         \
+    }
+    if (noise) /* (two loops: a test inside one would keep it from vectorising) */
+        for (Py_ssize_t j = 0; j < m; j++) VALUE(1)
+    else
+        for (Py_ssize_t j = 0; j < m; j++) VALUE(0)
+#undef VALUE
 }
 
 /* shade(depth (P, h, w) f32, shear (P, h, w, 2) f32 or None, noise (P h w 3,) i16 or None,
@@ -674,51 +757,50 @@ static PyObject *py_shade(PyObject *self, PyObject *args) {
         goto done;
     int max_taps = 0;
     for (int k = 0; k < 4; k++) max_taps = taps[k] > max_taps ? taps[k] : max_taps;
-    float *work = scratch((size_t)(9 * n + w + max_taps));
+    float *work = scratch((size_t)(10 * n + 4 * w + max_taps)); /* (the row filters' line: w + max_taps - 1) */
     if (!work) goto done;
     const float *depth = b[0].view.buf, *shear = has_shear ? b[1].view.buf : NULL, *bg = b[3].view.buf, *fac = b[4].view.buf;
     const int16_t *noise = has_noise ? b[2].view.buf : NULL;
     const float *smooth_c = b[5].view.buf, *slope_c = b[6].view.buf, *smooth_r = b[7].view.buf, *slope_r = b[8].view.buf;
     const float *tc = b[9].view.buf, *tm = b[10].view.buf;
     uint8_t *out = b[11].view.buf;
-    float *rx = work, *ry = work + n, *sx = work + 2 * n, *sy = work + 3 * n, *ex = work + 4 * n, *mk = work + 5 * n;
-    float *shade3[3] = {work + 6 * n, work + 7 * n, work + 8 * n}, *line = work + 9 * n;
+    float *rx = work, *ry = work + n, *sx = work + 2 * n, *sy = work + 3 * n, *lit = work + 4 * n, *mk = work + 7 * n;
+    float *line = work + 10 * n;
     float flat[3];
     phong(0.0f, 0.0f, 1.0f, &flat[0], &flat[1], &flat[2]);
-    const float neg_inv_depth = -1.0f / tint_depth, magic = 12582912.0f; /* 1.5 2^23: adding it rounds to an integer */
+    const float neg_inv_depth = -1.0f / tint_depth;
+    /* The slopes, the shading and the tint are computed only around the contact: outside its box
+     * grown by the filters' half-widths every tap reads a zero depth, so the slopes are exactly 0,
+     * the normal (0, 0, 1), the shading a flat gel's (0 after subtracting it) and the tint 0: the
+     * value there is the background times the marker factor (plus the noise), as the whole
+     * computation gives it. */
+    const int half_c = (taps[0] > taps[1] ? taps[0] : taps[1]) / 2, half_r = (taps[2] > taps[3] ? taps[2] : taps[3]) / 2;
     for (Py_ssize_t p = 0; p < pads; p++) {
         const float *d = depth + p * n;
-        filter_rows(d, rx, h, w, slope_c, taps[1], line); /* the slope along x: the difference along the columns, */
-        filter_cols(rx, sx, h, w, smooth_r, taps[2]);      /* the blur along the rows */
-        filter_rows(d, ry, h, w, smooth_c, taps[0], line); /* the slope along y */
-        filter_cols(ry, sy, h, w, slope_r, taps[3]);
-        shade_normals(sx, sy, shade3[0], shade3[1], shade3[2], n, flat);
-        for (Py_ssize_t i = 0; i < n; i++) ex[i] = d[i] > 0.0f ? 1.0f - expf(d[i] * neg_inv_depth) : 0.0f;
-        const float *u = shear ? shear + p * n * 2 : NULL;
-        if (u) {
-            for (int r = 0; r < h; r++)
-                for (int q = 0; q < w; q++) {
-                    Py_ssize_t i = (Py_ssize_t)r * w + q;
-                    mk[i] = sample_padded(fac, h + 2 * margin, w + 2 * margin, margin, (float)q - u[2 * i] * inv_pc,
-                                          (float)r - u[2 * i + 1] * inv_pr, 1.0f);
-                }
-        } else {
-            for (int r = 0; r < h; r++) memcpy(mk + (Py_ssize_t)r * w, fac + (Py_ssize_t)(r + margin) * (w + 2 * margin) + margin, (size_t)w * sizeof(float));
+        Box live = contact_box(d, h, w), region = grow(live, half_r, half_c, h, w);
+        memset(lit, 0, (size_t)n * 3 * sizeof(float));
+        if (live.r0 <= live.r1) {
+            Box rows = {live.r0, live.r1, region.c0, region.c1}; /* the row filters' outputs that can be non-zero */
+            filter_rows(d, rx, w, slope_c, taps[1], line, rows); /* the slope along x: the difference along the columns, */
+            filter_cols(rx, sx, h, w, smooth_r, taps[2], region, live); /* the blur along the rows */
+            filter_rows(d, ry, w, smooth_c, taps[0], line, rows); /* the slope along y */
+            filter_cols(ry, sy, h, w, slope_r, taps[3], region, live);
+            shade_box(sx, sy, d, neg_inv_depth, tc, tm, flat, w, region, line, lit);
         }
-        const int16_t *nz16 = noise ? noise + p * n * 3 : NULL;
-        uint8_t *o = out + p * n * 3;
-        for (Py_ssize_t i = 0; i < n; i++) {
-            for (int k = 0; k < 3; k++) {
-                float tint = tc[k] * ex[i] + tm[k] * d[i];
-                float v = (shade3[k][i] - tint + bg[3 * i + k]) * mk[i];
-                if (nz16) v += (float)nz16[3 * i + k];
-                /* saturated to [0, 255] (integers, so before or after the rounding alike), then rounded
-                 * to the nearest integer, half to even (the default rounding mode, by the magic number) */
-                v = v > 0.0f ? v : 0.0f;
-                v = v < 255.0f ? v : 255.0f;
-                o[3 * i + k] = (uint8_t)(int)((v + magic) - magic);
+        const float *u = shear ? shear + p * n * 2 : NULL;
+        for (int r = 0; r < h; r++) {
+            const float *fac_row = fac + (Py_ssize_t)(r + margin) * (w + 2 * margin) + margin;
+            for (int q = 0; q < w; q++) {
+                Py_ssize_t i = (Py_ssize_t)r * w + q;
+                /* no displacement: the factor's own pixel (the bilinear weights are exactly 1 and 0) */
+                float f = u && (u[2 * i] != 0.0f || u[2 * i + 1] != 0.0f)
+                              ? sample_padded(fac, h + 2 * margin, w + 2 * margin, margin, (float)q - u[2 * i] * inv_pc,
+                                              (float)r - u[2 * i + 1] * inv_pr, 1.0f)
+                              : fac_row[q];
+                mk[3 * i] = mk[3 * i + 1] = mk[3 * i + 2] = f;
             }
         }
+        compose(lit, bg, mk, noise ? noise + p * n * 3 : NULL, out + p * n * 3, 3 * n);
     }
     ok = 1;
 done:

@@ -48,21 +48,22 @@ def test_chamfer_distance_is_opencvs():
         np.testing.assert_array_equal(out[p, ..., 0], (dist * np.float32(16)).astype(np.intp))
 
 
-def test_shading_matches_the_formula_in_numpy():
-    """A whole image of a smooth imprint under a shear field, from the module docstring's formula."""
-    shape, pitch = (48, 36), (18.6 / 48, 14.3 / 36)
-    shader = GelShader(shape, pitch)
-    yy, xx = np.mgrid[: shape[0], : shape[1]].astype(np.float32)
-    depth = np.maximum(0.0, 1.2 - 0.01 * ((yy - 20) ** 2 + (xx - 15) ** 2)).astype(np.float32)
-    shear = np.stack([0.3 * np.ones(shape), -0.2 * np.ones(shape)], axis=-1).astype(np.float32)
-    # the slopes of the blurred indentation (mm per mm), borders replicated
-    sigma = [BLUR_MM / p for p in pitch]
+SHAPE, PITCH = (48, 36), (18.6 / 48, 14.3 / 36)
+_YY, _XX = np.mgrid[: SHAPE[0], : SHAPE[1]].astype(np.float32)
+
+
+def expected_image(shader: GelShader, depth: np.ndarray, shear: np.ndarray) -> np.ndarray:
+    """The module docstring's formula in float64 NumPy/OpenCV, (h, w, 3) before rounding."""
+    # the slopes (mm per mm): central differences of the blurred indentation, the map's borders
+    # replicated (so the blur and the differences near a border read the replicated map)
+    sigma = [BLUR_MM / p for p in PITCH]
     size = [2 * int(np.ceil(2 * s)) + 1 for s in sigma]  # the shader's taps
-    blur = cv2.sepFilter2D(depth.astype(np.float64), -1, cv2.getGaussianKernel(size[1], sigma[1]), cv2.getGaussianKernel(size[0], sigma[0]),
-                           borderType=cv2.BORDER_REPLICATE)
-    padded = np.pad(blur, 1, mode="edge")
-    dx = (padded[1:-1, 2:] - padded[1:-1, :-2]) / (2 * pitch[1])
-    dy = (padded[2:, 1:-1] - padded[:-2, 1:-1]) / (2 * pitch[0])
+    m = max(size) // 2 + 1
+    blur = cv2.sepFilter2D(np.pad(depth.astype(np.float64), m, mode="edge"), -1, cv2.getGaussianKernel(size[1], sigma[1]),
+                           cv2.getGaussianKernel(size[0], sigma[0]), borderType=cv2.BORDER_REPLICATE)
+    h, w = depth.shape
+    dx = (blur[m : m + h, m + 1 : m + w + 1] - blur[m : m + h, m - 1 : m + w - 1]) / (2 * PITCH[1])
+    dy = (blur[m + 1 : m + h + 1, m : m + w] - blur[m - 1 : m + h - 1, m : m + w]) / (2 * PITCH[0])
     normal = np.stack([dx, dy, np.ones_like(dx)], axis=-1)
     normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
     lights = np.array([[0.0, 1.0, 0.344], [1.0, 0.0, 0.344], [0.0, -1.0, 0.344]])
@@ -76,14 +77,62 @@ def test_shading_matches_the_formula_in_numpy():
     d = depth[..., None].astype(np.float64)
     tint = TINT_CONTACT * (1 - np.exp(-d / TINT_DEPTH_MM)) + TINT_PER_MM * d
     # markers at x - u(x), bilinear, 0 outside the image
-    mx = (xx - shear[..., 0] / pitch[1]).astype(np.float32)
-    my = (yy - shear[..., 1] / pitch[0]).astype(np.float32)
+    mx = (_XX - shear[..., 0] / PITCH[1]).astype(np.float32)
+    my = (_YY - shear[..., 1] / PITCH[0]).astype(np.float32)
     mask = cv2.remap(shader.markers.rest_mask, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
     np.testing.assert_allclose(shader.markers.mask(shear), mask, atol=1e-4)
-    expected = (shader.background + phong(normal) - phong(np.array([0.0, 0.0, 1.0])) - tint) * (1 - float(MARKER_ALPHA) * mask[..., None])
+    return (shader.background + phong(normal) - phong(np.array([0.0, 0.0, 1.0])) - tint) * (1 - float(MARKER_ALPHA) * mask[..., None])
+
+
+def _disc(y, x, radius_px, peak_mm):
+    return np.maximum(0.0, peak_mm - peak_mm / radius_px**2 * ((_YY - y) ** 2 + (_XX - x) ** 2)).astype(np.float32)
+
+
+# The kernel shades only around the contact (its box grown by the blur): imprints in the middle, on a
+# corner and along an edge (the box at the borders), a single pixel, a deep block, and none at all.
+IMPRINTS = {
+    "centre": _disc(20, 15, 11, 1.2),
+    "corner": _disc(46, 1, 6, 0.8),
+    "edge strip": np.where(_XX > 33, 0.4, 0.0).astype(np.float32),
+    "one pixel": np.where((_YY == 0) & (_XX == 17), 0.6, 0.0).astype(np.float32),
+    # a deep block with two straight edges: the blur's outermost taps still move the shading there by
+    # a few grey levels (a box grown by one pixel too few would miss them)
+    "deep block": np.where((_YY >= 30) & (_XX >= 20), 1.5, 0.0).astype(np.float32),
+    "none": np.zeros(SHAPE, np.float32),
+}
+# Fields: uniform, and one that is exactly zero on half the pad (the markers' own pixels there).
+FIELDS = {
+    "uniform": np.stack([0.3 * np.ones(SHAPE), -0.2 * np.ones(SHAPE)], axis=-1).astype(np.float32),
+    "half zero": np.stack([np.where(_YY < 24, 0.0, 0.5), np.where(_YY < 24, 0.0, 0.25)], axis=-1).astype(np.float32),
+}
+
+
+@pytest.mark.parametrize("field", list(FIELDS))
+@pytest.mark.parametrize("imprint", list(IMPRINTS))
+def test_shading_matches_the_formula_in_numpy(imprint, field):
+    """A whole image of an imprint under a shear field, from the module docstring's formula."""
+    shader = GelShader(SHAPE, PITCH)
+    depth, shear = IMPRINTS[imprint], FIELDS[field]
+    if not depth.any():
+        shear = np.zeros_like(shear)  # no contact, no field (render returns the rest image without reading one)
     image = shader.render(depth, None, shear).astype(int)
-    diff = np.abs(image - np.clip(np.rint(expected), 0, 255))
+    diff = np.abs(image - np.clip(np.rint(expected_image(shader, depth, shear)), 0, 255))
     assert diff.max() <= 1 and diff.mean() < 0.05, (diff.max(), diff.mean())
+
+
+def test_noise_is_added_per_value_before_the_rounding():
+    """With pixel noise, each of the image's values is the noise-free value plus its own draw (up to
+    the rounding, and saturated): the noise lands on the channel and pixel it was drawn for."""
+    shader, noisy = GelShader(SHAPE, PITCH), GelShader(SHAPE, PITCH, noise_std=2.0)
+    depth, shear = np.stack([IMPRINTS["centre"], IMPRINTS["corner"]]), np.stack([FIELDS["uniform"], FIELDS["half zero"]])
+    clean = np.stack([expected_image(shader, d, u) for d, u in zip(depth, shear)])
+    rng = np.random.default_rng(3)
+    image = noisy.render(depth, rng, shear).astype(int)
+    start = int(np.random.default_rng(3).random() * (noisy._noise.size - image.size + 1))  # the window render draws
+    draws = noisy._noise[start : start + image.size].reshape(image.shape)
+    diff = np.abs(image - np.clip(np.rint(clean + draws), 0, 255))
+    assert diff.max() <= 1 and diff.mean() < 0.05, (diff.max(), diff.mean())
+    assert np.abs(draws).max() > 2  # the noise is there to be placed
 
 
 def test_kernel_errors_say_what_was_expected():
