@@ -44,8 +44,11 @@ at 6 N -> 2.15 mm (documented 1.00 and 2.16).
 Rays. A sensor camera sits behind the gel, inside its finger, as in a GelSight. One ray per point of
 a grid on the gel's contact surface (so a point always shows the same spot of the surface) finds the
 nearest surface with ``mujoco.mj_multiRay`` (in C; the finger's own body is ignored). The rays see
-objects from the sensor camera (an object MuJoCo let deeper than the gel is still seen) to at least
-``h`` beyond the gel's surface, so the shape around a contact is known beyond MuJoCo's penetration.
+objects from the sensor camera (an object MuJoCo let deeper than the gel is still seen) to their
+cutoff, at least ``h`` beyond the gel's surface, so the shape around a contact is known beyond
+MuJoCo's penetration. A hit beyond the cutoff is a miss: MuJoCo's cutoff only drops the geoms whose
+bounding sphere lies beyond it, so a ray can hit a large geom far away (the table, half a metre
+below), and such a gap collapsed the perspective step (next) onto the contact, a phantom imprint.
 The camera's perspective is undone (a hit at gap g lies (1 + g / D) times as far from the optical
 axis as its pixel's surface point, D = 15 mm from camera to surface: one fixed-point step). The ray
 grid is coarser than the image (``ray_pitch_mm``, 0.8 mm by default, 23 x 18 rays: the gel's surface
@@ -155,6 +158,7 @@ class GelPadSensor:
         self._cos = self._dirs_local @ n  # (N,) cosine between each ray and the normal
         self._t0 = camera_depth / self._cos  # (N,) distance from the camera to the back face
         self._cutoff = float((camera_depth + 2.0 * self.thickness) / self._cos.min())
+        self._far = np.empty(len(self._cos), bool)  # ``cast``'s hits beyond the cutoff
         self._thickness_mm = 1000.0 * self.thickness
         self._inv_surface_mm = np.float32(1.0 / (1000.0 * (camera_depth + self.thickness)))
         # Image pixel centres in ray-grid index units (col, row), relative to the grid's centre.
@@ -178,6 +182,11 @@ class GelPadSensor:
         origin += data.geom_xpos[self.geom_id]
         mujoco.mju_mulMatMatT(vec, self._dirs_local, rot)  # the world directions
         mujoco.mj_multiRay(model, data, origin, vec.reshape(-1), RAY_GROUPS, static, self.body_id, geomid, dist, None, dist.size, self._cutoff)
+        # mj_multiRay's cutoff only drops the geoms whose bounding sphere lies beyond it: a ray can still
+        # report a farther hit on a geom that reaches inside it (the table, half a metre away). A miss.
+        far = np.greater(dist, self._cutoff, out=self._far)
+        np.putmask(geomid, far, -1)
+        np.putmask(dist, far, -1.0)
 
 
 class GelPads:

@@ -30,9 +30,10 @@ class ProbeEnv(SceneEnv):
 
     settle_steps = 0
 
-    def __init__(self, tmp_path, half_size, probe_pos, probe_rotvec=(0, 0, 0), gap=0.09):
+    def __init__(self, tmp_path, half_size, probe_pos, probe_rotvec=(0, 0, 0), gap=0.09, extra_body=""):
         path = tmp_path / "probe.xml"
-        path.write_text(PROBE_XML.replace('size="0.003 0.003 0.003"', 'size="{} {} {}"'.format(*half_size)))
+        xml = PROBE_XML.replace('size="0.003 0.003 0.003"', 'size="{} {} {}"'.format(*half_size))
+        path.write_text(xml.replace("</worldbody>", extra_body + "</worldbody>"))
         self.xml_file = str(path)
         self.probe_pos = HAND + np.asarray(probe_pos)
         self.probe_quat = rotvec_to_quat(np.asarray(probe_rotvec, dtype=float))
@@ -243,12 +244,28 @@ def test_a_pad_pressed_on_a_static_geom_feels_it(tmp_path):
         assert pad.stiffness * depth.sum() * pad.pixel_area == pytest.approx(pad.normal_force, rel=1e-3)
 
 
-@pytest.mark.xfail(strict=True, reason="found by this test: pressed on a static geom, each pad also reads a "
-                   "phantom imprint along its fingertip row (row 0, every column), which a moving block of the same "
-                   "shape does not give (test_both_pads_index_their_images_alike); the static ray path (envs/tactile.py "
-                   "GelPads._cast with static=True) needs a look")
 def test_a_static_geom_leaves_no_imprint_where_it_does_not_touch(tmp_path):
+    """The static rays also see the table, half a metre below; the fingertip row's rays hit it, beyond their
+    cutoff (``GelPadSensor.cast``), and must read as misses: kept, their gap collapsed the perspective and that
+    row read the post's depth."""
     env, obs, covered = _pressed_on_the_post(tmp_path)
     for side in env.pads:
         depth = obs[f"tactile_depth_{side}"]
         assert not depth[0].any(), side  # the fingertip row, 2.6 mm from the post
+
+
+def test_a_geom_beyond_the_rays_cutoff_changes_nothing(tmp_path):
+    """A wide plate beyond the right finger, out of the gripper's reach, is big enough that MuJoCo's ray
+    cutoff (which drops whole geoms by their bounding sphere) keeps it: the left pad's rays that miss the
+    block hit it 85 mm beyond the gel. Both pads must read what they read without it (InsertHDMI's plug
+    gave such hits, and a phantom strip along the fingertip row)."""
+    plate = (f'<body name="plate" mocap="true" pos="{HAND[0]} {HAND[1] - 0.07} {HAND[2]}">'
+             '<geom name="plate" type="box" size="0.08 0.001 0.02"/></body>')
+    reads = []
+    for extra_body in ("", plate):
+        env = ProbeEnv(tmp_path, (0.004, 0.015, 0.004), (0.003, 0.0, -0.003), extra_body=extra_body)
+        env.reset(seed=0)
+        reads.append(hold(env, 0.5, steps=15))
+    for side in ("left", "right"):
+        assert reads[0][f"tactile_depth_{side}"].max() > 0.1, side  # pressed
+        np.testing.assert_array_equal(reads[1][f"tactile_depth_{side}"], reads[0][f"tactile_depth_{side}"], err_msg=side)
