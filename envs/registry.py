@@ -31,6 +31,8 @@ BUILTIN_TASKS = {
                      "envs.experts.press_toaster:PressToasterExpert"),
     "PullOutDrawer": ("vtrl/PullOutDrawer-v1", "envs.tasks.pull_out_drawer:PullOutDrawerEnv", 120,
                       "envs.experts.pull_out_drawer:PullOutDrawerExpert"),
+    "InsertTube": ("vtrl/InsertTube-v1", "envs.tasks.insert_tube:InsertTubeEnv", 120,
+                   "envs.experts.insert_tube:InsertTubeExpert"),
 }
 
 

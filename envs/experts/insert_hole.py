@@ -16,7 +16,7 @@ image columns both run along the pad's x), and its offset across the pad. ``turn
 are their changes since the first observation of the episode. ``slip``, the peg's slide along
 its axis in the grasp, is minus the mean shear along the image rows under the band (the gel moves
 with the peg; the shear field saturates at ``envs.tactile.MAX_SHEAR_MM``); it corrects the tip's
-estimated position. Nothing felt (fewer than ``MIN_BAND_ROWS`` touched rows on a pad, e.g.
+estimated position. Nothing felt (fewer than ``envs.experts.imprint.MIN_BAND_ROWS`` touched rows on a pad, e.g.
 ``envs.blank_touch(obs)``) reads as no turn, shift or slip: the prior.
 
 Phases:
@@ -49,12 +49,9 @@ from __future__ import annotations
 import numpy as np
 
 from envs.experts.base import ScriptedExpert
+from envs.experts.imprint import BAND_DEPTH_MM, band_pose
 from envs.rotations import quat_to_mat, rotvec_to_quat
 
-#: The smallest band (rows of a pad with any indentation) whose pose is trusted.
-MIN_BAND_ROWS = 6
-#: Indentation (mm) below which a pixel counts as untouched when fitting the band.
-BAND_DEPTH_MM = 0.02
 #: Felt turn (rad) from which the probe records the turn against the hand's descent: the bore's
 #: wall has met the peg (measured: 14-18 mm below E at 10-30 degrees of tilt, deeper for smaller).
 CONTACT_TURN = np.radians(0.5)
@@ -66,25 +63,6 @@ MIN_SAMPLES = 4
 STOP_TURN = np.radians(4.5)
 #: Smallest spread (rad) of the recorded peg angles for an estimate.
 MIN_TURN_SPREAD = np.radians(0.4)
-
-
-def band_pose(depth: np.ndarray, mm_per_pixel: tuple[float, float]) -> tuple[float, float] | None:
-    """Pose of the band imprinted on one pad: (angle, offset). ``angle`` (rad) is the slope of the
-    band's centre line (mm along the pad's x) against the position along the finger (mm, towards
-    the palm), ``offset`` (m) the centre line's x at the pad's centre; ``None`` if too few rows are
-    touched to fit a line."""
-    w = np.where(depth > BAND_DEPTH_MM, depth, 0.0)
-    weight = w.sum(axis=1)
-    rows = np.flatnonzero(weight > 0.0)
-    if rows.size < MIN_BAND_ROWS:
-        return None
-    rows_n, cols_n = depth.shape
-    x = ((w[rows] @ (np.arange(cols_n) + 0.5)) / weight[rows] - 0.5 * cols_n) * mm_per_pixel[1]
-    z = ((rows + 0.5) - 0.5 * rows_n) * mm_per_pixel[0]
-    zc = z - z.mean()
-    slope = float(zc @ (x - x.mean()) / (zc @ zc))
-    offset = float(x.mean() - slope * z.mean())
-    return float(np.arctan(slope)), 1e-3 * offset
 
 
 def _angle_about_y(quat: np.ndarray) -> float:

@@ -9,6 +9,7 @@ import numpy as np
 
 from envs.base import VisuoTactileEnv
 from envs.rotations import quat_to_mat
+from envs.tasks.held_rod import grasp_axial, in_hand_angle
 
 PEG_RADIUS = 0.008  # m
 PEG_HALF_LENGTH = 0.050  # m, centre to tip (capsule: 42 mm cylinder half length + 8 mm cap)
@@ -188,7 +189,8 @@ class InsertHoleEnv(VisuoTactileEnv):
         obs, info = super().reset(seed=seed, options=options)
         # The grasp after settling is the reference for in-hand slip and turn.
         peg_axis = self.peg_axis
-        self._grasp_ref, self._turn_ref, self.jammed = self._grasp_axial(peg_axis), self._in_hand_angle(peg_axis), False
+        self._grasp_ref = grasp_axial(self.hand_pos, self.data.xpos[self._peg_body], peg_axis)
+        self._turn_ref, self.jammed = in_hand_angle(self.hand_quat, peg_axis), False
         return obs, info
 
     def _is_success(self) -> bool:
@@ -255,18 +257,6 @@ class InsertHoleEnv(VisuoTactileEnv):
     def peg_tip(self) -> np.ndarray:
         return self.data.xpos[self._peg_body] + PEG_HALF_LENGTH * self.peg_axis
 
-    def _grasp_axial(self, peg_axis: np.ndarray) -> float:
-        """Distance along the peg axis (``peg_axis``) from the peg's centre up to the tool centre point."""
-        q = self._hand_qpos
-        return float(np.dot(self.data.qpos[q : q + 3] - self.data.xpos[self._peg_body], -peg_axis))
-
-    def _in_hand_angle(self, peg_axis: np.ndarray) -> float:
-        """Angle (rad) of the peg axis (``peg_axis``) in the hand's x-z plane, about the hand's y (the
-        pads' normal); positive when the tip points towards the hand's -x."""
-        q = self._hand_qpos
-        axis = quat_to_mat(self.data.qpos[q + 3 : q + 7]).T @ peg_axis
-        return float(np.arctan2(-axis[0], -axis[2]))
-
     def _touches(self, geoms) -> bool:
         return not self.contact_partners({self._peg_geom}).isdisjoint(geoms)
 
@@ -280,8 +270,9 @@ class InsertHoleEnv(VisuoTactileEnv):
         depth = float(rel @ axis)
         off_axis = rel - depth * axis
         lateral = math.sqrt(off_axis.dot(off_axis))  # np.linalg.norm's value, without its overhead
-        signed_turn = self._in_hand_angle(peg_axis) - self._turn_ref
-        signed_slip = self._grasp_axial(peg_axis) - self._grasp_ref
+        q = self._hand_qpos
+        signed_turn = in_hand_angle(self.data.qpos[q + 3 : q + 7], peg_axis) - self._turn_ref
+        signed_slip = grasp_axial(self.data.qpos[q : q + 3], self.data.xpos[self._peg_body], peg_axis) - self._grasp_ref
         return {
             "depth": depth,
             "lateral": lateral,

@@ -9,7 +9,7 @@ import pytest
 
 import envs  # noqa: F401  (sets MUJOCO_GL before anything renders)
 from envs import make_expert
-from envs.experts.insert_hole import band_pose
+from envs.experts.imprint import band_pose
 from envs.rotations import quat_mul, quat_to_mat, rotvec_to_quat
 from envs.tasks.insert_hole import (
     ENTRY_BELOW_TOP,
