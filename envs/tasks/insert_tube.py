@@ -92,7 +92,8 @@ class InsertTubeEnv(VisuoTactileEnv):
 
     Without touch, a policy can only insert at a position chosen from the prior: lowered straight
     down, the tube's rounded tip slides into the bore over the rim's inner edge when it starts
-    within about 6 mm of the axis (the compliant grasp turns it in); from further off it lands on
+    within about 5 mm of the axis (the compliant grasp turns it in: the blind expert succeeded for
+    every offset below 5.4 mm and for none above 6.2 mm over seeds 0-99); from further off it lands on
     the collar's top and slides into the hand until it jams, or, beyond 16 mm, goes down beside the
     collar onto the floor; a blind sweep would drive the tube into the rim until it jams. Left
     open: ``proprio`` carries the rim's and a blocked push's load only in the arm's tracking error
@@ -135,7 +136,7 @@ class InsertTubeEnv(VisuoTactileEnv):
     ## Version history
     v1: initial release (after VT-MUSE's real-robot Insert Tube task: two holes, one seen, one
     felt). Measured over seeds 0-99 (noise 0.1, ``python -m recipes.blind_ceiling --tasks
-    InsertTube --experts full blind fed-blank`` at ``COMMIT``): touch-blind expert 20 %, full
+    InsertTube --experts full blind fed-blank`` at ``8a82335``): touch-blind expert 20 %, full
     expert 100 %, full expert fed ``blank_touch`` 20 %.
     """
 
