@@ -1,4 +1,4 @@
-"""Scripted expert of Insert Tube: through the slot, sweep the tube along it until its tip meets the socket's rim, insert.
+"""Scripted expert of Insert Tube: through the slot, sweep the tube until the socket's rim stops its tip, insert.
 
 What it reads (suite v1 rules, ``envs.experts.base``):
 - at reset, from ``privileged_state()``, what the camera sees: the slot's centre (from the stand's
@@ -20,7 +20,7 @@ Phases:
 
 0. APPROACH: hand pointing straight down, the tip ``APPROACH_HEIGHT`` above the slot: over its -x
    end, ``RUN_UP`` behind the prior's lowest rim (full), or over the prior's mean socket (blind).
-1. DESCEND (full only): the tip straight down through the slot to ``SWEEP_HEIGHT`` above the floor,
+1. DESCEND (full only): the tip straight down through the slot to ``SWEEP_HEIGHT`` above the board,
    below the collar's top.
 2. SWEEP (full only): along +x at ``SWEEP_SPEED`` a step until the felt turn exceeds ``RIM_TURN``:
    the tip (from the measured hand pose and the felt turn) is then against the rim, so the bore's
@@ -43,32 +43,33 @@ import numpy as np
 from envs.experts.base import ScriptedExpert
 from envs.experts.imprint import band_pose
 from envs.rotations import quat_to_mat, rotvec_to_quat
-from envs.tasks.insert_tube import COLLAR_HALF, COLLAR_TOP, FLOOR_TOP, PLATE_TOP, TUBE_RADIUS
+from envs.tasks.insert_tube import COLLAR_HALF, COLLAR_TOP, BOARD_TOP, PLATE_TOP, TUBE_RADIUS
 
 #: Tip height (m) above the top plate before going through the slot.
 APPROACH_HEIGHT = 0.012
 #: How far (m) behind the prior's nearest rim contact (tip axis at the collar's outer wall less the
 #: tube's radius) the sweep starts.
 RUN_UP = 0.004
-#: Tip height (m) above the stand's floor while sweeping (10 mm below the collar's top).
-SWEEP_HEIGHT = 0.005
+#: Tip height (m) above the board while sweeping (6 mm below the collar's top: the tube's rounded
+#: tip, radius 6 mm, meets the collar's wall with its side).
+SWEEP_HEIGHT = 0.004
 #: Tip travel (m) per step while sweeping.
 SWEEP_SPEED = 0.0015
 #: Felt turn (rad) at which the tip counts as against the rim (the action noise's jitter turns the
-#: free tube by at most about 0.2 degrees).
+#: free tube by at most about 0.25 degrees).
 RIM_TURN = np.radians(0.5)
 #: Tip height (m) above the collar's top for the move over the bore.
 CLEAR = 0.006
 #: How far (m) the tip backs off the rim, along -x, as it lifts.
 BACK_OFF = 0.002
 #: Tip depth (m) below the collar's top at the end of the insertion.
-INSERT_DEPTH = 0.014
+INSERT_DEPTH = 0.019
 #: Insertion speed (m per step of the tip's goal).
 INSERT_SPEED = 0.003
 
 
 class InsertTubeExpert(ScriptedExpert):
-    """Phases: approach, descend through the slot, sweep to the rim, lift, align over the bore, insert (module docstring)."""
+    """Phases: approach, descend through the slot, sweep to the rim, lift, align, insert (module docstring)."""
 
     APPROACH, DESCEND, SWEEP, LIFT, ALIGN, INSERT = range(6)
 
@@ -90,7 +91,8 @@ class InsertTubeExpert(ScriptedExpert):
         pads; None if a pad shows no band (nothing felt), always None for the touch-blind variant."""
         if not self.touch:
             return None
-        poses = [band_pose(obs[f"tactile_depth_{side}"], self.env.pads[side].mm_per_pixel) for side in ("left", "right")]
+        pads = self.env.pads
+        poses = [band_pose(obs[f"tactile_depth_{side}"], pads[side].mm_per_pixel) for side in ("left", "right")]
         if None in poses:
             return None
         angle = 0.5 * (poses[0][0] + poses[1][0])
@@ -110,7 +112,7 @@ class InsertTubeExpert(ScriptedExpert):
         turn = 0.0 if turn is None else turn
         vertical = np.array([1.0, 0.0, 0.0, 0.0])
         tip_h = self._tip_in_hand(turn)
-        sweep_z = FLOOR_TOP + SWEEP_HEIGHT - PLATE_TOP  # tip heights in the slot's frame
+        sweep_z = BOARD_TOP + SWEEP_HEIGHT - PLATE_TOP  # tip heights in the slot's frame
         clear_z = COLLAR_TOP + CLEAR - PLATE_TOP
         if self.phase == self.APPROACH:
             x = self._start if self.sweeping else self.estimate

@@ -14,18 +14,18 @@ from envs.tasks.held_rod import grasp_axial, in_hand_angle
 TUBE_RADIUS = 0.006  # m
 TUBE_HALF_LENGTH = 0.050  # m, centre to tip (capsule: 44 mm cylinder half length + 6 mm cap)
 GRASP_FROM_CENTRE = 0.020  # m, nominal distance from the tube's centre up to the tool centre point
-FLOOR_TOP = 0.020  # m, the stand's inner floor (stand frame)
+BOARD_TOP = 0.030  # m, the top of the board that carries the socket (stand frame)
 COLLAR_TOP = 0.040  # m, the top of the socket's walls (stand frame)
 COLLAR_HALF = 0.010  # m, outer half width of the socket's walls
 PLATE_TOP = 0.070  # m, the top plate's top face (stand frame)
-#: Largest |socket offset| (m): a sweep must start behind the rim (collar half width, tube radius,
-#: the expert's 4 mm run-up) inside the slot (half length 60 mm, less its 1 mm of clearance and the
-#: tube's radius).
-MAX_SOCKET_DX = 0.028
+#: Largest |socket offset| (m): the board (half length 87 mm) must cover the slot (half length 60 mm),
+#: and a sweep must start behind the rim (collar half width, tube radius, the expert's 4 mm run-up)
+#: inside the slot.
+MAX_SOCKET_DX = 0.027
 
 # Success and jam thresholds.
 MAX_LATERAL = 0.002  # m, tip distance from the bore's axis
-MIN_DEPTH = 0.010  # m, tip depth below the collar's top
+MIN_DEPTH = 0.016  # m, tip depth below the collar's top (the board is 10 mm below it, the bore's floor 22 mm)
 MAX_TURN_DEG = 8.0  # largest in-hand turn of the tube (about the pads' normal) before it counts as jammed
 _MAX_TURN = math.radians(MAX_TURN_DEG)
 MAX_AXIAL_SLIP = 0.005  # m, largest in-hand slip of the tube along its axis before it counts as jammed
@@ -37,20 +37,22 @@ class InsertTubeEnv(VisuoTactileEnv):
     ## Description
     The episode starts with a tube (a capsule: radius 6 mm, length 10 cm, 20 g) already held
     between the gel pads, pointing down along the hand's -z, its tip 70 mm below the tool centre
-    point, above a stand on the table. The stand is an opaque box (15 x 6 x 7 cm) whose top plate
+    point, above a stand on the table. The stand is an opaque box (23 x 6 x 7 cm) whose top plate
     (6 mm thick) has the first hole: a slot 120 mm long along world x and 14 mm wide (1 mm of
     clearance on each side of the tube), drawn dark on the top face, which the camera sees. Inside
-    the stand, below the slot, the second hole: a socket standing on the stand's inner floor (20 mm
-    above the table), a square bore (inner half width 7 mm, 1 mm of clearance around the tube)
-    whose walls (3 mm thick, so 20 mm square outside) rise 20 mm above the floor, a collar. The
-    socket sits on the slot's centre line at the hidden offset ``socket_dx`` along the slot. Its
-    geometry, the stand's inner floor and the top plate are collision geometry of group 3: the
-    camera sees the same stand whatever the offset. The tube must go through the slot and at least
-    10 mm into the socket's bore, within 2 mm of its axis, without jamming in the grasp: the gel
-    grasp is compliant, so a tube pushed onto the collar's top or the floor slides in the fingers
-    (the arm is stiffer than the grasp), and one pushed sideways turns in them (about the pads'
-    normal); once it has turned more than 8° or slid more than 5 mm since the start it counts as
-    jammed for the rest of the episode.
+    the stand, below the slot, the second hole: a socket on a board (its top 30 mm above the
+    table) that fills the stand under the slot, a square bore (inner half width 7 mm, 1 mm of
+    clearance around the tube) whose walls (3 mm thick, so 20 mm square outside) rise 10 mm above
+    the board, a collar, and go on 12 mm into it, to the bore's floor. The socket sits on the
+    slot's centre line at the hidden offset ``socket_dx`` along the slot. The board, the socket and
+    the top plate are collision geometry of group 3: the camera sees the same stand whatever the
+    offset. The tube must go through the slot and at least 16 mm into the socket's bore (below the
+    collar's top), within 2 mm of its axis, without jamming in the grasp: the gel grasp is
+    compliant, so a tube pushed onto the collar's top or the board slides in the fingers (the arm
+    is stiffer than the grasp), and one pushed sideways turns in them (about the pads' normal);
+    once it has turned more than 8° or slid more than 5 mm since the start it counts as jammed for
+    the rest of the episode. The board lies 10 mm below the collar's top, so any push deep enough
+    to succeed that misses the bore slides the tube at least 6 mm into the hand: it jams.
 
     ## Action and observation
     As in ``envs.base`` (7-d action moving the commanded pose; ``rgb``, tactile images,
@@ -69,19 +71,18 @@ class InsertTubeEnv(VisuoTactileEnv):
     | **socket offset along the slot** (``socket_dx``) | ±0.025 | m | **no** (hidden geoms) | touch, see below |
 
     ``config.extra[key] = (low, high)`` overrides the range of any key of the table, in its units;
-    ``hidden_variables = ("socket_dx",)``. The socket offset must lie within ±28 mm (the slot's
-    half length less the sweep's run-up: the collar's half width, the tube's radius, a 4 mm run-up
-    and the slot's clearance), else ``ValueError``. The hand starts pointing straight down
-    (identity quaternion, fingers closing along world y, so the pads' x is world x), the tube
-    vertical with its centre 20 mm below the tool centre point and the fingers closed on it
-    (command +1); the 100 settle steps let the grip come to rest, so the tube's imprint (a band
-    along each pad) is in the first observation.
+    ``hidden_variables = ("socket_dx",)``. The socket offset must lie within ±27 mm (the board must
+    cover the slot, and a sweep start behind the rim inside the slot), else ``ValueError``. The hand
+    starts pointing straight down (identity quaternion, fingers closing along world y, so the pads'
+    x is world x), the tube vertical with its centre 20 mm below the tool centre point and the
+    fingers closed on it (command +1); the 100 settle steps let the grip come to rest, so the tube's
+    imprint (a band along each pad) is in the first observation.
 
     ## Hidden variable and the signal that reveals it
     The offset is invisible in ``rgb`` (the same seed renders the same first image for every
     offset). Touch reveals it: the tube lowered through the slot with its tip below the collar's
     top and swept along the slot is free (its imprint does not move: under the collection's action
-    noise its band turns by at most about 0.2°) until the tip meets the collar's outer wall, the
+    noise its band turns by at most about 0.25°) until the tip meets the collar's outer wall, the
     rim. There the tip stops while the hand moves on, so the tube turns in the grasp about the
     pads' normal: the band imprinted on both pads rotates in the image, about 0.9° per mm of the
     hand's travel (the tip 70 mm below the grasp), and the shear fields' x component
@@ -90,20 +91,20 @@ class InsertTubeEnv(VisuoTactileEnv):
     collar's half width and the tube's radius) short of the bore's axis. The hand itself does not
     move off its path (the arm is stiff; the turn is in-hand).
 
-    Without touch, a policy can only insert at a position chosen from the prior: lowered straight
-    down, the tube's rounded tip slides into the bore over the rim's inner edge when it starts
-    within about 5 mm of the axis (the compliant grasp turns it in: the blind expert succeeded for
-    every offset below 5.4 mm and for none above 6.2 mm over seeds 0-99); from further off it lands on
-    the collar's top and slides into the hand until it jams, or, beyond 16 mm, goes down beside the
-    collar onto the floor; a blind sweep would drive the tube into the rim until it jams. Left
-    open: ``proprio`` carries the rim's and a blocked push's load only in the arm's tracking error
-    (measured minus commanded pose), which the action noise dominates (median 1 mm free, 1 mm
-    against the rim, 0.8 mm pushing onto the collar: at most 2 mm); a policy that resolves it
-    could feel the rim without touch.
+    Without touch, a policy can only insert at a position chosen from the prior, once: lowered straight
+    down, the tube's rounded tip slides into the bore over the rim's inner edge when it starts within
+    about 5 mm of the axis (the compliant grasp turns it in: the blind expert succeeded for every offset
+    below 5.4 mm and for none above 6.2 mm over seeds 0-99); from further off it lands on the collar's
+    top or the board and slides into the hand until it jams, so a miss cannot be retried elsewhere; a
+    blind sweep would drive the tube into the rim until it jams. Left open: ``proprio`` carries the
+    rim's and a blocked push's load only in the arm's tracking error (measured minus commanded pose),
+    which the action noise dominates (over 6 expert episodes: median 1.0 mm with the tube free, at most
+    3.9 mm; 1.1 mm against the rim, 0.8 mm pushing onto the collar or the board, at most 2.1 mm in
+    contact); a policy that resolves it could feel the rim without touch.
 
     ## Success
     All of, on the current state: the tip's distance from the bore's axis < 2 mm; the tip more
-    than 10 mm below the collar's top; the tube held: both pads touch it and it has not jammed
+    than 16 mm below the collar's top; the tube held: both pads touch it and it has not jammed
     (turned > 8° about the pads' normal or slid > 5 mm along its axis in the grasp since the start,
     at any step so far).
 
@@ -113,7 +114,7 @@ class InsertTubeEnv(VisuoTactileEnv):
     succeed.
 
     ## Dense reward (``reward_type="dense"``), in [0, 1]
-    ``0.99 * held * (1 - tanh(50 * lateral)) * (0.4 + 0.6 * clip(depth / 0.01, 0, 1))``, 1.0 on
+    ``0.99 * held * (1 - tanh(50 * lateral)) * (0.4 + 0.6 * clip(depth / 0.016, 0, 1))``, 1.0 on
     success; ``lateral`` is the tip's horizontal distance from the bore's axis (m), ``depth`` the
     tip's depth below the collar's top (m), ``held`` 1 while the tube is held as in the success
     criterion, else 0.
@@ -158,8 +159,8 @@ class InsertTubeEnv(VisuoTactileEnv):
         lo, hi = self.ranges["socket_dx"]
         if not (-MAX_SOCKET_DX <= lo and hi <= MAX_SOCKET_DX):
             raise ValueError(
-                f"InsertTube's socket_dx must lie in [-{MAX_SOCKET_DX}, {MAX_SOCKET_DX}] m (the slot's half length less "
-                f"the sweep's run-up); "
+                f"InsertTube's socket_dx must lie in [-{MAX_SOCKET_DX}, {MAX_SOCKET_DX}] m (the board must cover "
+                f"the slot, and a sweep start behind the rim inside it); "
                 f"found {(lo, hi)}: narrow config.extra['socket_dx']"
             )
         self._stand_body = self._id(mujoco.mjtObj.mjOBJ_BODY, "stand")
@@ -179,9 +180,10 @@ class InsertTubeEnv(VisuoTactileEnv):
         s = self.sample
         stand = np.array([s["stand_x"], s["stand_y"], 0.0])
         self.model.body_pos[self._stand_body] = stand
-        self.model.body_pos[self._socket_body] = [s["socket_dx"], 0.0, FLOOR_TOP]
+        self.model.body_pos[self._socket_body] = [s["socket_dx"], 0.0, BOARD_TOP]
         tip_z = PLATE_TOP + s["height"]
-        hand = np.array([stand[0] + s["hand_dx"], stand[1] + s["hand_dy"], tip_z + TUBE_HALF_LENGTH + GRASP_FROM_CENTRE])
+        hand_z = tip_z + TUBE_HALF_LENGTH + GRASP_FROM_CENTRE
+        hand = np.array([stand[0] + s["hand_dx"], stand[1] + s["hand_dy"], hand_z])
         self.set_hand_pose(hand, np.array([1.0, 0.0, 0.0, 0.0]), gap=2.0 * TUBE_RADIUS - 0.0016)
         self.data.ctrl[self._finger_act] = 0.0005  # closed (+1), as the first action will command
         q = self._tube_qpos
@@ -235,7 +237,7 @@ class InsertTubeEnv(VisuoTactileEnv):
     @property
     def bore_top(self) -> np.ndarray:
         """The centre of the socket's mouth (its bore's axis at the collar's top), world frame."""
-        return self.data.xpos[self._socket_body] + [0.0, 0.0, COLLAR_TOP - FLOOR_TOP]
+        return self.data.xpos[self._socket_body] + [0.0, 0.0, COLLAR_TOP - BOARD_TOP]
 
     @property
     def tube_axis(self) -> np.ndarray:

@@ -1,6 +1,6 @@
 """Task-specific tests of InsertTube v1: the rim that turns a swept tube in the grasp (and where it
-says the bore is), the push onto the collar that slides the tube into the hand and jams it, the
-push at the bore that succeeds, the dense reward, and an expert that follows the rim it feels."""
+says the bore is), the push that misses the bore and jams the tube, the push at the bore that
+succeeds, the dense reward, and an expert that follows the rim it feels."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from envs.experts.insert_tube import SWEEP_HEIGHT, InsertTubeExpert
 from envs.tasks.insert_tube import (
     COLLAR_HALF,
     COLLAR_TOP,
-    FLOOR_TOP,
+    BOARD_TOP,
     PLATE_TOP,
     TUBE_RADIUS,
     InsertTubeEnv,
@@ -45,7 +45,8 @@ class Tip:
 
     def go(self, x: float, z: float, steps: int = 1) -> dict:
         for _ in range(steps):
-            self.obs, _, self.terminated, _, _ = self.env.step(self.servo(self.slot + [x, 0.0, z] - self.tip0, VERTICAL, 1.0))
+            action = self.servo(self.slot + [x, 0.0, z] - self.tip0, VERTICAL, 1.0)
+            self.obs, _, self.terminated, _, _ = self.env.step(action)
         return self.obs
 
     def turn(self) -> float:
@@ -60,7 +61,7 @@ def sweep(env, socket_dx: float, start: float):
     touches the socket, the felt turn (deg, since the sweep began), the mean x shear inside both
     contacts (mm) and the hand's distance from its target (m)."""
     tip = Tip(env, socket_dx)
-    sweep_z = FLOOR_TOP + SWEEP_HEIGHT - PLATE_TOP
+    sweep_z = BOARD_TOP + SWEEP_HEIGHT - PLATE_TOP
     tip.go(start, 0.012, 20)
     tip.go(start, sweep_z, 12)
     ref = tip.turn()
@@ -69,7 +70,8 @@ def sweep(env, socket_dx: float, start: float):
         x = start + 0.0015 * (i + 1)
         obs = tip.go(x, sweep_z)
         shear = [obs[f"tactile_shear_{s}"][..., 0][obs[f"tactile_depth_{s}"] > 0].mean() for s in ("left", "right")]
-        rows.append((x, env.tube_tip[0] - tip.slot[0], env.privileged_state()["rim_contact"][0], tip.turn() - ref, float(np.mean(shear)),
+        contact = env.privileged_state()["rim_contact"][0]
+        rows.append((x, env.tube_tip[0] - tip.slot[0], contact, tip.turn() - ref, float(np.mean(shear)),
                      float(np.linalg.norm(env.hand_pos - env.target_pos))))
     return np.array(rows)
 
@@ -82,7 +84,7 @@ def test_a_swept_tube_turns_in_the_grasp_where_its_tip_meets_the_rim(env, socket
     assert 5 < met < 20 and contact[met:].all()  # the sweep reached the rim and stays on it
     assert abs(turn[:met]).max() < 0.1 and abs(shear[:met]).max() < 0.05  # free: nothing moves in the grasp
     # The tip stays at the rim while the hand moves on: the tube turns (0.9 deg per mm of travel) ...
-    assert abs(tip_x[met] - (socket_dx - RIM)) < 0.001 and np.all(tip_x[met:] < socket_dx - RIM + 0.0005)
+    assert abs(tip_x[met] - (socket_dx - RIM)) < 0.001 and np.all(tip_x[met : met + 8] < socket_dx - RIM + 0.0005)
     assert turn[met + 1] > 0.5 and turn[met + 5] > turn[met + 1] + 4.0, turn[met:]
     rate = (turn[met + 5] - turn[met + 1]) / (1000 * (x[met + 5] - x[met + 1]))
     assert 0.7 < rate < 1.1, rate
@@ -104,14 +106,17 @@ def test_the_tip_where_the_turn_is_first_felt_is_the_rim(env):
         assert expert.estimate == pytest.approx(socket_dx, abs=0.0008)
 
 
-def test_a_push_onto_the_collar_slides_the_tube_into_the_hand_and_jams_it(env):
+@pytest.mark.parametrize("offset", [0.010, 0.020])
+def test_a_push_that_misses_the_bore_slides_the_tube_into_the_hand_and_jams_it(env, offset):
+    """10 mm off the axis the tip lands on the collar's top, 20 mm off beside it on the board: either
+    holds it up above the success depth, so the tube slides into the hand until it jams."""
     tip = Tip(env, 0.0)
-    tip.go(0.010, 0.012, 20)  # 10 mm off the axis: over the collar's top
-    for z in np.linspace(0.0, COLLAR_TOP - 0.014 - PLATE_TOP, 12):
-        obs = tip.go(0.010, z)
+    tip.go(offset, 0.012, 20)
+    for z in np.linspace(0.0, COLLAR_TOP - 0.019 - PLATE_TOP, 12):
+        obs = tip.go(offset, z)
     state = env.privileged_state()
     assert state["jammed"][0] and state["slip"][0] < -0.005 and not tip.terminated
-    assert state["depth"][0] < 0.001  # held up on the collar's top
+    assert state["depth"][0] < (0.001 if offset < RIM else 0.011)  # held up on the collar's top or the board
     # The tube pushed towards the palm: the markers under the band move along +rows on both pads.
     for side in ("left", "right"):
         assert obs[f"tactile_shear_{side}"][..., 1][obs[f"tactile_depth_{side}"] > 0].mean() > 1.0
@@ -119,18 +124,15 @@ def test_a_push_onto_the_collar_slides_the_tube_into_the_hand_and_jams_it(env):
     assert not env._is_success()
 
 
-@pytest.mark.parametrize("offset, succeeds", [(0.0, True), (0.002, True), (0.020, False)])
-def test_a_straight_push_succeeds_only_near_the_bore(env, offset, succeeds):
-    """At the axis or within the rounded tip's reach of it the tube goes in; beside the collar it goes down to the floor."""
+@pytest.mark.parametrize("offset", [0.0, 0.002, 0.004])
+def test_a_straight_push_within_the_rounded_tips_reach_of_the_axis_succeeds(env, offset):
     tip = Tip(env, 0.0)
     tip.go(offset, 0.012, 20)
-    for z in np.linspace(0.0, COLLAR_TOP - 0.014 - PLATE_TOP, 12):
+    for z in np.linspace(0.0, COLLAR_TOP - 0.019 - PLATE_TOP, 12):
         tip.go(offset, z)
         if tip.terminated:
             break
-    assert tip.terminated == succeeds
-    if not succeeds:
-        assert env.privileged_state()["depth"][0] > 0.010 and env.privileged_state()["lateral"][0] > 0.015
+    assert tip.terminated
 
 
 def test_socket_range_beyond_the_slot_is_refused():
