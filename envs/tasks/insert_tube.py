@@ -143,7 +143,6 @@ class InsertTubeEnv(VisuoTactileEnv):
 
     xml_file = "insert_tube.xml"
     settle_steps = 100
-    workspace_low = np.array([-0.25, -0.25, 0.05])
     ranges = {
         "stand_x": (-0.03, 0.03),
         "stand_y": (-0.03, 0.03),
