@@ -137,7 +137,7 @@ class InsertTubeEnv(VisuoTactileEnv):
     ## Version history
     v1: initial release (after VT-MUSE's real-robot Insert Tube task: two holes, one seen, one
     felt). Measured over seeds 0-99 (noise 0.1, ``python -m recipes.blind_ceiling --tasks
-    InsertTube --experts full blind fed-blank`` at ``8a82335``): touch-blind expert 20 %, full
+    InsertTube --experts full blind fed-blank`` at ``47e0fad``): touch-blind expert 20 %, full
     expert 100 %, full expert fed ``blank_touch`` 20 %.
     """
 
