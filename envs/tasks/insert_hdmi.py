@@ -94,9 +94,10 @@ class InsertHDMIEnv(VisuoTactileEnv):
     top face (clipped at 0), ``depth_frac`` the depth below the top face over 15 mm, clipped to
     [0, 1]. A success step gives 1.0.
 
-    ## Expert and blind ceiling (seeds 0-99, noise 0.1; ``python -m recipes.blind_ceiling`` at ``6590f6d``)
+    ## Expert and blind ceiling (seeds 0-99, noise 0.1; ``python -m recipes.blind_ceiling`` at ``ab7216d``)
     Full expert (``envs.experts.insert_hdmi``: the angle from the imprint, the slot found by probing
-    and feeling the plug slide into the hand): 96 % (965 of seeds 0-999, ``--episodes 1000``).
+    and feeling the plug slide into the hand): 95 % (98 % over seeds 100-399; at ``6590f6d``, before
+    the rays' far hits were dropped, 965 of seeds 0-999).
     Touch-blind (upright by the prior 0°, push at the nominal slot axis): 32 %; fed ``blank_touch``,
     the full expert acts exactly as the blind one (32 %). The blind successes span the whole angle
     range (the chamfer and walls turn the plug upright in the grasp): what the blind cannot do is find an offset slot, since without touch a
@@ -110,7 +111,7 @@ class InsertHDMIEnv(VisuoTactileEnv):
     reset does not depend on the hidden variables; housing 8 mm wide (was 16, wider than the
     14.3 mm GelSight Mini pad) and 20 mm thick, its lower end on the pad, so that the band's edges
     and end show (slot, chamfer, tolerances and ranges unchanged); the expert feels instead of
-    reading the true slot. Blind ceiling 32 %, full expert 96 % (seeds 0-99).
+    reading the true slot. Blind ceiling 32 %, full expert 95 % (seeds 0-99, at ``ab7216d``).
     """
 
     xml_file = "insert_hdmi.xml"
