@@ -31,6 +31,8 @@ BUILTIN_TASKS = {
                      "envs.experts.press_toaster:PressToasterExpert"),
     "PullOutDrawer": ("vtrl/PullOutDrawer-v1", "envs.tasks.pull_out_drawer:PullOutDrawerEnv", 120,
                       "envs.experts.pull_out_drawer:PullOutDrawerExpert"),
+    "WipeBoard": ("vtrl/WipeBoard-v1", "envs.tasks.wipe_board:WipeBoardEnv", 150,
+                  "envs.experts.wipe_board:WipeBoardExpert"),
 }
 
 
