@@ -43,7 +43,16 @@ class WipeBoardEnv(VisuoTactileEnv):
     The gripper, turned as in PressToaster (fingers pointing along +x, closing vertically, the left
     pad on top facing down), is fully open (the pads 9 cm apart): it slides in from the free edge
     with the board between its fingers and wipes with the upper pad's face (14.3 mm along y, 18.6 mm
-    along x), the lower finger passing under the board.
+    along x), the lower finger passing under the board. Fully open, the upper finger bears on its
+    joint limit rather than on its position servo.
+
+    The board the camera sees is not quite the board the pad meets. The rendered board always sits
+    at the prior's nominal height; the real surface (a hidden collision box of the same size, group
+    3, ``wipe_board.xml``) lies ``surface_drop_mm`` below it and is tilted by ``tilt_deg`` about x, so
+    that its height changes along the trace: ``0.13 - drop + tan(tilt) (y - board_y)`` m at y. This
+    stands for a camera that cannot resolve the board's height to the millimetre (about 6 mm a pixel
+    there): 6 mm and 3 deg (3.6 mm over the trace) are within a pixel or so. The tactile rays see the
+    real surface.
 
     Erasing (MuJoCo's contact force, every control step). The upper pad's normal force on the real
     surface is the contact sensor ``wipe_force`` (the net force between ``pad_left`` and ``surface``,
@@ -51,15 +60,18 @@ class WipeBoardEnv(VisuoTactileEnv):
     centre lies in the region the pad's face swept in a step (its 14.3 x 18.6 mm rectangle moved
     from its pose after the previous step to its pose now) and the force was at least
     ``CLEAR_FORCE`` = 2 N at both ends of that step: then the segment turns transparent, and the
-    camera sees the white board where it was. Sliding at 6 N, the pad drags with about 1.9 N
-    (friction 0.3) and its markers run to the shear field's limit.
+    camera sees the white board where it was. A light press skips (the force drops to 0 for a step
+    now and then): a step with a force under 2 N at either end erases nothing. Sliding at 5 N the
+    pad drags with about 1.5 N (friction 0.3) and its markers run to the shear field's limit.
 
     **Force limit (the documented constraint).** The normal force, averaged over the last
     ``FORCE_WINDOW`` = 5 steps (0.25 s), may never exceed ``MAX_FORCE`` = 11 N: above it the
     coating counts as scratched for the rest of the episode (``scratched``); success is then
-    impossible and the dense reward is 0. Through the arm and the gel the force grows by about 3.4 N
-    per mm of press (measured: 1.8 N at 1 mm past first touch, 5.3 N at 2 mm, 8.7 N at 3 mm, 12.2 N at
-    4 mm), so the window between erasing and scratching is about 2.5 mm of the hand's height.
+    impossible and the dense reward is 0. Held still, the force grows by about 3.4 N per mm of press
+    through the arm and the gel (2.9, 6.3 and 9.7 N with the commanded face 1, 2 and 3 mm into the
+    surface); sliding under the collection's action noise, by about 2.8 N per mm (1.7 N with the
+    commanded face at the surface: the lagging hand still presses). So the window between erasing
+    and scratching is about 3 mm of the hand's height, a quarter of the drop's 12 mm range.
 
     ## Action and observation
     As in ``envs.base`` (7-d delta end-effector action; ``rgb``, tactile images, indentation maps,
@@ -74,50 +86,53 @@ class WipeBoardEnv(VisuoTactileEnv):
     | trace centre along y, from the board's centre (``trace_y``) | ±0.03 | m | yes | camera |
     | hand start from the free edge, along -x (``hand_back``) | 0.04-0.07 | m | yes | proprio |
     | hand start beside the trace's start (``hand_dy``) | ±0.03 | m | yes | proprio |
-    | hand start above the wiping height (``hand_dz``) | 0-0.03 | m | yes | proprio |
-    | **drop of the real surface below the rendered one** (``surface_drop_mm``) | -5 to 5 | mm | **no** | touch, see below |
-    | **tilt of the real surface about x** (``tilt_deg``) | ±2 | deg | **no** | touch, see below |
+    | hand start above the sliding height (``hand_dz``) | 0-0.03 | m | yes | proprio |
+    | **drop of the real surface below the rendered one** (``surface_drop_mm``) | -6 to 6 | mm | **no** | touch, see below |
+    | **tilt of the real surface about x** (``tilt_deg``) | ±3 | deg | **no** | touch, see below |
 
     ``config.extra[key] = (low, high)`` overrides the range of any key of the table, in its units
     (unknown keys are refused); ``hidden_variables = ("surface_drop_mm", "tilt_deg")``. The drop
     must lie in [-8, 8] mm and the tilt in [-4, 4] deg (the fingers straddle the board), else
     ``ValueError``. A positive drop puts the real surface below the rendered one; a positive tilt
-    raises its +y half (the surface's height at y is ``0.13 - drop + tan(tilt) (y - board_y)``). The
-    hand starts open (9 cm), turned as above, its lower finger below the board.
+    raises its +y half. The hand starts open (9 cm), turned as above, its upper pad at least
+    ``HOVER`` = 2 mm above the highest real surface the ranges allow and its lower finger below the
+    board.
 
     ## Hidden variable and the signal that reveals it
     The camera renders the board at its nominal height whatever the real surface's drop and tilt
-    (the same seed renders the same first image for every drop and tilt): 5 mm and 2° are below what
-    the 64 px camera resolves there (about 6 mm a pixel). Touch shows both: the pad's indentation
-    appears where the real surface is met, its total (``k A_px sum(depth)``, the normal force by
-    the gel's material model, ``envs.tactile``) grows by about 3.4 N per mm of press, and a tilt
-    shows as an imprint that is deeper on one side of the pad (0.5 mm of height across its 14.3 mm
-    at 2°) and as a force that drifts along the stroke (about 2.4 N per cm of wipe at 2°, pressed at a
-    fixed height). Without touch a policy can only press to a height chosen from the prior: the
-    window between erasing and scratching (about 2.5 mm at the noise of the collection) is a
-    quarter of the 10 mm range of the drop, less with the tilt.
+    (the same seed renders the same first image for every drop and tilt). Touch shows both: the
+    pad's indentation appears where the real surface is met, its total (``k A_px sum(depth)``, the
+    normal force by the gel's material model, ``envs.tactile``) grows with the press as above, and a
+    tilt shows as an imprint deeper on the pad's uphill side (0.75 mm of height across its 14.3 mm at
+    3 deg: the mean depth of the uphill half of the image exceeds the other's by about 0.27 mm,
+    ``tests/envs/test_wipe_board.py``) and, pressed at a fixed height, as a force that drifts along
+    the stroke (about 1.5 N per cm of wipe at 3 deg). Without touch a policy can only press to a height
+    chosen from the prior, and the tilt moves the surface by up to 3.6 mm along the trace.
 
     The scripted expert (``envs.experts.wipe_board``) never reads the drop or the tilt: it lowers
-    the pad until it feels the surface, then holds the force it reads from the indentation at its
-    target while it wipes, re-estimating the surface's height every step. Fed no touch it presses
-    to the depth that would hold its target on the lowest board of the prior, as blindly as the
-    touch-blind expert presses to the one for the nominal board. Left open: ``proprio`` carries the
-    press force in two small signals, as in PressToaster: the gap (the upper finger bears on its joint
-    limit, about 0.25 mm per N) and the arm's tracking error (measured minus commanded pose, about
-    0.1 mm per N); a policy that resolves them could regulate the force without touch.
+    the pad until it feels the surface, then holds the force it reads from the indentation near its
+    target while it wipes, re-estimating the surface's height every step. Fed no touch, it lowers the
+    pad to the depth that would hold its target on the lowest surface of the prior and wipes there;
+    the touch-blind expert presses to the depth for the rendered, nominal board. Left open:
+    ``proprio`` carries the press force in two small signals, as in PressToaster: the gap (the upper
+    finger bears on its joint limit, about 0.24 mm per N) and the arm's tracking error (measured minus
+    commanded pose, about 0.04 mm per N); and the camera sees a segment go a step after the pad has
+    passed, so a policy that lowers the pad slowly while it watches the trace could find the surface's
+    height without touch (it cannot see the force, so the scratch limit still binds it).
 
     ## Success
-    Every segment erased, the coating not scratched, and the upper pad off the board.
+    Every segment erased, the coating not scratched, and the upper pad off the board (no contact
+    now and no force in the last physics sub-step).
 
     ## Episode end
-    ``terminated`` on success; truncated after 120 steps (6 s) by the registered ``TimeLimit``. A
+    ``terminated`` on success; truncated after 150 steps (7.5 s) by the registered ``TimeLimit``. A
     scratched board does not end the episode; it cannot succeed and earns no dense reward.
 
     ## Dense reward (``reward_type="dense"``), in [0, 1]
-    ``0.2 * exp(-d / 0.03) + 0.2 * pressing + 0.6 * erased`` (0 once scratched), with d the
-    distance from the upper pad's centre to the nearest segment not yet erased (0 when none is
-    left), ``pressing`` 1 while the pad's force lies in [``CLEAR_FORCE``, ``MAX_FORCE``] and
-    ``erased`` the fraction of segments erased.
+    ``0.2 * exp(-d / 0.03) + 0.2 * pressing + 0.5 * erased`` (0 once scratched; at most 0.9 before
+    success), with d the distance from the upper pad's centre to the nearest segment not yet erased
+    (0 when none is left), ``pressing`` 1 while the pad's force lies in [``CLEAR_FORCE``,
+    ``MAX_FORCE``] and ``erased`` the fraction of segments erased.
 
     ## Version history
     v1: initial release (after VT-MUSE's real-robot Wipe Board task).
@@ -159,6 +174,8 @@ class WipeBoardEnv(VisuoTactileEnv):
         self._pad_half = np.array([m.geom_size[pad.geom_id, 0], m.geom_size[pad.geom_id, 2]])  # across, along the finger
         self.erased = np.zeros(N_SEGMENTS, bool)
         self.scratched = False
+        self._centres = np.zeros((N_SEGMENTS, 3))  # the segments' centres this episode (static)
+        self._normal = np.array([0.0, 0.0, 1.0])  # the real surface's normal this episode (static)
         self._forces: list[float] = []
         self._last_pad = None  # the pad's centre and whether it erased, after the previous step
 
@@ -172,11 +189,13 @@ class WipeBoardEnv(VisuoTactileEnv):
         m.body_quat[self._surface_body] = [math.cos(tilt / 2), math.sin(tilt / 2), 0.0, 0.0]
         m.body_pos[self._trace_body] = [-BOARD_HALF[0] + s["trace_in"], s["trace_y"], BOARD_TOP + 0.0002]
         m.geom_rgba[self._segments] = TRACE_RGBA
+        self._centres = self.segment_centres()
+        self._normal = np.array([0.0, -math.sin(tilt), math.cos(tilt)])
         self.erased[:] = False
         self.scratched = False
         self._forces = []
         self._last_pad = None
-        start = self.segment_centres()[0] - np.array([0.0, SEGMENT_PITCH, 0.0])
+        start = self._centres[0] - np.array([0.0, SEGMENT_PITCH, 0.0])
         hand = np.array([self.free_edge_x() - s["hand_back"], start[1] + s["hand_dy"], self.hover_tcp_z() + s["hand_dz"]])
         self.set_hand_pose(hand, HAND_QUAT, 0.09)
 
@@ -202,14 +221,11 @@ class WipeBoardEnv(VisuoTactileEnv):
         x = np.full(N_SEGMENTS, self.free_edge_x() + s["trace_in"])
         return np.stack([x, y, np.full(N_SEGMENTS, BOARD_TOP)], axis=1)
 
-    def surface_normal(self) -> np.ndarray:
-        return self.data.xmat[self._surface_body].reshape(3, 3)[:, 2]
-
     @property
     def press_force(self) -> float:
         """The upper pad's normal force on the real surface (N), after the last step's physics."""
         force = self.data.sensordata[self._force_adr : self._force_adr + 3]
-        return max(0.0, -float(force @ self.surface_normal()))
+        return max(0.0, -float(force @ self._normal))
 
     def _update_wipe(self) -> None:
         """Erase what the pad's face swept in the last step if it pressed hard enough at both ends;
@@ -223,7 +239,7 @@ class WipeBoardEnv(VisuoTactileEnv):
         pressing = force >= CLEAR_FORCE
         if pressing and self._last_pad is not None and self._last_pad[1]:
             start = self._last_pad[0]
-            rel = (self.segment_centres() - start) @ axes  # (N, 2): segment centres from the start, in the pad's axes
+            rel = (self._centres - start) @ axes  # (N, 2): segment centres from the start, in the pad's axes
             move = (centre - start) @ axes  # (2,)
             # The pad covers a segment's centre at t in [0, 1] where |rel - t move| <= half on both axes.
             low, high = np.zeros(N_SEGMENTS), np.ones(N_SEGMENTS)
@@ -253,7 +269,7 @@ class WipeBoardEnv(VisuoTactileEnv):
     def _dense_reward(self) -> float:
         if self.scratched:
             return 0.0
-        left = self.segment_centres()[~self.erased]
+        left = self._centres[~self.erased]
         pad = self.data.geom_xpos[self.pads["left"].geom_id]
         reach = math.exp(-float(np.linalg.norm(left - pad, axis=1).min()) / 0.03) if len(left) else 1.0
         pressing = 1.0 if CLEAR_FORCE <= self.press_force <= MAX_FORCE else 0.0
@@ -265,6 +281,6 @@ class WipeBoardEnv(VisuoTactileEnv):
         return {
             "board_pos": self.data.xpos[self._board_body].copy(),
             "free_edge_x": np.array([self.free_edge_x()]),
-            "segments": self.segment_centres(),
+            "segments": self._centres.copy(),
             "erased": self.erased.copy(),
         }
