@@ -17,8 +17,10 @@ GRIP = -1.0
 LINE_UP = 0.03
 #: Clearance (m) above the highest surface of the prior at the pad's y before the slow descent.
 APPROACH = 0.001
-#: Descent of the commanded face (m per step) while feeling for the surface.
-DESCENT = 0.001
+#: Descent of the commanded face (m per step) while feeling for the surface: fast, since the jolt of
+#: the first touch (up to this much past the surface, about 14 N) lasts a step, which the task's 1 s
+#: force limit hardly feels; and a search that feels nothing (a blank sensor) is over in a few steps.
+DESCENT = 0.004
 #: Force (N) above which the pad counts as on the surface.
 CONTACT_FORCE = 0.5
 #: The press while wiping: the commanded face ``D0 + F / K`` m below the surface holds a normal
@@ -53,10 +55,10 @@ class WipeBoardExpert(ScriptedExpert):
     contact it estimates the surface's height under the pad as the commanded face's height plus
     ``D0 + F / K`` (the press that holds F), smooths it, and commands the face ``D0 + TARGET_FORCE /
     K`` below it; a step without contact caps the estimate at the commanded face plus ``D0``. Felt
-    nothing by the lowest surface of the prior (``envs.blank_touch``), it wipes at the depth that
-    would hold its target there. The touch-blind expert (``touch=False``, which never reads a
-    ``tactile_*`` key) presses to the depth that holds it on the prior's nominal board: the rendered
-    one, flat.
+    nothing down to the lowest surface of the prior (``envs.blank_touch``: every real surface would
+    have been felt by then), it falls back on its prior and wipes as the touch-blind expert
+    (``touch=False``, which never reads a ``tactile_*`` key) does from the start: at the depth that
+    holds its target on the prior's nominal board, the rendered one, flat.
 
     Privileged state it reads (what the camera sees): the board's free edge, the trace's segments
     and which are erased. Never the surface's drop or tilt, nor the force. It servos the commanded
@@ -79,6 +81,7 @@ class WipeBoardExpert(ScriptedExpert):
         pad = self.env.pads["left"]
         self._newtons_per_mm3 = pad.stiffness * pad.pixel_area  # N per mm of summed depth
         self._surface = None  # the running estimate of the surface's height under the pad (m)
+        self._felt_nothing = False  # no contact down to the lowest surface of the prior: touch is blank
         self._face = None  # the commanded face's height while descending (m)
         self._stroke = 0
 
@@ -101,7 +104,7 @@ class WipeBoardExpert(ScriptedExpert):
 
     def _feel(self, obs, y: float) -> None:
         """Update the surface's estimate from this observation (the full expert only)."""
-        if not self.touch:
+        if not self.touch or self._felt_nothing:
             return
         force = self.press_force(obs)
         low, high = self._bounds(y)
@@ -130,11 +133,13 @@ class WipeBoardExpert(ScriptedExpert):
         if self.phase == self.DESCEND:
             self._feel(obs, y0)
             press = D0 + TARGET_FORCE / K
-            # Felt nothing down to here: the lowest surface of the prior (full), the nominal one (blind).
+            # The search ends at the lowest surface of the prior (full) or at the nominal one (blind).
             floor = (self._bounds(y0)[0] if self.touch else BOARD_TOP) - press
             if self._surface is not None or self._face <= floor:
                 if self._surface is None:
-                    self._surface = floor + press
+                    # Felt nothing where every surface of the prior would have been felt: wipe on the prior.
+                    self._felt_nothing = self.touch
+                    self._surface = BOARD_TOP
                 self.next_phase()
                 return self.act(obs)
             self._face = max(self._face - DESCENT, floor)

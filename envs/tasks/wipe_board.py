@@ -25,9 +25,9 @@ TRACE_RGBA = (0.1, 0.15, 0.6, 1.0)
 #: Normal force (N) of the upper pad on the surface at or above which its face erases what it sweeps.
 CLEAR_FORCE = 2.0
 #: Force limit (N): the pad's normal force, averaged over the last ``FORCE_WINDOW`` control steps
-#: (0.25 s: a sustained press, not one step's jolt), above which the coating counts as scratched.
+#: (1 s: a sustained press, not a jolt), above which the coating counts as scratched.
 MAX_FORCE = 11.0
-FORCE_WINDOW = 5
+FORCE_WINDOW = 20
 #: Clearance (m) of the open upper pad's face above the highest surface of the prior at the start.
 HOVER = 0.002
 
@@ -65,7 +65,7 @@ class WipeBoardEnv(VisuoTactileEnv):
     pad drags with about 1.5 N (friction 0.3) and its markers run to the shear field's limit.
 
     **Force limit (the documented constraint).** The normal force, averaged over the last
-    ``FORCE_WINDOW`` = 5 steps (0.25 s), may never exceed ``MAX_FORCE`` = 11 N: above it the
+    ``FORCE_WINDOW`` = 20 steps (1 s), may never exceed ``MAX_FORCE`` = 11 N: above it the
     coating counts as scratched for the rest of the episode (``scratched``); success is then
     impossible and the dense reward is 0. Held still, the force grows by about 3.4 N per mm of press
     through the arm and the gel (2.9, 6.3 and 9.7 N with the commanded face 1, 2 and 3 mm into the
@@ -112,8 +112,8 @@ class WipeBoardEnv(VisuoTactileEnv):
     The scripted expert (``envs.experts.wipe_board``) never reads the drop or the tilt: it lowers
     the pad until it feels the surface, then holds the force it reads from the indentation near its
     target while it wipes, re-estimating the surface's height every step. Fed no touch, it lowers the
-    pad to the depth that would hold its target on the lowest surface of the prior and wipes there;
-    the touch-blind expert presses to the depth for the rendered, nominal board. Left open:
+    pad to the lowest surface of the prior, feels nothing, and falls back on its prior: it wipes at
+    the depth for the rendered, nominal board, as the touch-blind expert does. Left open:
     ``proprio`` carries the press force in two small signals, as in PressToaster: the gap (the upper
     finger bears on its joint limit, about 0.24 mm per N) and the arm's tracking error (measured minus
     commanded pose, about 0.04 mm per N); and the camera sees a segment go a step after the pad has
