@@ -171,11 +171,13 @@ class WipeBoardEnv(VisuoTactileEnv):
         self._segments = np.array([self._id(mujoco.mjtObj.mjOBJ_GEOM, f"trace_{i}") for i in range(N_SEGMENTS)])
         self._force_adr = int(m.sensor_adr[self._id(mujoco.mjtObj.mjOBJ_SENSOR, "wipe_force")])
         pad = self.pads["left"]
-        self._pad_half = np.array([m.geom_size[pad.geom_id, 0], m.geom_size[pad.geom_id, 2]])  # across, along the finger
+        self._pad_half = (float(m.geom_size[pad.geom_id, 0]), float(m.geom_size[pad.geom_id, 2]))  # across, along the finger
         self.erased = np.zeros(N_SEGMENTS, bool)
         self.scratched = False
         self._centres = np.zeros((N_SEGMENTS, 3))  # the segments' centres this episode (static)
-        self._normal = np.array([0.0, 0.0, 1.0])  # the real surface's normal this episode (static)
+        self._centres_list = self._centres.tolist()
+        self._n_erased, self._erased_all = 0, False
+        self._normal = (0.0, 0.0, 1.0)  # the real surface's normal this episode (static)
         self._forces: list[float] = []
         self._last_pad = None  # the pad's centre and whether it erased, after the previous step
 
@@ -190,8 +192,10 @@ class WipeBoardEnv(VisuoTactileEnv):
         m.body_pos[self._trace_body] = [-BOARD_HALF[0] + s["trace_in"], s["trace_y"], BOARD_TOP + 0.0002]
         m.geom_rgba[self._segments] = TRACE_RGBA
         self._centres = self.segment_centres()
-        self._normal = np.array([0.0, -math.sin(tilt), math.cos(tilt)])
+        self._centres_list = self._centres.tolist()
+        self._normal = (0.0, -math.sin(tilt), math.cos(tilt))
         self.erased[:] = False
+        self._n_erased, self._erased_all = 0, False
         self.scratched = False
         self._forces = []
         self._last_pad = None
@@ -224,37 +228,44 @@ class WipeBoardEnv(VisuoTactileEnv):
     @property
     def press_force(self) -> float:
         """The upper pad's normal force on the real surface (N), after the last step's physics."""
-        force = self.data.sensordata[self._force_adr : self._force_adr + 3]
-        return max(0.0, -float(force @ self._normal))
+        _, fy, fz = self.data.sensordata[self._force_adr : self._force_adr + 3].tolist()
+        _, ny, nz = self._normal  # (the surface turns about x only)
+        return max(0.0, -(fy * ny + fz * nz))
 
     def _update_wipe(self) -> None:
         """Erase what the pad's face swept in the last step if it pressed hard enough at both ends;
         latch ``scratched`` when the force, averaged over ``FORCE_WINDOW`` steps, exceeds ``MAX_FORCE``."""
+        # (A few scalars a step: Python floats are cheaper here than NumPy's calls.)
         force = self.press_force
         self._forces = (self._forces + [force])[-FORCE_WINDOW:]
         if not self.scratched and sum(self._forces) / FORCE_WINDOW > MAX_FORCE:
             self.scratched = True
         pad = self.pads["left"].geom_id
-        centre, axes = self.data.geom_xpos[pad].copy(), self.data.geom_xmat[pad].reshape(3, 3)[:, [0, 2]]
-        pressing = force >= CLEAR_FORCE
-        if pressing and self._last_pad is not None and self._last_pad[1]:
-            start = self._last_pad[0]
-            rel = (self._centres - start) @ axes  # (N, 2): segment centres from the start, in the pad's axes
-            move = (centre - start) @ axes  # (2,)
-            # The pad covers a segment's centre at t in [0, 1] where |rel - t move| <= half on both axes.
-            low, high = np.zeros(N_SEGMENTS), np.ones(N_SEGMENTS)
-            for a in range(2):
-                if abs(move[a]) < 1e-9:
-                    inside = np.abs(rel[:, a]) <= self._pad_half[a]
-                    high = np.where(inside, high, -1.0)
+        centre, pressing = self.data.geom_xpos[pad].tolist(), force >= CLEAR_FORCE
+        if pressing and self._last_pad is not None and self._last_pad[1] and not self._erased_all:
+            m = self.data.geom_xmat[pad].tolist()
+            (sx, sy, sz), (cx, cy, cz) = self._last_pad[0], centre
+            # The face's axes in the world: x (across the finger) and z (along it), with their half sizes.
+            axes = ((m[0], m[3], m[6], self._pad_half[0]), (m[2], m[5], m[8], self._pad_half[1]))
+            for k, (x, y, z) in enumerate(self._centres_list):
+                if self.erased[k]:
                     continue
-                t0 = (rel[:, a] - self._pad_half[a]) / move[a]
-                t1 = (rel[:, a] + self._pad_half[a]) / move[a]
-                low, high = np.maximum(low, np.minimum(t0, t1)), np.minimum(high, np.maximum(t0, t1))
-            swept = low <= high
-            if swept.any():
-                self.erased |= swept
-                self.model.geom_rgba[self._segments[self.erased], 3] = 0.0
+                # The face covers the segment's centre at t in [0, 1] where |rel - t move| <= half on both axes.
+                low, high = 0.0, 1.0
+                for ax, ay, az, half in axes:
+                    rel = (x - sx) * ax + (y - sy) * ay + (z - sz) * az
+                    d = (cx - sx) * ax + (cy - sy) * ay + (cz - sz) * az
+                    if abs(d) < 1e-9:
+                        if abs(rel) > half:
+                            high = -1.0
+                        continue
+                    t0, t1 = (rel - half) / d, (rel + half) / d
+                    low, high = max(low, min(t0, t1)), min(high, max(t0, t1))
+                if low <= high:
+                    self.erased[k] = True
+                    self.model.geom_rgba[self._segments[k], 3] = 0.0
+                    self._n_erased += 1
+            self._erased_all = self._n_erased == N_SEGMENTS
         self._last_pad = (centre, pressing)
 
     def _on_board(self) -> bool:
@@ -264,7 +275,7 @@ class WipeBoardEnv(VisuoTactileEnv):
     def _is_success(self) -> bool:
         # Called once per step right after the physics (and at reset): the wipe is updated first.
         self._update_wipe()
-        return not self.scratched and bool(self.erased.all()) and not self._on_board()
+        return not self.scratched and self._erased_all and not self._on_board()
 
     def _dense_reward(self) -> float:
         if self.scratched:
