@@ -9,7 +9,7 @@ import numpy as np
 
 from envs.base import MAX_GAP
 from envs.experts.base import ScriptedExpert
-from envs.tasks.wipe_board import BOARD_HALF, BOARD_TOP, HAND_QUAT, SEGMENT_PITCH
+from envs.tasks.wipe_board import BOARD_TOP, HAND_QUAT, SEGMENT_PITCH
 
 #: The gripper fully open: the upper finger bears on its joint limit, the pads ``MAX_GAP`` apart.
 GRIP = -1.0
@@ -120,7 +120,7 @@ class WipeBoardExpert(ScriptedExpert):
     def act(self, obs) -> np.ndarray:
         y0 = self._ends[0]
         if self.phase == self.LINE:
-            behind = self._tcp(self._edge_x - LINE_UP, y0, self._bounds(y0)[1] + APPROACH + 0.001)
+            behind = self._tcp(self._edge_x - LINE_UP, y0, self._bounds(y0)[1] + APPROACH)
             if self.at(behind, HAND_QUAT, tol=0.004, rot_tol=0.05):
                 self.next_phase()
             return self.servo(behind, HAND_QUAT, GRIP)

@@ -1,4 +1,4 @@
-"""Wipe board: erase a marker trace on a whiteboard whose real height and tilt only touch reveals, pressing neither too lightly nor too hard."""
+"""Wipe board: erase a marker trace from a board whose height and tilt only touch reveals, pressing just hard enough."""
 
 from __future__ import annotations
 
@@ -16,10 +16,9 @@ BOARD_HALF = (0.07, 0.09)
 #: Half thickness (m) of the board (rendered and real alike).
 BOARD_HALF_THICKNESS = 0.005
 #: The trace: ``N_SEGMENTS`` marker segments ``SEGMENT_PITCH`` m apart along y, each 10 mm across x
-#: and 9 mm along y (half extents ``SEGMENT_HALF``), on the rendered top.
+#: and 9 mm along y (``wipe_board.xml``), on the rendered top.
 N_SEGMENTS = 7
 SEGMENT_PITCH = 0.01
-SEGMENT_HALF = (0.005, 0.0045)
 #: The marker's colour; an erased segment is fully transparent (the camera sees the white board).
 TRACE_RGBA = (0.1, 0.15, 0.6, 1.0)
 #: Normal force (N) of the upper pad on the surface at or above which its face erases what it sweeps.
@@ -87,8 +86,8 @@ class WipeBoardEnv(VisuoTactileEnv):
     | hand start from the free edge, along -x (``hand_back``) | 0.04-0.07 | m | yes | proprio |
     | hand start beside the trace's start (``hand_dy``) | ±0.03 | m | yes | proprio |
     | hand start above the sliding height (``hand_dz``) | 0-0.03 | m | yes | proprio |
-    | **drop of the real surface below the rendered one** (``surface_drop_mm``) | -6 to 6 | mm | **no** | touch, see below |
-    | **tilt of the real surface about x** (``tilt_deg``) | ±3 | deg | **no** | touch, see below |
+    | **the real surface's drop below the rendered one** (``surface_drop_mm``) | ±6 | mm | **no** | touch |
+    | **the real surface's tilt about x** (``tilt_deg``) | ±3 | deg | **no** | touch |
 
     ``config.extra[key] = (low, high)`` overrides the range of any key of the table, in its units
     (unknown keys are refused); ``hidden_variables = ("surface_drop_mm", "tilt_deg")``. The drop
@@ -135,7 +134,10 @@ class WipeBoardEnv(VisuoTactileEnv):
     ``MAX_FORCE``] and ``erased`` the fraction of segments erased.
 
     ## Version history
-    v1: initial release (after VT-MUSE's real-robot Wipe Board task).
+    v1: initial release (after VT-MUSE's real-robot Wipe Board task). Measured over seeds 0-99
+    (noise 0.1, ``python -m recipes.blind_ceiling --tasks WipeBoard --experts full blind
+    fed-blank`` at ``2f1b68a``): touch-blind expert 15 %, full expert 100 %, full expert fed
+    ``blank_touch`` 12 %.
     """
 
     xml_file = "wipe_board.xml"
@@ -171,7 +173,8 @@ class WipeBoardEnv(VisuoTactileEnv):
         self._segments = np.array([self._id(mujoco.mjtObj.mjOBJ_GEOM, f"trace_{i}") for i in range(N_SEGMENTS)])
         self._force_adr = int(m.sensor_adr[self._id(mujoco.mjtObj.mjOBJ_SENSOR, "wipe_force")])
         pad = self.pads["left"]
-        self._pad_half = (float(m.geom_size[pad.geom_id, 0]), float(m.geom_size[pad.geom_id, 2]))  # across, along the finger
+        # The face's half sizes across the finger (its x) and along it (its z), m.
+        self._pad_half = (float(m.geom_size[pad.geom_id, 0]), float(m.geom_size[pad.geom_id, 2]))
         self.erased = np.zeros(N_SEGMENTS, bool)
         self.scratched = False
         self._centres = np.zeros((N_SEGMENTS, 3))  # the segments' centres this episode (static)
@@ -184,8 +187,7 @@ class WipeBoardEnv(VisuoTactileEnv):
     # ----------------------------------------------------------------- hooks
     def _reset_task(self) -> None:
         s, m = self.sample, self.model
-        board = np.array([s["board_x"], s["board_y"], 0.0])
-        m.body_pos[self._board_body] = board
+        m.body_pos[self._board_body] = [s["board_x"], s["board_y"], 0.0]
         tilt = math.radians(s["tilt_deg"])
         m.body_pos[self._surface_body] = [0.0, 0.0, BOARD_TOP - BOARD_HALF_THICKNESS - 1e-3 * s["surface_drop_mm"]]
         m.body_quat[self._surface_body] = [math.cos(tilt / 2), math.sin(tilt / 2), 0.0, 0.0]
@@ -200,8 +202,8 @@ class WipeBoardEnv(VisuoTactileEnv):
         self._forces = []
         self._last_pad = None
         start = self._centres[0] - np.array([0.0, SEGMENT_PITCH, 0.0])
-        hand = np.array([self.free_edge_x() - s["hand_back"], start[1] + s["hand_dy"], self.hover_tcp_z() + s["hand_dz"]])
-        self.set_hand_pose(hand, HAND_QUAT, 0.09)
+        hand = [self.free_edge_x() - s["hand_back"], start[1] + s["hand_dy"], self.hover_tcp_z() + s["hand_dz"]]
+        self.set_hand_pose(hand, HAND_QUAT, MAX_GAP)
 
     def free_edge_x(self) -> float:
         """World x of the board's free (-x) edge."""

@@ -117,7 +117,8 @@ def test_the_force_grows_about_3_4_newtons_per_mm_of_press(env):
         forces.append(env.press_force)
         pad = env.pads["left"]
         # The indentation map shows the force: k A_px sum(depth) is the pad's normal force (envs.tactile).
-        np.testing.assert_allclose(pad.stiffness * pad.pixel_area * obs["tactile_depth_left"].sum(), env.press_force, rtol=0.02)
+        felt = pad.stiffness * pad.pixel_area * obs["tactile_depth_left"].sum()
+        np.testing.assert_allclose(felt, env.press_force, rtol=0.02)
     np.testing.assert_allclose(forces, [2.9, 6.3, 9.7], atol=0.5)
     np.testing.assert_allclose(np.diff(forces), 3.4, atol=0.3)
 
