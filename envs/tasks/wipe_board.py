@@ -136,7 +136,7 @@ class WipeBoardEnv(VisuoTactileEnv):
     ## Version history
     v1: initial release (after VT-MUSE's real-robot Wipe Board task). Measured over seeds 0-99
     (noise 0.1, ``python -m recipes.blind_ceiling --tasks WipeBoard --experts full blind
-    fed-blank`` at ``2f1b68a``): touch-blind expert 15 %, full expert 100 %, full expert fed
+    fed-blank`` at ``a136a41``): touch-blind expert 15 %, full expert 100 %, full expert fed
     ``blank_touch`` 12 %.
     """
 
