@@ -105,14 +105,18 @@ class WipeBoardEnv(VisuoTactileEnv):
     tilt shows as an imprint deeper on the pad's uphill side (0.75 mm of height across its 14.3 mm at
     3 deg: the mean depth of the uphill half of the image exceeds the other's by about 0.27 mm,
     ``tests/envs/test_wipe_board.py``) and, pressed at a fixed height, as a force that drifts along
-    the stroke (about 1.5 N per cm of wipe at 3 deg). Without touch a policy can only press to a height
-    chosen from the prior, and the tilt moves the surface by up to 3.6 mm along the trace.
+    the stroke (0.5 mm of height per cm of wipe at 3 deg: about 1.5 N per cm at the sliding pad's 2.8 N
+    per mm). Without touch a policy can only press to a height chosen from the prior, and the tilt
+    moves the surface by up to 3.6 mm along the trace: the touch-blind expert succeeds where the
+    surface happens to lie in its window (in seeds 0-99, drops of -1.5 to 0.9 mm).
 
     The scripted expert (``envs.experts.wipe_board``) never reads the drop or the tilt: it lowers
     the pad until it feels the surface, then holds the force it reads from the indentation near its
     target while it wipes, re-estimating the surface's height every step. Fed no touch, it lowers the
     pad to the lowest surface of the prior, feels nothing, and falls back on its prior: it wipes at
-    the depth for the rendered, nominal board, as the touch-blind expert does. Left open:
+    the depth for the rendered, nominal board, as the touch-blind expert does (the search's few steps
+    pressed too deep, through a board it does not feel, count in the force limit's 1 s mean: a few
+    points less than the touch-blind expert). Left open:
     ``proprio`` carries the press force in two small signals, as in PressToaster: the gap (the upper
     finger bears on its joint limit, about 0.24 mm per N) and the arm's tracking error (measured minus
     commanded pose, about 0.04 mm per N); and the camera sees a segment go a step after the pad has
