@@ -72,6 +72,7 @@ def test_a_press_inside_the_window_erases_the_trace_and_succeeds_once_lifted(env
     _, forces, _, terminated = wipe(env, 0.0015, drop=3.0, tilt=2.0)
     assert terminated and env.erased.all() and not env.scratched
     assert CLEAR_FORCE < np.median(forces) < MAX_FORCE
+    assert not env.model.geom_rgba[env._segments, 3].any()  # what the camera renders: the white board
 
 
 def test_a_light_press_leaves_the_trace(env):
