@@ -33,6 +33,8 @@ BUILTIN_TASKS = {
                       "envs.experts.pull_out_drawer:PullOutDrawerExpert"),
     "InsertTube": ("vtrl/InsertTube-v1", "envs.tasks.insert_tube:InsertTubeEnv", 120,
                    "envs.experts.insert_tube:InsertTubeExpert"),
+    "WipeBoard": ("vtrl/WipeBoard-v1", "envs.tasks.wipe_board:WipeBoardEnv", 150,
+                  "envs.experts.wipe_board:WipeBoardExpert"),
 }
 
 
