@@ -133,30 +133,6 @@ static inline float sample_padded(const float *src, int rows, int cols, int marg
 
 #define FAR_MM 1000.0f
 
-/* Sorts ``n`` floats ascending (LSD radix sort, 4 passes of 8 bits, on their order-preserving bit
- * patterns: linear in n, whatever the values). ``tmp``: n floats of scratch. */
-static void sort_floats(float *v, float *tmp, Py_ssize_t n) {
-    uint32_t *a = (uint32_t *)v, *b = (uint32_t *)tmp;
-    for (Py_ssize_t i = 0; i < n; i++) a[i] = (a[i] & 0x80000000u) ? ~a[i] : (a[i] | 0x80000000u);
-    Py_ssize_t count[256];
-    for (int s = 0; s < 32; s += 8) {
-        memset(count, 0, sizeof(count));
-        for (Py_ssize_t i = 0; i < n; i++) count[(a[i] >> s) & 255u]++;
-        Py_ssize_t total = 0;
-        for (int k = 0; k < 256; k++) {
-            Py_ssize_t c = count[k];
-            count[k] = total;
-            total += c;
-        }
-        for (Py_ssize_t i = 0; i < n; i++) b[count[(a[i] >> s) & 255u]++] = a[i];
-        uint32_t *t = a;
-        a = b;
-        b = t;
-    }
-    /* four passes: the sorted keys are back in ``v`` */
-    for (Py_ssize_t i = 0; i < n; i++) a[i] = (a[i] & 0x80000000u) ? (a[i] & 0x7fffffffu) : ~a[i];
-}
-
 /* sum(max(t - g, 0)) over ``n`` gaps, in float32 with 8 running sums (for a bound only). */
 static float volume_below(const float *gap, Py_ssize_t n, float t) {
     float acc[8] = {0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f};
@@ -173,14 +149,37 @@ static float volume_below(const float *gap, Py_ssize_t n, float t) {
     return ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
 }
 
+/* The sum (in double, four running sums) and the count of the ``m`` gaps below ``level``. */
+static double sum_below(const float *gap, Py_ssize_t m, double level, Py_ssize_t *count) {
+    double acc[4] = {0.0, 0.0, 0.0, 0.0};
+    Py_ssize_t cnt[4] = {0, 0, 0, 0}, i = 0;
+    for (; i + 4 <= m; i += 4)
+        for (int j = 0; j < 4; j++) {
+            double g = (double)gap[i + j];
+            int below = g < level;
+            acc[j] += below ? g : 0.0;
+            cnt[j] += below;
+        }
+    for (; i < m; i++) {
+        double g = (double)gap[i];
+        int below = g < level;
+        acc[0] += below ? g : 0.0;
+        cnt[0] += below;
+    }
+    *count = (cnt[0] + cnt[1]) + (cnt[2] + cnt[3]);
+    return (acc[0] + acc[1]) + (acc[2] + acc[3]);
+}
+
 /* The Winkler layer's rigid offset for one pad from its ``n`` gaps: the water level s with
  * sum(max(s - g, 0)) = volume (> 0), capped at the deepest gap plus the thickness (``envs.tactile``'s
- * module docstring): sort the gaps, and the level if exactly the first k pixels carry load, (sum of
- * their gaps + volume) / k (summed in double), is the answer for the first k where it stays below
- * the next gap. Only the gaps below the level can carry load, so only those below a bound of it
- * are sorted: the cap (a level that reaches it is capped), halved towards the deepest gap while
- * the volume below the half still exceeds ``volume`` (by a margin far above the float32 sum's
- * rounding, so that the bound is safe). ``work``: 2 n floats of scratch. */
+ * module docstring). That function of s is convex and piecewise linear: Newton's method on it,
+ * s <- (sum of the gaps below s + volume) / their count, lands on the level exactly once the set
+ * of the gaps below s stops changing (a fixed point of the step is the level), after a few steps
+ * (from above the level each step stays above it and passes the gaps it can). Only the gaps below
+ * the level carry load, so only those below a bound of it take part: the cap (a level that
+ * reaches it is capped), halved towards the deepest gap while the volume below the half still
+ * exceeds ``volume`` (by a margin far above the float32 sum's rounding, so that the bound is
+ * safe). ``work``: n floats of scratch. */
 static float winkler_offset(const float *gap, Py_ssize_t n, double volume, float thickness, float *work) {
     float g0 = gap[0];
     for (Py_ssize_t i = 1; i < n; i++) g0 = gap[i] < g0 ? gap[i] : g0;
@@ -194,18 +193,20 @@ static float winkler_offset(const float *gap, Py_ssize_t n, double volume, float
     Py_ssize_t m = 0;
     for (Py_ssize_t i = 0; i < n; i++)
         if ((double)gap[i] < bound) work[m++] = gap[i];
-    sort_floats(work, work + n, m);
-    double sum = 0.0;
-    for (Py_ssize_t k = 0; k < m; k++) {
-        sum += (double)work[k];
-        double s = (sum + volume) / (double)(k + 1);
-        if (k + 1 < m && s <= (double)work[k + 1]) return (float)s;
-        if (k + 1 == m) return (float)(s < cap ? s : cap); /* the next gap is at or beyond the bound */
+    double level = bound;
+    Py_ssize_t count = -1;
+    for (int step = 0; step < 200; step++) { /* (a bound on the steps: rounding cannot make it cycle for ever) */
+        Py_ssize_t below;
+        double sum = sum_below(work, m, level, &below);
+        if (below == 0) break; /* (not reached: the deepest gap is below every level tried) */
+        level = (sum + volume) / (double)below;
+        if (below == count) break;
+        count = below;
     }
-    return (float)cap; /* (not reached: the deepest gap is below the bound) */
+    return (float)(level < cap ? level : cap);
 }
 
-/* Depths (n,) of one pad from its gaps (n,): ``work`` 2 n floats of scratch. */
+/* Depths (n,) of one pad from its gaps (n,): ``work`` n floats of scratch. */
 static void winkler_pad(const float *gap, Py_ssize_t n, double volume, float thickness, float *depth, float *work) {
     if (!(volume > 0.0) || n < 1) {
         memset(depth, 0, (size_t)n * sizeof(float));
@@ -230,7 +231,7 @@ static PyObject *py_winkler(PyObject *self, PyObject *args) {
     if (get_buf(o_gap, &b[0], 'f', pads * n, 0, "gap") || get_buf(o_vol, &b[1], 'd', pads, 0, "volume") ||
         get_buf(o_out, &b[2], 'f', pads * n, 1, "out"))
         goto done;
-    float *work = scratch((size_t)(2 * n > 1 ? 2 * n : 1));
+    float *work = scratch((size_t)(n > 1 ? n : 1));
     if (!work) goto done;
     const float *gap = b[0].view.buf;
     const double *vol = b[1].view.buf;
@@ -272,18 +273,17 @@ static PyObject *py_indent(PyObject *self, PyObject *args) {
         get_buf(o_vol, &b[4], 'd', pads, 0, "volume") || get_buf(o_off, &b[5], 'f', ni * 2, 0, "offsets") ||
         get_buf(o_out, &b[6], 'f', pads * ni, 1, "out"))
         goto done;
-    /* scratch: the (gap, weight) grids, the scale grid, the image's gaps, the sort's 2 N */
-    float *work = scratch((size_t)(3 * nr + (Py_ssize_t)rr * cols + 7 * ni + 2 * (cols + rows)));
+    float *work = scratch((size_t)(3 * nr + (Py_ssize_t)rr * cols + 6 * ni + 2 * (cols + rows)));
     if (!work) goto done;
     const double *dist = b[0].view.buf, *ga = b[2].view.buf, *gb = b[3].view.buf, *vol = b[4].view.buf;
     const int32_t *geom = b[1].view.buf;
     const float *off = b[5].view.buf;
     float *out = b[6].view.buf;
     /* scratch: the (gap, weight) pairs and the scale per ray, the scale upsampled along the rows,
-     * then to the image; each column's and row's bilinear taps; the image's gaps; the sort's 2 N;
+     * then to the image; each column's and row's bilinear taps; the image's gaps; the solve's N;
      * each pixel's sample cell and fractions */
     float *gw = work, *sc = gw + 2 * nr, *srow = sc + nr, *simg = srow + (Py_ssize_t)rr * cols;
-    float *fxs = simg + ni, *fys = fxs + cols, *gap = fys + rows, *sort = gap + ni, *fx_img = sort + 2 * ni, *fy_img = fx_img + ni;
+    float *fxs = simg + ni, *fys = fxs + cols, *gap = fys + rows, *solve = gap + ni, *fx_img = solve + ni, *fy_img = fx_img + ni;
     int32_t *x0s = (int32_t *)(fy_img + ni), *y0s = x0s + cols, *cell = y0s + rows;
     const float cx = 0.5f * (float)(rc - 1), cy = 0.5f * (float)(rr - 1);
     const float hx = (float)(rc - 1), hy = (float)(rr - 1);
@@ -356,7 +356,7 @@ static PyObject *py_indent(PyObject *self, PyObject *args) {
             float gt = t0[0] * (1.0f - fx) + t1[0] * fx, gb_ = b0[0] * (1.0f - fx) + b1[0] * fx;
             gap[i] = weight < 0.5f ? FAR_MM : (gt * (1.0f - fy) + gb_ * fy) / weight;
         }
-        winkler_pad(gap, ni, vol[p], thickness, depth, sort);
+        winkler_pad(gap, ni, vol[p], thickness, depth, solve);
     }
     ok = 1;
 done:

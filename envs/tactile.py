@@ -30,7 +30,8 @@ With ``g(x)`` the gap between the undeformed gel surface and the object along th
 
     k * A_px * sum_x d(x) = F          (A_px: the area of one pixel on the gel)
 
-(``d`` is monotone in ``s``: sort the gaps and water-fill). Consequences, the documented depths:
+(``d`` is monotone in ``s``: water-filling, by Newton's method on the convex, piecewise-linear
+volume of ``s``, exact once the set of loaded pixels stops changing). Consequences, the documented depths:
     sphere of radius R:     F = k V(cap) = pi k delta^2 (R - delta / 3), so for delta << R
                             delta = sqrt(F / (pi R k));
     flat face on area A:    uniform depth delta = F / (k A)  (the whole pad: A = 266 mm^2);
@@ -89,8 +90,8 @@ def winkler_depth(gap_mm: np.ndarray, force_n: float, stiffness: float, pixel_ar
     ``gap_mm``: the body's gap to the undeformed surface per pixel (mm, negative inside);
     ``force_n``: total normal force (N); ``stiffness``: k (N/mm^3); ``pixel_area``: mm^2;
     ``thickness``: the depth at which the gel bottoms out (mm).
-    Solves ``stiffness * pixel_area * sum(clip(s - gap, 0, thickness)) = force_n`` for ``s`` (sort
-    the gaps, water-fill).
+    Solves ``stiffness * pixel_area * sum(clip(s - gap, 0, thickness)) = force_n`` for ``s``
+    (water-filling, ``envs._sensor``).
     """
     gap = np.ascontiguousarray(gap_mm, np.float32)
     volume = np.array([max(force_n, 0.0) / (stiffness * pixel_area)])
