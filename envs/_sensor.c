@@ -242,22 +242,23 @@ done:
     return finish(b, 4, ok);
 }
 
-/* indent(dist (P, R) f64, geomid (P, R) i32, gap_a (P, R) f64, gap_b (P, R) f64, volume (P,) f64,
- *        offsets (rows cols 2) f32, rr, rc, rows, cols, gap_floor, inv_surface, thickness,
- *        out (P, rows, cols) f32)
+/* indent(dist (P, R) f64, geomid (P, R) i32, cutoff (P,) f64, gap_a (P, R) f64, gap_b (P, R) f64,
+ *        volume (P,) f64, offsets (rows cols 2) f32, rr, rc, rows, cols, gap_floor, inv_surface,
+ *        thickness, out (P, rows, cols) f32)
  * Per pad with volume > 0 (the others read zero): each ray's gap ``dist a - b`` (mm; 0 and weight 0
- * for a miss), its perspective scale ``1 / (1 + max(gap, floor) inv_surface)``; per image pixel the
+ * for a miss: no geom, or a hit beyond the pad's ``cutoff``, m, which mj_multiRay can report: its
+ * cutoff only drops the geoms whose bounding sphere lies beyond it), its perspective scale ``1 / (1 + max(gap, floor) inv_surface)``; per image pixel the
  * scale bilinearly upsampled (at the pixel's own ray-grid position), the pixel's sample position
  * ``centre + offset * scale`` (clamped to the grid), the (gap, weight) pair interpolated there
  * (normalised interpolation: gap / weight, a miss where weight < 0.5), and the Winkler solve. */
 static PyObject *py_indent(PyObject *self, PyObject *args) {
-    PyObject *o_dist, *o_geom, *o_a, *o_b, *o_vol, *o_off, *o_out;
+    PyObject *o_dist, *o_geom, *o_cut, *o_a, *o_b, *o_vol, *o_off, *o_out;
     int rr, rc, rows, cols;
     float gap_floor, inv_surface, thickness;
-    if (!PyArg_ParseTuple(args, "OOOOOOiiiifffO", &o_dist, &o_geom, &o_a, &o_b, &o_vol, &o_off, &rr, &rc, &rows, &cols,
+    if (!PyArg_ParseTuple(args, "OOOOOOOiiiifffO", &o_dist, &o_geom, &o_cut, &o_a, &o_b, &o_vol, &o_off, &rr, &rc, &rows, &cols,
                           &gap_floor, &inv_surface, &thickness, &o_out))
         return NULL;
-    Buf b[7];
+    Buf b[8];
     memset(b, 0, sizeof(b));
     int ok = 0;
     Py_ssize_t pads = item_count(o_vol, sizeof(double), "volume");
@@ -271,11 +272,11 @@ static PyObject *py_indent(PyObject *self, PyObject *args) {
     if (get_buf(o_dist, &b[0], 'd', pads * nr, 0, "dist") || get_buf(o_geom, &b[1], 'i', pads * nr, 0, "geomid") ||
         get_buf(o_a, &b[2], 'd', pads * nr, 0, "gap_a") || get_buf(o_b, &b[3], 'd', pads * nr, 0, "gap_b") ||
         get_buf(o_vol, &b[4], 'd', pads, 0, "volume") || get_buf(o_off, &b[5], 'f', ni * 2, 0, "offsets") ||
-        get_buf(o_out, &b[6], 'f', pads * ni, 1, "out"))
+        get_buf(o_out, &b[6], 'f', pads * ni, 1, "out") || get_buf(o_cut, &b[7], 'd', pads, 0, "cutoff"))
         goto done;
     float *work = scratch((size_t)(3 * nr + (Py_ssize_t)rr * cols + 6 * ni + 2 * (cols + rows)));
     if (!work) goto done;
-    const double *dist = b[0].view.buf, *ga = b[2].view.buf, *gb = b[3].view.buf, *vol = b[4].view.buf;
+    const double *dist = b[0].view.buf, *ga = b[2].view.buf, *gb = b[3].view.buf, *vol = b[4].view.buf, *cutoff = b[7].view.buf;
     const int32_t *geom = b[1].view.buf;
     const float *off = b[5].view.buf;
     float *out = b[6].view.buf;
@@ -316,7 +317,7 @@ static PyObject *py_indent(PyObject *self, PyObject *args) {
         const double *d = dist + p * nr, *a = ga + p * nr, *bb = gb + p * nr;
         const int32_t *id = geom + p * nr;
         for (Py_ssize_t i = 0; i < nr; i++) {
-            int hit = id[i] >= 0;
+            int hit = id[i] >= 0 && d[i] <= cutoff[p];
             float gi = hit ? (float)(d[i] * a[i] - bb[i]) : 0.0f;
             gw[2 * i] = gi;
             gw[2 * i + 1] = hit ? 1.0f : 0.0f;
@@ -360,7 +361,7 @@ static PyObject *py_indent(PyObject *self, PyObject *args) {
     }
     ok = 1;
 done:
-    return finish(b, 7, ok);
+    return finish(b, 8, ok);
 }
 
 /* ------------------------------------------------------------------------------------------ */

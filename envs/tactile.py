@@ -159,7 +159,6 @@ class GelPadSensor:
         self._cos = self._dirs_local @ n  # (N,) cosine between each ray and the normal
         self._t0 = camera_depth / self._cos  # (N,) distance from the camera to the back face
         self._cutoff = float((camera_depth + 2.0 * self.thickness) / self._cos.min())
-        self._far = np.empty(len(self._cos), bool)  # ``cast``'s hits beyond the cutoff
         self._thickness_mm = 1000.0 * self.thickness
         self._inv_surface_mm = np.float32(1.0 / (1000.0 * (camera_depth + self.thickness)))
         # Image pixel centres in ray-grid index units (col, row), relative to the grid's centre.
@@ -182,12 +181,10 @@ class GelPadSensor:
         mujoco.mju_mulMatVec(origin, rot, self._origin_local)
         origin += data.geom_xpos[self.geom_id]
         mujoco.mju_mulMatMatT(vec, self._dirs_local, rot)  # the world directions
+        # (mj_multiRay's cutoff only drops the geoms whose bounding sphere lies beyond it: a ray can still
+        # report a farther hit on a geom that reaches inside it, the table half a metre away; the
+        # indentation kernel counts such a hit as a miss.)
         mujoco.mj_multiRay(model, data, origin, vec.reshape(-1), RAY_GROUPS, static, self.body_id, geomid, dist, None, dist.size, self._cutoff)
-        # mj_multiRay's cutoff only drops the geoms whose bounding sphere lies beyond it: a ray can still
-        # report a farther hit on a geom that reaches inside it (the table, half a metre away). A miss.
-        far = np.greater(dist, self._cutoff, out=self._far)
-        np.putmask(geomid, far, -1)
-        np.putmask(dist, far, -1.0)
 
 
 class GelPads:
@@ -223,6 +220,7 @@ class GelPads:
         self._offsets = np.ascontiguousarray(first._offsets, np.float32)  # (rows, cols, 2 = x, y) from the ray grid's centre
         self._thickness_mm = first._thickness_mm
         self._volume_scale = np.array([1.0 / (p.stiffness * p.pixel_area) for p in self.pads])  # mm per N
+        self._cutoff = np.array([p._cutoff for p in self.pads])  # m: each pad's rays' hits beyond it are misses
 
     def capture(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Record each pad's total normal contact force (N) and its main partner body (the one
@@ -276,6 +274,6 @@ class GelPads:
             return np.zeros((n_pads, rows, cols), np.float32)
         self._cast(model, data, touching, static)
         (rr, rc), depth = self.pads[0].ray_shape, np.empty((n_pads, rows, cols), np.float32)
-        _sensor.indent(self._dist, self._geomid, self._gap_a, self._gap_b, np.array(volume), self._offsets, rr, rc, rows, cols,
-                       self._gap_floor, self._inv_surface_mm, self._thickness_mm, depth)
+        _sensor.indent(self._dist, self._geomid, self._cutoff, self._gap_a, self._gap_b, np.array(volume), self._offsets,
+                       rr, rc, rows, cols, self._gap_floor, self._inv_surface_mm, self._thickness_mm, depth)
         return depth
