@@ -53,10 +53,12 @@ class Episode:
 
 
 def run_episode(env: gym.Env, act: Callable[[dict], np.ndarray], seed: int,
-                reset: Callable[[], None] | None = None, keep: bool = False) -> Episode:
-    """One episode of ``act`` from ``env.reset(seed=seed)`` to termination or truncation. ``reset`` is called
-    after ``env.reset`` (an actor's episode start); ``keep`` keeps the observations, actions and successes."""
-    obs, info = env.reset(seed=seed)
+                reset: Callable[[], None] | None = None, keep: bool = False, options: dict | None = None,
+                max_steps: int | None = None) -> Episode:
+    """One episode of ``act`` from ``env.reset(seed=seed, options=options)`` to termination or truncation, or
+    after ``max_steps`` actions. ``reset`` is called after ``env.reset`` (an actor's episode start); ``keep``
+    keeps the observations, actions and successes."""
+    obs, info = env.reset(seed=seed, options=options)
     if reset is not None:
         reset()
     episode = Episode(int(seed), False, 0, 0.0, False, dict(info.get("hidden", {})), [obs] if keep else [])
@@ -72,7 +74,7 @@ def run_episode(env: gym.Env, act: Callable[[dict], np.ndarray], seed: int,
             episode.observations.append(obs)
             episode.actions.append(action)
             episode.successes.append(bool(info["is_success"]))
-        if terminated or truncated:
+        if terminated or truncated or episode.length == max_steps:
             episode.success = bool(info["is_success"])
             episode.sim_unstable = bool(info.get("sim_unstable", False))
             return episode

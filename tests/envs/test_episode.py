@@ -36,6 +36,16 @@ def test_same_seed_and_actions_give_the_same_episode():
     assert not a.success and a.ret == 0.0 and not a.sim_unstable  # random actions, truncated at 15 steps
 
 
+def test_max_steps_ends_the_episode_after_that_many_actions():
+    act = SeededActions(3)
+    full = envs.run_episode(envs.make_env("PullOutKey", max_episode_steps=15), act, seed=7, reset=act.reset, keep=True)
+    cut = envs.run_episode(envs.make_env("PullOutKey"), act, seed=7, reset=act.reset, keep=True, max_steps=4)
+    assert cut.length == 4 and len(cut.observations) == 5 and cut.success == full.successes[3]
+    for obs_cut, obs_full in zip(cut.observations, full.observations[:5], strict=True):
+        np.testing.assert_array_equal(obs_cut["tactile_depth_left"], obs_full["tactile_depth_left"])
+        np.testing.assert_array_equal(obs_cut["proprio"], obs_full["proprio"])
+
+
 def test_the_recorded_expert_episode_is_the_loop_s_trajectory():
     steps, hidden = record_expert_episode("LiftBottle", 2, {"image_size": 32}, 0.1)
     episode = envs.run_expert(envs.make_env("LiftBottle", image_size=32), 2, keep=True)

@@ -9,7 +9,7 @@ with the same seed and ``options={"hidden": h}``, h drawn from the task's ``hidd
 same actions open loop: the scene, the gel noise and the actions are those of the recording, so only the
 hidden variables differ, and every difference in the observations is their effect (before contact there is
 none for variables only touch reveals). A replay ends when the actions run out or the task terminates or
-truncates. Needs no torch: it is the env loop and NumPy.
+truncates. Needs no torch: it is the env loop (``envs.run_episode``) and NumPy.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from envs import in_contact, run_expert
+from envs import in_contact, run_episode, run_expert
 from envs.episode import OBS_KEYS
 
 #: ``since_contact`` of a step before the episode's first contact.
@@ -71,14 +71,10 @@ def replay(env: gym.Env, seed: int, actions: np.ndarray, hidden: dict[str, float
            keys: tuple[str, ...] = OBS_KEYS) -> tuple[dict, list[dict]]:
     """Execute ``actions`` (T, 7) open loop from ``reset(seed=seed, options={"hidden": hidden})``: ``(info["hidden"],
     observations)``, up to T + 1 of them (fewer when the task terminates or truncates), each with ``keys``."""
-    obs, info = env.reset(seed=seed, options={"hidden": hidden})
-    observations = [{k: obs[k] for k in keys}]
-    for action in actions:
-        obs, _, terminated, truncated, _ = env.step(action)
-        observations.append({k: obs[k] for k in keys})
-        if terminated or truncated:
-            break
-    return dict(info["hidden"]), observations
+    step = iter(actions)
+    episode = run_episode(env, lambda obs: next(step), seed, keep=True, options={"hidden": hidden},
+                          max_steps=len(actions))
+    return episode.hidden, [{k: obs[k] for k in keys} for obs in episode.observations]
 
 
 def counterfactual_replays(env: gym.Env, sequences: list[tuple[int, np.ndarray]], replays: int, seed: int,
