@@ -131,21 +131,6 @@ def fit_ridge(x: torch.Tensor, y: torch.Tensor, alpha: float) -> Ridge:
     return Ridge(mean, scale, weight, y2.mean(0), float(alpha))
 
 
-def ridge_r2(x_train: torch.Tensor, y_train: torch.Tensor, x_test: torch.Tensor, y_test: torch.Tensor,
-             alpha: float = 1.0) -> float:
-    """R^2 on the test rows of the ridge map (``fit_ridge``) fitted on the train rows: 1 - SS_res / SS_tot about
-    the test rows' own mean (0 is predicting that mean; below 0 is worse). x (N, D), y (N,)."""
-    for name, x, y in (("train", x_train, y_train), ("test", x_test, y_test)):
-        if x.ndim != 2 or y.shape != x.shape[:1]:
-            raise ValueError(f"{name}: expected x (N, D) and y (N,), found {tuple(x.shape)} and {tuple(y.shape)}")
-    if x_train.shape[1] != x_test.shape[1] or len(y_test) < 2:
-        raise ValueError(f"expected train and test features of one width and >= 2 test rows, found "
-                         f"{tuple(x_train.shape)} and {tuple(x_test.shape)}")
-    residual = y_test.double() - fit_ridge(x_train, y_train, alpha).predict(x_test)[:, 0]  # (M,)
-    total = (y_test.double() - y_test.double().mean()).pow(2).sum()
-    return float(1 - residual.pow(2).sum() / total.clamp_min(1e-300))
-
-
 # ---------------------------------------------------------------------------------------------- protocol
 
 

@@ -7,9 +7,8 @@ import torch
 from encoders import (build_stage1, latent_diagnostics, prior_fit_loss, save_model, stage1_loss,
                       stage2_from_stage1, stage2_loss)
 from recipes.pretrain import Args
-from vtrl.probes import ridge_r2
-
 from ..encoders.conftest import tiny_config
+from ..vtrl.test_ridge_probe import ridge_r2
 
 
 def contact_windows(cfg, n: int, seed: int) -> tuple[dict, torch.Tensor]:

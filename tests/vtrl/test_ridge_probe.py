@@ -1,9 +1,16 @@
-"""The closed-form ridge probe of vtrl.probes."""
+"""The closed-form ridge probe of vtrl.probes (``fit_ridge``), scored by its R^2 on held-out rows."""
 
 import pytest
 import torch
 
-from vtrl.probes import ridge_r2
+from vtrl.probes import fit_ridge
+
+
+def ridge_r2(x_train, y_train, x_test, y_test, alpha: float = 1.0) -> float:
+    """R^2 on the test rows (N, D), (N,) of ``fit_ridge`` fitted on the train rows: 1 - SS_res / SS_tot about the
+    test rows' own mean (0 is predicting that mean; below 0 is worse)."""
+    residual = y_test.double() - fit_ridge(x_train, y_train, alpha).predict(x_test)[:, 0]  # (M,)
+    return float(1 - residual.pow(2).sum() / (y_test.double() - y_test.double().mean()).pow(2).sum())
 
 
 def _data(n, seed):
@@ -26,5 +33,5 @@ def test_constant_features_are_ignored_and_shapes_checked():
     x = torch.cat([x, torch.full((100, 1), 7.0)], dim=1)  # (n, 7): one constant column
     y = x[:, 0] * 2
     assert ridge_r2(x[:60], y[:60], x[60:], y[60:], alpha=1e-3) == pytest.approx(1.0, abs=1e-4)
-    with pytest.raises(ValueError, match=r"expected x \(N, D\) and y \(N,\)"):
-        ridge_r2(x, y[:5], x, y)
+    with pytest.raises(ValueError, match=r"fit_ridge: expected x \(N, D\) and y .*, found \(100, 7\) and \(5,\)"):
+        fit_ridge(x, y[:5], 1.0)
