@@ -81,9 +81,11 @@ class Args:
     frames: int = 2000
     """Frames of each collection run."""
     frames_per_batch: int = 200
+    """Frames of each batch over all envs."""
     repeats: int = 2
     """Runs per layout; the best of each figure is kept."""
     layouts: list[Literal[tuple(LAYOUTS)]] = field(default_factory=lambda: list(LAYOUTS))
+    """Collector layouts to measure (``LAYOUTS``)."""
 
 
 def main(args: Args) -> None:

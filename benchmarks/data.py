@@ -51,6 +51,7 @@ class Args:
     """What to collect and sample."""
 
     task: Literal[tuple(envs.TASKS)] = "LiftBottle"
+    """The task measured."""
     episodes: int = 8
     """Expert episodes collected with each worker count."""
     batches: int = 50

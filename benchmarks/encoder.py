@@ -53,6 +53,7 @@ class Args:
     steps: int = 10
     """Timed optimiser steps per stage."""
     batch_size: int = 32
+    """Windows per step."""
 
 
 def main(args: Args):

@@ -103,6 +103,7 @@ class Args:
     """Which tasks to time, and how."""
 
     tasks: list[Literal[tuple(envs.TASKS)]] = field(default_factory=lambda: list(envs.TASKS))
+    """The tasks measured."""
     repeats: int = 3
     """Replays per measurement; each step's best is kept."""
     seed: int = 0

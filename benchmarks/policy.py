@@ -39,6 +39,7 @@ class Args:
     steps: int = 10
     """Timed training steps per variant."""
     batch_size: int = 32
+    """Action chunks per training step."""
     threads: int | None = None
     """torch threads (None: torch's default)."""
 

@@ -87,6 +87,7 @@ class Args:
     """What to train on, for how long, with how many envs."""
 
     task: Literal[tuple(envs.TASKS)] = "LiftBottle"
+    """The task measured."""
     frames: int = 4096
     """Frames of each training run."""
     repeats: int = 2

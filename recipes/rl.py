@@ -43,6 +43,7 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import torch
@@ -93,7 +94,7 @@ class Args(PPOArgs):
     """Preset (recipes/configs/<name>.toml) or TOML path: the defaults of the settings below."""
 
     # --- collection
-    backend: str = "direct"
+    backend: Literal[BACKENDS] = "direct"
     """Collection backend (``vtrl.rl.collectors``): "direct" (one collector in the learner, the envs in a
     ``ParallelEnv``), "process", "distributed" (torch.distributed; several machines), "ray", "rpc"."""
     num_collectors: int = 1
@@ -105,6 +106,7 @@ class Args(PPOArgs):
     normalize_reward: bool = True
     """Scale rewards by the running std of the discounted return, clipped to +-10 (SB3's VecNormalize)."""
     normalize_advantage: bool = True
+    """Standardise the advantages of each minibatch (TorchRL's ``ClipPPOLoss`` option; SB3 does it too)."""
 
     # --- the residual (vtrl.rl.ResidualConfig; the sizes of its inputs come from the BC policy and the encoder)
     hidden_sizes: tuple[int, ...] = (256, 256)
@@ -123,6 +125,7 @@ class Args(PPOArgs):
     eval_at_start: bool = True
     """Evaluate before the first update (equal to the BC policy: the learning curve's first point)."""
     eval_workers: int = 2
+    """Processes of each evaluation (1: in the learner's process)."""
 
     def __post_init__(self):
         super().__post_init__()

@@ -57,6 +57,7 @@ class Args(PPOArgs):
     RESUMABLE = (*PPOArgs.RESUMABLE, "parallel")
 
     task: str
+    """The task to learn: a built-in or any registered (``envs.register_task``)."""
     encoder: str
     """VT-MUSE encoder checkpoint or run folder (recipes/pretrain.py)."""
     out: str
@@ -70,6 +71,7 @@ class Args(PPOArgs):
     image_size: int = 64
     """Camera size; the encoder's (and the BC policies') observation sizes."""
     tactile_shape: tuple[int, int] = envs.EnvConfig.tactile_shape
+    """(rows, cols) of the tactile images: the encoder's."""
 
     # --- the policy (SB3's MlpPolicy defaults, written out so that config.json records them)
     hidden_sizes: tuple[int, ...] = (64, 64)
@@ -77,7 +79,9 @@ class Args(PPOArgs):
     activation: str = "Tanh"
     """[activation_fn], a ``torch.nn`` class name (``ACTIVATIONS``)."""
     log_std_init: float = 0.0
+    """[log_std_init] Initial log sigma of the Gaussian actor."""
     ortho_init: bool = True
+    """[ortho_init] Orthogonal initial weights (SB3's gains)."""
     standardize: bool = True
     """Standardise the observation by its running statistics (``vtrl.rl.sb3_policy.StandardizedFeatures``),
     as the residual's inputs are. Departure from SB3's MlpPolicy, which feeds it raw: the feature and

@@ -1,10 +1,11 @@
-"""Every recipe's command line: ``--help`` lists every field of its ``Args``, every preset loads into it,
-and the vocabulary is one (``--variant``, ``--seed``, ``--episodes``; ``--device cuda`` refused without a GPU)."""
+"""Every recipe's command line: ``--help`` lists every field of its ``Args`` with its help text, every preset loads
+into it, and the vocabulary is one (``--variant``, ``--seed``, ``--episodes``; ``--device cuda`` refused without a GPU)."""
 
 import dataclasses
 import importlib
 import json
 import os
+import re
 import runpy
 import subprocess
 import sys
@@ -18,7 +19,7 @@ from vtrl.training.cli import EvaluationArgs, PPOArgs, TorchArgs, parse_args, to
 
 ROOT = Path(__file__).resolve().parents[2]
 #: every recipe with its own Args
-RECIPES = ("bc", "pretrain", "collect", "rl", "sb3_baseline", "evaluate", "compare", "pipeline", "demo",
+RECIPES = ("bc", "pretrain", "collect", "rl", "sb3_baseline", "evaluate", "compare", "pipeline", "demo", "probe",
            "blind_ceiling", "report", "import_episodes", "export")
 #: recipe -> the presets that are its Args
 PRESETS = {"bc": "bc_*.toml", "pretrain": "pretrain_*.toml", "rl": "rl_*.toml", "sb3_baseline": "sb3_*.toml",
@@ -63,6 +64,21 @@ def helps() -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+def help_texts(stdout: str) -> dict[str, str]:
+    """Each flag of a tyro ``--help`` -> the start of its entry after the flag and its metavar: the help text, or
+    only "(default: ...)" / "(required)" for a field without a docstring."""
+    entries, flag = {}, None
+    for line in stdout.splitlines():
+        line = line.strip().strip("│").strip()
+        found = re.match(r"(?:-h, )?(--[\w.-]+)", line)
+        if found:
+            flag = found.group(1)
+            entries[flag] = (re.split(r"\s{2,}", line, maxsplit=1) + [""])[1]
+        elif flag and line and not entries[flag]:
+            entries[flag] = line
+    return entries
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", COMMANDS)
 def test_help_lists_every_field_of_its_args(name, helps):
@@ -70,9 +86,11 @@ def test_help_lists_every_field_of_its_args(name, helps):
     assert code == 0, stderr
     # a benchmark is a script, not a module of a package
     args = runpy.run_path(str(ROOT / name))["Args"] if name.endswith(".py") else importlib.import_module(name).Args
+    texts = help_texts(stdout)
     for field in dataclasses.fields(args):
         flag = field.name.upper() if "Positional" in str(field.type) else f"--{field.name.replace('_', '-')}"
         assert flag in stdout, f"{name}: --help lacks {field.name}"
+        assert not re.match(r"\((default|required)", texts.get(flag, "text")), f"{name}: {flag} has no help text"
 
 
 @pytest.mark.parametrize("name, pattern", PRESETS.items())

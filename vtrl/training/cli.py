@@ -129,6 +129,7 @@ class PPOArgs(TorchArgs):
     frames: int
     """Environment steps in all (a resumed run counts what it did), rounded up to whole batches."""
     seed: int = 0
+    """Seed of the initial weights, the action sampling and the training envs' initial conditions."""
     threads: int | None = 1
     """Torch threads of the learner (the env workers use 1)."""
     device: Device = "auto"
@@ -156,6 +157,7 @@ class PPOArgs(TorchArgs):
     """ResiP: 0.999 for ~1000-step episodes; ours last at most 120 steps (a sparse success reward ~100 steps
     ahead is discounted to ~0.37)."""
     gae_lambda: float = 0.95
+    """GAE's lambda [gae_lambda]."""
     clip_epsilon: float = 0.2
     """[clip_range]"""
     entropy_coeff: float = 0.0
@@ -163,6 +165,7 @@ class PPOArgs(TorchArgs):
     critic_coeff: float = 0.5
     """[vf_coef]"""
     max_grad_norm: float = 0.5
+    """Gradient-norm clip of each step [max_grad_norm]."""
 
     def __post_init__(self):
         if self.frames_per_batch % self.minibatch_size:
