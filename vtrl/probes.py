@@ -11,7 +11,7 @@ The protocol, per feature, hidden variable and bin of steps since first contact 
 * rows: every step of every replay in the bin; a feature row x (D,) per step, its target the replay's value.
 * split by action sequence: the replays of ``test_sequences`` are the held-out episodes, so no held-out scene or
   action sequence is seen in training (a replay's siblings differ from it only in the hidden values).
-* the probe: closed-form ridge (``fit_ridge``) on standardised features, its alpha chosen from ``ALPHAS`` by
+* the probe: closed-form ridge (``ridge_predict``) on standardised features, its alpha chosen from ``ALPHAS`` by
   grouped k-fold cross-validation over the training sequences, then fitted on all training rows of the bin.
   A discrete variable (``spaces.Discrete``) is probed as one-hot targets, the prediction the arg max.
 * score per held-out episode: continuous, ``1 - MSE_e / Var(h)``, Var(h) the variance of the hidden value's
@@ -65,30 +65,6 @@ def bin_index(since_contact: torch.Tensor, edges: tuple[int, ...] = EDGES) -> to
 # ---------------------------------------------------------------------------------------------- ridge
 
 
-@dataclass
-class Ridge:
-    """A fitted ridge map: ``predict(x) = ((x - mean) / scale) @ weight + bias``."""
-
-    mean: torch.Tensor
-    """(D,) the training rows' feature mean."""
-    scale: torch.Tensor
-    """(D,) their standard deviation (1 where a feature is constant there, so it maps to 0)."""
-    weight: torch.Tensor
-    """(D, C) on the standardised features."""
-    bias: torch.Tensor
-    """(C,) the training targets' mean."""
-    alpha: float
-
-    def predict(self, x: torch.Tensor) -> torch.Tensor:
-        """(M, D) -> (M, C), float64."""
-        return ((x.double() - self.mean) / self.scale) @ self.weight + self.bias
-
-
-def _check_xy(x: torch.Tensor, y: torch.Tensor, name: str) -> None:
-    if x.ndim != 2 or y.ndim not in (1, 2) or y.shape[0] != x.shape[0]:
-        raise ValueError(f"{name}: expected x (N, D) and y (N,) or (N, C), found {tuple(x.shape)} and {tuple(y.shape)}")
-
-
 def _standardise(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Mean and scale (D,) of the rows of ``x`` (N, D), float64."""
     x = x.double()
@@ -112,23 +88,16 @@ def _ridge_weights(a: torch.Tensor, y: torch.Tensor, alphas) -> torch.Tensor:
     return torch.einsum("dr,kr,rc->kdc", left, inverse, right)  # (K, D, C)
 
 
-def _ridge_path(x: torch.Tensor, y: torch.Tensor, alphas, x_eval: torch.Tensor) -> torch.Tensor:
-    """Predictions on ``x_eval`` (M, D) of the ridge maps fitted on (x (N, D), y (N, C)) for every alpha:
-    (len(alphas), M, C)."""
+def ridge_predict(x: torch.Tensor, y: torch.Tensor, alphas, x_eval: torch.Tensor) -> torch.Tensor:
+    """Predictions on ``x_eval`` (M, D) of the ridge maps minimising ``|A w - (y - mean y)|^2 + alpha |w|^2`` on the
+    standardised features A of ``x`` (N, D), ``y`` (N, C), for every alpha: (len(alphas), M, C), float64."""
+    if x.ndim != 2 or y.ndim != 2 or len(y) != len(x) or x_eval.shape[1:] != x.shape[1:]:
+        raise ValueError(f"ridge_predict: expected x (N, D), y (N, C) and x_eval (M, D), found {tuple(x.shape)}, "
+                         f"{tuple(y.shape)} and {tuple(x_eval.shape)}")
     mean, scale = _standardise(x)
     a, b = (x.double() - mean) / scale, (x_eval.double() - mean) / scale  # (N, D), (M, D)
     y = y.double()
     return b @ _ridge_weights(a, y - y.mean(0), alphas) + y.mean(0)  # (K, M, C)
-
-
-def fit_ridge(x: torch.Tensor, y: torch.Tensor, alpha: float) -> Ridge:
-    """The ridge map minimising ``|A w - (y - mean y)|^2 + alpha |w|^2`` on the standardised features A of
-    ``x`` (N, D); ``y`` (N,) or (N, C). Computed in float64, for any N and D."""
-    _check_xy(x, y, "fit_ridge")
-    y2 = y.double().reshape(len(y), -1)  # (N, C)
-    mean, scale = _standardise(x)
-    weight = _ridge_weights((x.double() - mean) / scale, y2 - y2.mean(0), [alpha])[0]  # (D, C)
-    return Ridge(mean, scale, weight, y2.mean(0), float(alpha))
 
 
 # ---------------------------------------------------------------------------------------------- protocol
@@ -211,7 +180,7 @@ def choose_alpha(x: torch.Tensor, y: torch.Tensor, episode: torch.Tensor, groups
     targets = _targets(y, kind, space)
     for f in range(k):
         held = torch.isin(groups, ids[f::k])  # (N,)
-        preds = _ridge_path(x[~held], targets[~held], alphas, x[held])  # (K, M, C)
+        preds = ridge_predict(x[~held], targets[~held], alphas, x[held])  # (K, M, C)
         for i, pred in enumerate(preds):
             scores = _episode_scores(pred, y[held], episode[held], kind, variance, space)
             totals[i] += sum(s["score"] for s in scores.values()) / len(scores)
@@ -238,7 +207,7 @@ def probe_feature(feature: str, x: torch.Tensor, rows: ProbeRows, hidden_space: 
                 continue
             alpha = choose_alpha(x[train], y[train], rows.episode[train], rows.sequence[train], kind, variance, space,
                                  alphas, folds)
-            pred = fit_ridge(x[train], _targets(y[train], kind, space), alpha).predict(x[held])  # (M, C)
+            pred = ridge_predict(x[train], _targets(y[train], kind, space), [alpha], x[held])[0]  # (M, C)
             scores = _episode_scores(pred, y[held], rows.episode[held], kind, variance, space)
             episodes = [{"episode": e, "sequence": rows.episodes[e]["sequence"], "seed": rows.episodes[e]["seed"],
                          "value": rows.episodes[e]["hidden"][name], **s} for e, s in scores.items()]

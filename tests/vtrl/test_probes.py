@@ -9,7 +9,7 @@ import torch
 from gymnasium import spaces
 
 from vtrl.data.counterfactual import BEFORE_CONTACT, Replay
-from vtrl.probes import (ProbeRows, bin_index, bin_labels, choose_alpha, fit_ridge, load_probes, probe_feature,
+from vtrl.probes import (ProbeRows, bin_index, bin_labels, choose_alpha, load_probes, probe_feature, ridge_predict,
                          summarize_probes, write_probe_report)
 
 SEQUENCES, REPLAYS, STEPS = 6, 4, 16
@@ -25,11 +25,12 @@ def test_ridge_matches_an_independent_least_squares_solve():
         a = (x - x.mean(0)) / x.std(0)  # standardised, as the probe does
         augmented = np.vstack([a, np.sqrt(alpha) * np.eye(d)])  # |A w - y|^2 + alpha |w|^2 as least squares
         w = np.linalg.lstsq(augmented, np.concatenate([y - y.mean(), np.zeros(d)]), rcond=None)[0]
-        ridge = fit_ridge(torch.from_numpy(x), torch.from_numpy(y), alpha)
-        np.testing.assert_allclose(ridge.weight[:, 0].numpy(), w, rtol=1e-8, atol=1e-10)
-        x_new = rng.normal(size=(7, d))
+        x_new = rng.normal(size=(d + 7, d))  # more points than features: the predictions pin down w
         expected = ((x_new - x.mean(0)) / x.std(0)) @ w + y.mean()
-        np.testing.assert_allclose(ridge.predict(torch.from_numpy(x_new))[:, 0].numpy(), expected, rtol=1e-8)
+        found = ridge_predict(torch.from_numpy(x), torch.from_numpy(y)[:, None], [0.5, alpha], torch.from_numpy(x_new))
+        assert found.shape == (2, d + 7, 1)
+        np.testing.assert_allclose(found[1, :, 0].numpy(), expected, rtol=1e-8, atol=1e-10)
+        assert not np.allclose(found[0, :, 0].numpy(), expected)  # another alpha, another map
 
 
 def test_bins_of_steps_since_contact():

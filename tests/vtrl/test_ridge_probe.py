@@ -1,15 +1,15 @@
-"""The closed-form ridge probe of vtrl.probes (``fit_ridge``), scored by its R^2 on held-out rows."""
+"""The closed-form ridge probe of vtrl.probes (``ridge_predict``), scored by its R^2 on held-out rows."""
 
 import pytest
 import torch
 
-from vtrl.probes import fit_ridge
+from vtrl.probes import ridge_predict
 
 
 def ridge_r2(x_train, y_train, x_test, y_test, alpha: float = 1.0) -> float:
-    """R^2 on the test rows (N, D), (N,) of ``fit_ridge`` fitted on the train rows: 1 - SS_res / SS_tot about the
+    """R^2 on the test rows (N, D), (N,) of the ridge map fitted on the train rows: 1 - SS_res / SS_tot about the
     test rows' own mean (0 is predicting that mean; below 0 is worse)."""
-    residual = y_test.double() - fit_ridge(x_train, y_train, alpha).predict(x_test)[:, 0]  # (M,)
+    residual = y_test.double() - ridge_predict(x_train, y_train[:, None], [alpha], x_test)[0, :, 0]  # (M,)
     return float(1 - residual.pow(2).sum() / (y_test.double() - y_test.double().mean()).pow(2).sum())
 
 
@@ -33,5 +33,5 @@ def test_constant_features_are_ignored_and_shapes_checked():
     x = torch.cat([x, torch.full((100, 1), 7.0)], dim=1)  # (n, 7): one constant column
     y = x[:, 0] * 2
     assert ridge_r2(x[:60], y[:60], x[60:], y[60:], alpha=1e-3) == pytest.approx(1.0, abs=1e-4)
-    with pytest.raises(ValueError, match=r"fit_ridge: expected x \(N, D\) and y .*, found \(100, 7\) and \(5,\)"):
-        fit_ridge(x, y[:5], 1.0)
+    with pytest.raises(ValueError, match=r"ridge_predict: expected x \(N, D\), .* found \(100, 7\), \(5, 1\) and"):
+        ridge_predict(x, y[:5, None], [1.0], x)
