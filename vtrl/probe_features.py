@@ -55,15 +55,10 @@ class FeatureConfig:
                              f"{self.tactile_pool} and {self.proprio_history}")
 
 
-def _pool_images(x: np.ndarray, size: tuple[int, int]) -> torch.Tensor:
-    """(T, H, W, 3) uint8 -> (T, 3 * size[0] * size[1]) float32 in [0, 1], area-averaged."""
-    images = torch.as_tensor(x).permute(0, 3, 1, 2).float() / 255.0  # (T, 3, H, W)
-    return F.adaptive_avg_pool2d(images, size).flatten(1)
-
-
-def _pool_maps(x: np.ndarray, size: tuple[int, int]) -> torch.Tensor:
-    """(T, h, w) or (T, h, w, C) float32 -> (T, C * size[0] * size[1]), area-averaged."""
-    maps = torch.as_tensor(x).float()
+def _pool(x: np.ndarray, size: tuple[int, int], scale: float = 1.0) -> torch.Tensor:
+    """(T, h, w) or (T, h, w, C) -> (T, C * size[0] * size[1]) float32, area-averaged, divided by ``scale``
+    (255: uint8 images to [0, 1])."""
+    maps = torch.as_tensor(x).float() / scale
     maps = maps[:, None] if maps.ndim == 3 else maps.permute(0, 3, 1, 2)  # (T, C, h, w)
     return F.adaptive_avg_pool2d(maps, size).flatten(1)
 
@@ -114,12 +109,12 @@ class ProbeFeatures:
         T = len(steps["proprio"])
         history = window_rows(torch.arange(T), torch.zeros(T, dtype=torch.int64), cfg.proprio_history, 1)  # (T, H)
         out = {
-            "camera": _pool_images(steps["rgb"], (cfg.camera_size, cfg.camera_size)),  # (T, 3 s^2)
+            "camera": _pool(steps["rgb"], (cfg.camera_size, cfg.camera_size), 255.0),  # (T, 3 s^2)
             "proprio": torch.as_tensor(steps["proprio"])[history].flatten(1),  # (T, 22 H)
-            "tactile": torch.cat([_pool_images(steps[f"tactile_{s}"], tactile_size) for s in ("left", "right")], 1),
+            "tactile": torch.cat([_pool(steps[f"tactile_{s}"], tactile_size, 255.0) for s in ("left", "right")], 1),
         }
         for extra in cfg.extras:
-            out[extra] = torch.cat([_pool_maps(steps[f"{extra}_{s}"], tactile_size) for s in ("left", "right")], 1)
+            out[extra] = torch.cat([_pool(steps[f"{extra}_{s}"], tactile_size) for s in ("left", "right")], 1)
         if self.policy is not None:
             keys = self.policy.config.observation_keys
             out["act_tactile_tokens"] = torch.cat([
