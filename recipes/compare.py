@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from encoders import find_checkpoint
+from encoders.atomic import write_atomic
 from recipes.pretrain import study_ablation
 from vtrl.comparison import budget_notes, evaluation_curve, plot_curves, training_curve, verdicts
 from vtrl.evaluation import POLICY_KINDS, evaluate, initial_conditions, write_result
@@ -151,7 +152,7 @@ def main(args: Args) -> Path:
                   f"{first['frames']} frames (the residual is zero there, so this is the BC policy) succeeded in "
                   f"{100 * first['rate']:.0f} % of {first['episodes']} episodes.", "",
                   f"![learning curves](curves_{task}.png)"]
-    (out / "curves.json").write_text(json.dumps(curves, indent=1))
+    write_atomic(out / "curves.json", json.dumps(curves, indent=1))
     videos = sorted((out / "videos").glob("*/*.mp4"))
     if videos:
         lines += ["", "Rollout videos (camera image beside both tactile images): "

@@ -16,6 +16,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import envs
+from encoders.atomic import write_atomic
 from vtrl.touch_figure import key_moments, touch_grid
 from vtrl.training.cli import ExpertArgs, parse_args
 from vtrl.video import write_video
@@ -59,8 +60,7 @@ def main(args: Args) -> Path:
             "steps_per_second": steps / elapsed,
         }
         print(f"{task:<11} success {summary['tasks'][task]['success_rate']:.0%} over {len(episodes)} episodes -> {video}")
-    path = args.out / "summary.json"
-    path.write_text(json.dumps(summary, indent=2))
+    path = write_atomic(args.out / "summary.json", json.dumps(summary, indent=2))
     print(f"summary: {path}")
     return path
 

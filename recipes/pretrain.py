@@ -34,6 +34,7 @@ from encoders import (
 from vtrl.data import WindowLoader, open_dataset
 from vtrl.diagnostics import latent_projection, reconstruction_metrics
 from vtrl.run_info import RunInfo
+from encoders.atomic import write_atomic
 from encoders.presets import load_preset
 from vtrl.run_lock import locks_out
 from vtrl.training.cli import TorchArgs, parse_args, torch_device
@@ -270,7 +271,7 @@ def main(args: Args) -> Path:
                 feats = torch.cat([encoder.encode(b) for b in batches])
             latent_projection(feats, torch.cat([b["task_id"] for b in batches]), ds.tasks, out / "latents_pca.png")
         report["latent"] = {"split": diag_split, **latent_diagnostics(model, batches)}
-        (out / "diagnostics.json").write_text(json.dumps(report, indent=1))
+        write_atomic(out / "diagnostics.json", json.dumps(report, indent=1))
         for key, value in report.items():
             if isinstance(value, float):
                 logger.log_scalar(f"eval/{key}", value, step=args.steps)

@@ -24,6 +24,7 @@ import numpy as np
 from tqdm import tqdm
 
 import envs
+from encoders.atomic import write_atomic
 from envs.episode import record_expert_episode
 from vtrl.data.episode_file import EpisodeFileError, write_episode
 from vtrl.worker_process import worker_pool
@@ -163,7 +164,7 @@ def _check_staging(staging: Path, cfg: CollectConfig) -> None:
             )
     for task in cfg.tasks:
         (staging / task).mkdir(parents=True, exist_ok=True)
-    ident.write_text(json.dumps(cfg.identity(), indent=1))
+    write_atomic(ident, json.dumps(cfg.identity(), indent=1))
 
 
 def _scan(folder: Path) -> dict[int, tuple[bool, int]]:
