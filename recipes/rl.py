@@ -35,10 +35,8 @@ are bit-identical is not tested. Across machines, MuJoCo's and torch's floating 
 from __future__ import annotations
 
 import copy
-import csv
 import dataclasses
 import functools
-import io
 import math
 import time
 from dataclasses import dataclass
@@ -54,7 +52,6 @@ from tqdm import tqdm
 
 import envs
 from encoders import ENCODER_KINDS, load_encoder
-from encoders.atomic import write_atomic
 from encoders.checkpoint import check_same_config, find_checkpoint, load_optimizer, read_checkpoint, write_checkpoint
 from vtrl.evaluation import evaluate, write_result
 from vtrl.policies import ACTPolicy
@@ -68,7 +65,7 @@ from vtrl.run_info import RunInfo
 from vtrl.run_lock import locks_out
 from vtrl.training.cli import PPOArgs, parse_args, torch_device
 from vtrl.training.device import autocast
-from vtrl.training.logging import make_logger
+from vtrl.training.logging import EpisodeLog, make_logger
 
 #: Training episodes draw their initial conditions from here on (demos use 0, 1, ...; evaluation 100000 on).
 TRAIN_SEED_BASE = 200_000
@@ -137,20 +134,6 @@ class Args(PPOArgs):
                              "number of times per batch")
         if self.backend not in BACKENDS:
             raise ValueError(f"backend: expected one of {BACKENDS}, found {self.backend!r}")
-
-
-def keep_rows_until(episodes_file: Path, frames: int) -> None:
-    """Drop the rows of ``episodes.csv`` logged after ``frames``: a killed run logs an iteration's episodes
-    before its checkpoint, and the resumed run does that iteration again."""
-    if not episodes_file.exists():
-        return
-    with episodes_file.open(newline="") as f:
-        rows = list(csv.reader(f))
-    kept = rows[:1] + [r for r in rows[1:] if int(r[0]) <= frames]
-    if len(kept) < len(rows):
-        text = io.StringIO(newline="")
-        csv.writer(text).writerows(kept)
-        write_atomic(episodes_file, text.getvalue())
 
 
 class Learner:
@@ -262,10 +245,10 @@ def main(args: Args) -> Path:
         scaler.load(ckpt.trainer["reward_stats"])
         torch.set_rng_state(torch.tensor(ckpt.trainer["torch_rng"], dtype=torch.uint8))
         frames, iteration = ckpt.trainer["frames"], ckpt.trainer["iteration"]
-        keep_rows_until(out / "episodes.csv", frames)
     run = dataclasses.replace(run, resumed_at=frames)
     run.write(out)
     logger = make_logger(args.logger, out / "logs", "residual_ppo")
+    episodes = EpisodeLog(out / "episodes.csv", ("frames", "success", "return", "length"), frames)
     print(f"residual PPO on {task} over {policy_dir}: {frames} of {args.frames} frames done")
 
     def save_policy(folder: Path) -> Path:
@@ -310,14 +293,8 @@ def main(args: Args) -> Path:
                 success = data.get(("next", "is_success"))[..., 0][done]
                 returns = data.get(("next", "episode_reward"))[..., 0][done]
                 lengths = data.get(("next", "step_count"))[..., 0][done]
-                episodes_file = out / "episodes.csv"
-                new = not episodes_file.exists()
-                with episodes_file.open("a", newline="") as f:
-                    writer = csv.writer(f)
-                    if new:
-                        writer.writerow(["frames", "success", "return", "length"])
-                    for s, r, n in zip(success.tolist(), returns.tolist(), lengths.tolist()):
-                        writer.writerow([frames, int(s), f"{r:.6g}", n])
+                episodes.write([frames, int(s), f"{r:.6g}", n]
+                               for s, r, n in zip(success.tolist(), returns.tolist(), lengths.tolist()))
                 for key, value in sums.items():
                     logger.log_scalar(f"train/{key}", value, step=frames)
                 if done.any():
@@ -336,6 +313,7 @@ def main(args: Args) -> Path:
             collector.shutdown()
             bar.close()
     logger.close()
+    episodes.close()
     policy = save_policy(out / "policy")
     print(f"policy: {policy}")
     return policy

@@ -23,7 +23,6 @@ conditions. No pickle anywhere (SB3's own ``save`` pickles; not used).
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,7 +43,7 @@ from vtrl.rl.sb3_vec_env import TorchRLVecEnv
 from vtrl.run_info import RunInfo
 from vtrl.run_lock import locks_out
 from vtrl.training.cli import PPOArgs, parse_args, torch_device
-from vtrl.training.logging import SB3LoggerOutput, make_logger
+from vtrl.training.logging import EpisodeLog, SB3LoggerOutput, make_logger
 
 #: Columns of ``episodes.csv``: one row per finished episode (``frames``: env steps of all envs so far).
 EPISODE_COLUMNS = ("frames", "env", "success", "return", "length")
@@ -104,40 +103,28 @@ class Args(PPOArgs):
 
 
 class Progress(BaseCallback):
-    """One ``episodes.csv`` row per finished episode; after every update the observation statistics take
-    that rollout in (with ``standardize``), then the checkpoint (``save()``)."""
+    """One ``episodes`` row per finished episode; after every update the observation statistics take that
+    rollout in (with ``standardize``), then the checkpoint (``save()``)."""
 
-    def __init__(self, out: Path, save):
+    def __init__(self, episodes: EpisodeLog, save):
         super().__init__()
-        self.out, self.save = out, save
+        self.episodes, self.save = episodes, save
         self.rollout = None  # (n_steps, num_envs, D): the last rollout's observations, until its update is done
 
-    def _on_training_start(self) -> None:
-        path = self.out / "episodes.csv"
-        new = not path.exists()
-        self.file = path.open("a", newline="")
-        self.writer = csv.writer(self.file)
-        if new:
-            self.writer.writerow(EPISODE_COLUMNS)
-
     def _on_step(self) -> bool:
-        for i, info in enumerate(self.locals["infos"]):
-            if "episode" in info:
-                episode = info["episode"]
-                self.writer.writerow((self.num_timesteps, i, int(info["is_success"]), episode["r"], episode["l"]))
+        self.episodes.write((self.num_timesteps, i, int(info["is_success"]), info["episode"]["r"], info["episode"]["l"])
+                            for i, info in enumerate(self.locals["infos"]) if "episode" in info)
         return True
 
     def _on_rollout_end(self) -> None:  # before its update
         self.rollout = self.model.rollout_buffer.observations.copy()
 
     def _on_rollout_start(self) -> None:  # after the previous rollout's update
-        self.file.flush()
         if self.rollout is not None:
             self._after_update()
             self.save()
 
     def _on_training_end(self) -> None:
-        self.file.close()
         if self.rollout is not None:
             self._after_update()
 
@@ -209,12 +196,14 @@ def main(args: Args) -> Path:
                          beside=[dataclasses.replace(run, frames=model.num_timesteps).write])
 
     # ---------------------------------------------------------------- the loop (SB3's)
+    episodes = EpisodeLog(out / "episodes.csv", EPISODE_COLUMNS, start)
     try:
         if start < args.frames:
-            model.learn(total_timesteps=args.frames - start, callback=Progress(out, save),
+            model.learn(total_timesteps=args.frames - start, callback=Progress(episodes, save),
                         reset_num_timesteps=False)
             save()
     finally:
+        episodes.close()
         model.logger.close()  # SB3 never closes the files of a logger it is given
         vec_env.close()
     run = dataclasses.replace(run, frames=int(model.num_timesteps))

@@ -1,12 +1,14 @@
 """The metric loggers behind ``--logger``: TorchRL's CSV and TensorBoard loggers write what was logged, W&B
-without its package is a clear error, and SB3's logger forwards its scalars to them."""
+without its package is a clear error, and SB3's logger forwards its scalars to them; ``episodes.csv``
+(``EpisodeLog``) keeps, for a resumed run, only the rows of the frames its checkpoint holds."""
 
+import csv
 import importlib.util
 
 import pytest
 from stable_baselines3.common.logger import Logger as SB3Logger
 
-from vtrl.training.logging import SB3LoggerOutput, make_logger
+from vtrl.training.logging import EpisodeLog, SB3LoggerOutput, make_logger
 
 SCALARS = [("train/loss", 0.5, 2), ("train/loss", 0.25, 4), ("eval/success_rate", 0.75, 4)]
 
@@ -71,3 +73,18 @@ def test_the_wandb_logger_writes_an_offline_run(tmp_path, monkeypatch):
     (run,) = (tmp_path / "wandb").glob("offline-run-*/run-*.wandb")  # one run, offline: nothing was uploaded
     data = run.read_bytes()  # protobuf records: the keys and the values' JSON are stored as text
     assert all(key.encode() in data for key in EXPECTED) and b"0.25" in data and b"0.75" in data
+
+
+def test_episode_log_drops_the_rows_after_a_resumed_run_s_frames(tmp_path):
+    path = tmp_path / "episodes.csv"
+    log = EpisodeLog(path, ("frames", "success"))
+    log.write([(100, 1), (200, 0)])
+    log.write([(300, 1)])  # flushed: a kill after this loses nothing written
+    assert list(csv.reader(path.open())) == [["frames", "success"], ["100", "1"], ["200", "0"], ["300", "1"]]
+    log.close()
+    log = EpisodeLog(path, ("frames", "success"), frames=200)  # resumed from the checkpoint at 200 frames
+    log.write([(250, 0)])
+    log.close()
+    assert list(csv.reader(path.open())) == [["frames", "success"], ["100", "1"], ["200", "0"], ["250", "0"]]
+    EpisodeLog(path, ("frames", "success")).close()  # a fresh run (no checkpoint) keeps the header only
+    assert list(csv.reader(path.open())) == [["frames", "success"]]

@@ -6,19 +6,24 @@
 ``csv`` writes ``<log_dir>/<exp_name>/scalars/<key>.csv`` (no extra package); ``tensorboard`` event files
 under ``<log_dir>/<exp_name>/`` (``pip install -e '.[tensorboard]'``); ``wandb`` an offline W&B run under
 ``<log_dir>/wandb/`` (``pip install -e '.[wandb]'``; nothing is sent: upload it later with ``wandb sync``).
-SB3 logs through its own ``Logger``; ``SB3LoggerOutput`` forwards its scalars to one of these.
+SB3 logs through its own ``Logger``; ``SB3LoggerOutput`` forwards its scalars to one of these. ``EpisodeLog`` is
+the RL runs' ``episodes.csv``, one row per finished training episode.
 """
 
 from __future__ import annotations
 
+import csv
 import importlib.util
+import io
 import numbers
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import get_args
 
 from stable_baselines3.common.logger import KVWriter
 from torchrl.record.loggers import Logger, get_logger
 
+from encoders.atomic import write_atomic
 from vtrl.training.cli import LoggerKind
 
 #: The package each logger needs beyond vtrl's dependencies.
@@ -53,3 +58,31 @@ class SB3LoggerOutput(KVWriter):
 
     def close(self) -> None:
         self.logger.close()  # flushes and closes TensorBoard's writer, finishes the W&B run
+
+
+class EpisodeLog:
+    """``path`` (``episodes.csv``): one row per finished training episode, its first column the run's frames so far,
+    appended and flushed by ``write``. Opened by a run resumed at ``frames``, it first drops the rows logged after
+    ``frames``: a killed run logs episodes beyond its last checkpoint, and the resumed run plays those frames again."""
+
+    def __init__(self, path: Path, columns: Sequence[str], frames: int = 0):
+        rows = []
+        if path.exists():
+            with path.open(newline="") as f:
+                rows = list(csv.reader(f))
+            kept = rows[:1] + [r for r in rows[1:] if int(r[0]) <= frames]
+            if len(kept) < len(rows):
+                text = io.StringIO(newline="")
+                csv.writer(text).writerows(kept)
+                write_atomic(path, text.getvalue())
+        self.file = path.open("a", newline="")
+        self.writer = csv.writer(self.file)
+        if not rows:
+            self.writer.writerow(columns)
+
+    def write(self, rows: Iterable[Sequence]) -> None:
+        self.writer.writerows(rows)
+        self.file.flush()
+
+    def close(self) -> None:
+        self.file.close()
