@@ -65,13 +65,6 @@ def bin_index(since_contact: torch.Tensor, edges: tuple[int, ...] = EDGES) -> to
 # ---------------------------------------------------------------------------------------------- ridge
 
 
-def _standardise(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Mean and scale (D,) of the rows of ``x`` (N, D), float64."""
-    x = x.double()
-    scale = x.std(0, unbiased=False)
-    return x.mean(0), torch.where(scale > 1e-12, scale, torch.ones_like(scale))
-
-
 def _ridge_weights(a: torch.Tensor, y: torch.Tensor, alphas) -> torch.Tensor:
     """Ridge weights (len(alphas), D, C) of standardised features ``a`` (N, D) and centred targets ``y`` (N, C).
 
@@ -94,7 +87,8 @@ def ridge_predict(x: torch.Tensor, y: torch.Tensor, alphas, x_eval: torch.Tensor
     if x.ndim != 2 or y.ndim != 2 or len(y) != len(x) or x_eval.shape[1:] != x.shape[1:]:
         raise ValueError(f"ridge_predict: expected x (N, D), y (N, C) and x_eval (M, D), found {tuple(x.shape)}, "
                          f"{tuple(y.shape)} and {tuple(x_eval.shape)}")
-    mean, scale = _standardise(x)
+    mean, std = x.double().mean(0), x.double().std(0, unbiased=False)  # (D,) each
+    scale = torch.where(std > 1e-12, std, torch.ones_like(std))  # a feature constant over the rows maps to 0
     a, b = (x.double() - mean) / scale, (x_eval.double() - mean) / scale  # (N, D), (M, D)
     y = y.double()
     return b @ _ridge_weights(a, y - y.mean(0), alphas) + y.mean(0)  # (K, M, C)
