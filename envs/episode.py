@@ -1,9 +1,10 @@
 """The episode loop: one episode of any ``act(obs) -> action`` in a task, from ``reset(seed=seed)``.
 
 Everything that runs episodes runs :func:`run_episode`: dataset collection (``record_expert_episode``, in
-worker processes), the demos and blind ceilings (``run_expert``), and evaluation (``vtrl.evaluation`` wraps
-a policy and its env transforms into an ``act``). Importing this module needs no torch, so worker
-processes start fast.
+worker processes), the demos and blind ceilings (``run_expert``), evaluation (``vtrl.evaluation`` wraps
+a policy and its env transforms into an ``act``) and the probes' counterfactual replays (a recorded action
+sequence under other hidden values: ``options``, ``max_steps``). Importing this module needs no torch, so
+worker processes start fast.
 """
 
 from __future__ import annotations
