@@ -36,7 +36,7 @@ from vtrl.comparison import budget_notes, evaluation_curve, plot_curves, trainin
 from vtrl.evaluation import POLICY_KINDS, evaluate, initial_conditions, write_result
 from vtrl.policies import Execution
 from vtrl.probes import load_probes, probe_tables, summarize_probes
-from vtrl.report import load_results, summarize, write_report
+from vtrl.report import load_results, read_record, summarize, write_report
 from vtrl.run_info import RunInfo
 from vtrl.run_lock import locks_out
 from vtrl.training.cli import EvaluationArgs, parse_args, torch_device
@@ -174,7 +174,7 @@ def _is_current(path: Path, episodes: int, execution: Execution | None) -> bool:
     format (a resumed comparison)."""
     if not path.exists():
         return False
-    record = json.loads(path.read_text())
+    record = read_record(path, "an evaluation result", "compare again")
     override = execution.overrides() if execution else None
     return ("execution_override" in record and record["execution_override"] == override
             and record.get("seeds") == initial_conditions(episodes))

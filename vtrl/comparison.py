@@ -12,13 +12,12 @@ otherwise it says the methods are not distinguishable on these initial condition
 from __future__ import annotations
 
 import csv
-import json
 from pathlib import Path
 
 import torch
 from matplotlib.figure import Figure
 
-from vtrl.report import interval
+from vtrl.report import interval, read_record
 
 
 def evaluation_curve(run_dir: str | Path) -> list[dict]:
@@ -29,7 +28,7 @@ def evaluation_curve(run_dir: str | Path) -> list[dict]:
         raise FileNotFoundError(f"no evaluation files under {Path(run_dir, 'evals')}: run recipes/rl.py first")
     points = []
     for path in files:
-        record = json.loads(path.read_text())
+        record = read_record(path, "an evaluation during RL", "compare again (that point of the curve is lost)")
         successes = torch.tensor([float(e["success"]) for e in record["episodes"]])
         points.append({"frames": int(record["frames"]), **interval(successes), "episodes": len(successes),
                        "file": str(path)})
