@@ -30,12 +30,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from encoders import find_checkpoint
+from encoders.atomic import write_atomic
 from recipes.pretrain import study_ablation
 from vtrl.comparison import budget_notes, evaluation_curve, plot_curves, training_curve, verdicts
 from vtrl.evaluation import POLICY_KINDS, evaluate, initial_conditions, write_result
 from vtrl.policies import Execution
 from vtrl.probes import load_probes, probe_tables, summarize_probes
-from vtrl.report import load_results, summarize, write_report
+from vtrl.report import load_results, read_record, summarize, write_report
 from vtrl.run_info import RunInfo
 from vtrl.run_lock import locks_out
 from vtrl.training.cli import EvaluationArgs, parse_args, torch_device
@@ -151,7 +152,7 @@ def main(args: Args) -> Path:
                   f"{first['frames']} frames (the residual is zero there, so this is the BC policy) succeeded in "
                   f"{100 * first['rate']:.0f} % of {first['episodes']} episodes.", "",
                   f"![learning curves](curves_{task}.png)"]
-    (out / "curves.json").write_text(json.dumps(curves, indent=1))
+    write_atomic(out / "curves.json", json.dumps(curves, indent=1))
     videos = sorted((out / "videos").glob("*/*.mp4"))
     if videos:
         lines += ["", "Rollout videos (camera image beside both tactile images): "
@@ -173,7 +174,7 @@ def _is_current(path: Path, episodes: int, execution: Execution | None) -> bool:
     format (a resumed comparison)."""
     if not path.exists():
         return False
-    record = json.loads(path.read_text())
+    record = read_record(path, "an evaluation result", "compare again")
     override = execution.overrides() if execution else None
     return ("execution_override" in record and record["execution_override"] == override
             and record.get("seeds") == initial_conditions(episodes))

@@ -35,14 +35,13 @@ are bit-identical is not tested. Across machines, MuJoCo's and torch's floating 
 from __future__ import annotations
 
 import copy
-import csv
 import dataclasses
 import functools
-import io
 import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import torch
@@ -53,7 +52,6 @@ from tqdm import tqdm
 
 import envs
 from encoders import ENCODER_KINDS, load_encoder
-from encoders.atomic import write_atomic
 from encoders.checkpoint import check_same_config, find_checkpoint, load_optimizer, read_checkpoint, write_checkpoint
 from vtrl.evaluation import evaluate, write_result
 from vtrl.policies import ACTPolicy
@@ -67,7 +65,7 @@ from vtrl.run_info import RunInfo
 from vtrl.run_lock import locks_out
 from vtrl.training.cli import PPOArgs, parse_args, torch_device
 from vtrl.training.device import autocast
-from vtrl.training.logging import make_logger
+from vtrl.training.logging import EpisodeLog, make_logger
 
 #: Training episodes draw their initial conditions from here on (demos use 0, 1, ...; evaluation 100000 on).
 TRAIN_SEED_BASE = 200_000
@@ -93,7 +91,7 @@ class Args(PPOArgs):
     """Preset (recipes/configs/<name>.toml) or TOML path: the defaults of the settings below."""
 
     # --- collection
-    backend: str = "direct"
+    backend: Literal[BACKENDS] = "direct"
     """Collection backend (``vtrl.rl.collectors``): "direct" (one collector in the learner, the envs in a
     ``ParallelEnv``), "process", "distributed" (torch.distributed; several machines), "ray", "rpc"."""
     num_collectors: int = 1
@@ -105,6 +103,7 @@ class Args(PPOArgs):
     normalize_reward: bool = True
     """Scale rewards by the running std of the discounted return, clipped to +-10 (SB3's VecNormalize)."""
     normalize_advantage: bool = True
+    """Standardise the advantages of each minibatch (TorchRL's ``ClipPPOLoss`` option; SB3 does it too)."""
 
     # --- the residual (vtrl.rl.ResidualConfig; the sizes of its inputs come from the BC policy and the encoder)
     hidden_sizes: tuple[int, ...] = (256, 256)
@@ -123,6 +122,7 @@ class Args(PPOArgs):
     eval_at_start: bool = True
     """Evaluate before the first update (equal to the BC policy: the learning curve's first point)."""
     eval_workers: int = 2
+    """Processes of each evaluation (1: in the learner's process)."""
 
     def __post_init__(self):
         super().__post_init__()
@@ -134,20 +134,6 @@ class Args(PPOArgs):
                              "number of times per batch")
         if self.backend not in BACKENDS:
             raise ValueError(f"backend: expected one of {BACKENDS}, found {self.backend!r}")
-
-
-def keep_rows_until(episodes_file: Path, frames: int) -> None:
-    """Drop the rows of ``episodes.csv`` logged after ``frames``: a killed run logs an iteration's episodes
-    before its checkpoint, and the resumed run does that iteration again."""
-    if not episodes_file.exists():
-        return
-    with episodes_file.open(newline="") as f:
-        rows = list(csv.reader(f))
-    kept = rows[:1] + [r for r in rows[1:] if int(r[0]) <= frames]
-    if len(kept) < len(rows):
-        text = io.StringIO(newline="")
-        csv.writer(text).writerows(kept)
-        write_atomic(episodes_file, text.getvalue())
 
 
 class Learner:
@@ -259,10 +245,10 @@ def main(args: Args) -> Path:
         scaler.load(ckpt.trainer["reward_stats"])
         torch.set_rng_state(torch.tensor(ckpt.trainer["torch_rng"], dtype=torch.uint8))
         frames, iteration = ckpt.trainer["frames"], ckpt.trainer["iteration"]
-        keep_rows_until(out / "episodes.csv", frames)
     run = dataclasses.replace(run, resumed_at=frames)
     run.write(out)
     logger = make_logger(args.logger, out / "logs", "residual_ppo")
+    episodes = EpisodeLog(out / "episodes.csv", ("frames", "success", "return", "length"), frames)
     print(f"residual PPO on {task} over {policy_dir}: {frames} of {args.frames} frames done")
 
     def save_policy(folder: Path) -> Path:
@@ -307,14 +293,8 @@ def main(args: Args) -> Path:
                 success = data.get(("next", "is_success"))[..., 0][done]
                 returns = data.get(("next", "episode_reward"))[..., 0][done]
                 lengths = data.get(("next", "step_count"))[..., 0][done]
-                episodes_file = out / "episodes.csv"
-                new = not episodes_file.exists()
-                with episodes_file.open("a", newline="") as f:
-                    writer = csv.writer(f)
-                    if new:
-                        writer.writerow(["frames", "success", "return", "length"])
-                    for s, r, n in zip(success.tolist(), returns.tolist(), lengths.tolist()):
-                        writer.writerow([frames, int(s), f"{r:.6g}", n])
+                episodes.write([frames, int(s), f"{r:.6g}", n]
+                               for s, r, n in zip(success.tolist(), returns.tolist(), lengths.tolist()))
                 for key, value in sums.items():
                     logger.log_scalar(f"train/{key}", value, step=frames)
                 if done.any():
@@ -333,6 +313,7 @@ def main(args: Args) -> Path:
             collector.shutdown()
             bar.close()
     logger.close()
+    episodes.close()
     policy = save_policy(out / "policy")
     print(f"policy: {policy}")
     return policy
