@@ -28,6 +28,10 @@ CATCH_X = -0.0075
 #: catch (the tooth pushes it out to about 0).
 CATCH_CONTACT = 0.0005
 CATCH_IN = 0.001
+#: One stroke: how far (m) the lever may rise above the deepest point of its press before it has
+#: latched (the action noise's jitter lifts a pressing pad, and the lever with it, by up to about
+#: 2.2 mm: the expert over seeds 0-99); rising further spends the press (``released_early``).
+STROKE_SLACK = 0.003
 
 def hand_quat_pointing_x() -> np.ndarray:
     """The hand's orientation: fingers pointing along world +x, closing along world z (the left pad
@@ -72,6 +76,19 @@ class PressToasterEnv(VisuoTactileEnv):
       after each step's physics) over-presses the toaster: it jams for the rest of the episode and
       success is impossible.
 
+    **One stroke (the documented constraint).** The toaster takes one press: before the lever has
+    latched it may rise at most ``STROKE_SLACK`` = 3 mm above the deepest point it has been pressed
+    to (its depth read after each step's physics). Rising further (a press let go, or backed off,
+    short of the click) latches ``released_early`` for the rest of the episode: success is then
+    impossible, and the dense reward is 0. It stands for the way a toaster's lever is worked, one
+    firm stroke down to the catch, and for toasters whose lever works the power switch on its way
+    down (a lever let back up before it catches switches the toaster off again: the cycle is
+    cancelled). It closes the touch-blind route of probing: pressing a little deeper each time,
+    letting go, and watching whether the lever stays down, which the camera sees plainly (a lever
+    that springs back rises by the whole press; a latched one stays 2 mm past the latch). The
+    slack is above the action noise's jitter of a pressing hand (at most 2.2 mm over the expert's
+    episodes of seeds 0-99).
+
     The gripper, turned so that its fingers point along +x and close vertically, is fully open (the
     pads 9 cm apart around the knob) and presses the knob down with the upper pad (the left one):
     the press force is that pad's normal force, its imprint a short bar with rounded ends (about
@@ -108,9 +125,9 @@ class PressToasterEnv(VisuoTactileEnv):
     8 mm latch, 0.13 mm at 18 mm) and falls back at the click (to 0, or past it to -0.13 mm): a
     shear event, small beside the drop of indentation (under the collection's action noise the
     pad's jitter slides the knob too, and that slip dominates the shear field). Without touch a
-    policy can only press to a depth chosen from the prior: a press that stops short of the click
-    springs back, one that goes past the latch by more than the stop's 4.5 mm jams, so a blind press
-    succeeds for a window of about 5.5 mm of the 22 mm range.
+    policy can only press to a depth chosen from the prior, once (one stroke, above): a press that
+    stops short of the click springs back, one that goes past the latch by more than the stop's 4.5
+    mm jams, so a blind press succeeds for a window of about 5.5 mm of the 22 mm range.
 
     The scripted expert (``envs.experts.press_toaster``) never reads the latch: it presses slowly
     until it feels the drop, then lifts off. Fed no touch it presses to the prior's best depth, as
@@ -121,7 +138,7 @@ class PressToasterEnv(VisuoTactileEnv):
 
     ## Success
     The lever latched (held at least ``latch_depth - 1.5 mm`` deep, at rest, with neither pad on
-    the knob) and the toaster not jammed.
+    the knob), the toaster not jammed and the press not released early.
 
     ## Episode end
     ``terminated`` on success; truncated after 100 steps (5 s) by the registered ``TimeLimit``. A
@@ -129,7 +146,7 @@ class PressToasterEnv(VisuoTactileEnv):
 
     ## Dense reward (``reward_type="dense"``), in [0, 1]
     ``0.2 * exp(-d / 0.03) + 0.2 * press + 0.4 * clip(q / latch_depth, 0, 1) + 0.2 * latched``
-    (0 once jammed), with d the distance from the upper (left) pad's centre to the knob's top, ``press`` 1
+    (0 once jammed or released early), with d the distance from the upper (left) pad's centre to the knob's top, ``press`` 1
     while a pad touches the knob, q the lever's depth, ``latched`` 1 once the ball holds the lever
     (its depth at least ``latch_depth - 1.5 mm`` with the ball in over the catch: its slide past
     ``CATCH_IN``).
@@ -175,12 +192,16 @@ class PressToasterEnv(VisuoTactileEnv):
         self._stop_force = m.sensor_adr[self._id(mujoco.mjtObj.mjOBJ_SENSOR, "stop_force")]
         self.latch_depth = 1e-3 * hi
         self.jammed = False
+        self.released_early = False
+        self._deepest = 0.0  # the lever's deepest depth (m) so far; None once it has latched
 
     # ----------------------------------------------------------------- hooks
     def _reset_task(self) -> None:
         s, m = self.sample, self.model
         self.latch_depth = 1e-3 * s["latch_depth_mm"]
         self.jammed = False
+        self.released_early = False
+        self._deepest = 0.0
         m.body_pos[self._toaster_body] = [s["toaster_x"], s["toaster_y"], 0.0]
         m.body_pos[self._catch_body] = [CATCH_X, 0.0, KNOB_HEIGHT - self.latch_depth]
         m.jnt_range[self._lever_joint, 1] = self.latch_depth + OVERTRAVEL
@@ -213,18 +234,31 @@ class PressToasterEnv(VisuoTactileEnv):
         if not self.jammed and self.lever_depth > self.latch_depth and force > JAM_FORCE:
             self.jammed = True
 
+    def _update_stroke(self) -> None:
+        """Latch ``released_early`` when the lever, not yet latched, has risen more than ``STROKE_SLACK``
+        above its deepest depth so far (one stroke); the rule ends once the lever has latched."""
+        if self._deepest is None:
+            return
+        if self._latched():
+            self._deepest = None
+            return
+        self._deepest = max(self._deepest, self.lever_depth)
+        if self.lever_depth < self._deepest - STROKE_SLACK:
+            self.released_early = True
+
     def _latched(self) -> bool:
         """The ball holds the lever: deep enough, with the ball in over the catch (not pushed out)."""
         return self.lever_depth >= self.latch_depth - LATCH_TOLERANCE and float(self.data.qpos[self._catch_qpos]) > CATCH_IN
 
     def _is_success(self) -> bool:
-        # Called once per step right after the physics (and at reset): the jam is latched first.
+        # Called once per step right after the physics (and at reset): the jam and the stroke are latched first.
         self._update_jam()
+        self._update_stroke()
         at_rest = abs(float(self.data.qvel[self._lever_qvel])) < REST_SPEED
-        return not self.jammed and at_rest and self._latched() and not self._pressed()
+        return not self.jammed and not self.released_early and at_rest and self._latched() and not self._pressed()
 
     def _dense_reward(self) -> float:
-        if self.jammed:
+        if self.jammed or self.released_early:
             return 0.0
         top = self.knob_pos() + np.array([0.0, 0.0, KNOB_RADIUS])
         reach = np.exp(-np.linalg.norm(self.data.geom_xpos[self.pads["left"].geom_id] - top) / 0.03)
@@ -234,7 +268,7 @@ class PressToasterEnv(VisuoTactileEnv):
 
     def privileged_state(self) -> dict:
         """What the camera sees: the toaster's position, the knob's rest and current position and the
-        lever's depth. Never the latch nor the jam."""
+        lever's depth. Never the latch, the jam nor the stroke's state."""
         return {
             "toaster_pos": self.data.xpos[self._toaster_body].copy(),
             "knob_rest": self.knob_rest(),

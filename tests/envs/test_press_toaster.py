@@ -1,5 +1,5 @@
 """Task-specific tests of PressToaster v1: the latch (a catch that holds a lever pressed past it),
-the short press that springs back, the over-press that jams, the click as a drop in the pad's
+the short press that springs back, the over-press that jams, the one stroke, the click as a drop in the pad's
 force, the camera that does not show the latch, and the dense reward."""
 
 from __future__ import annotations
@@ -22,12 +22,13 @@ def env():
     e.close()
 
 
-def press(env, depth: float, latch_mm: float = LATCH_MM, seed: int = 0):
-    """Noise-free: line the pads up around the knob, press the commanded hand ``depth`` m below the
+def press(env, depth: float, latch_mm: float = LATCH_MM, seed: int = 0, reset: bool = True):
+    """Noise-free (after ``env.reset`` unless ``reset`` is False: a press again): line the pads up around the knob, press the commanded hand ``depth`` m below the
     upper pad's first contact at 1 mm a step, hold it there for 5 steps, lift it off. Returns, per
     pressing step, the upper pad's force as its indentation shows it, its mean shear along the rows
     inside the contact and the lever's depth; and whether the episode terminated."""
-    env.reset(seed=seed, options={"hidden": {"latch_depth_mm": latch_mm}})
+    if reset:
+        env.reset(seed=seed, options={"hidden": {"latch_depth_mm": latch_mm}})
     ex = ScriptedExpert(env, noise=0.0)
     over = env.knob_rest() + np.array([0.0, 0.0, KNOB_RADIUS + HOVER - 0.5 * PAD_GAP])
     pad = env.pads["left"]
@@ -55,7 +56,7 @@ def press(env, depth: float, latch_mm: float = LATCH_MM, seed: int = 0):
 
 def test_a_press_past_the_click_latches_and_the_lever_stays_down(env):
     _, _, _, terminated = press(env, 1e-3 * LATCH_MM + 0.003)
-    assert terminated and not env.jammed
+    assert terminated and not env.jammed and not env.released_early
     assert 1e-3 * LATCH_MM <= env.lever_depth <= 1e-3 * LATCH_MM + OVERTRAVEL  # held down, above the stop
     assert not any(env.pads_touching({env._knob_geom}))
 
@@ -72,6 +73,16 @@ def test_an_over_press_jams_the_toaster(env):
     assert env.jammed and not terminated
     env.step(np.zeros(7, np.float32))
     assert not env._is_success()
+
+
+def test_one_stroke_a_press_let_go_short_of_the_click_spends_the_toaster(env):
+    """The touch-blind probe (press, let go, look whether the lever stayed down, press deeper) fails:
+    the deeper press latches the lever, but the first one was released early."""
+    _, _, _, terminated = press(env, 1e-3 * LATCH_MM - 0.004)
+    assert not terminated and env.released_early and env.lever_depth < 0.003
+    _, _, _, terminated = press(env, 1e-3 * LATCH_MM + 0.003, reset=False)  # alone, this press succeeds (above)
+    assert env._latched() and not env.jammed and not any(env.pads_touching({env._knob_geom}))
+    assert not terminated and not env._is_success() and env._dense_reward() == 0.0
 
 
 def test_the_click_is_a_drop_in_the_pads_force_and_a_shear_event_at_the_latch(env):
