@@ -30,7 +30,7 @@ CATCH_CONTACT = 0.0005
 CATCH_IN = 0.001
 #: One stroke: how far (m) the lever may rise above the deepest point of its press before it has
 #: latched (the action noise's jitter lifts a pressing pad, and the lever with it, by up to about
-#: 2.2 mm: the expert over seeds 0-99); rising further spends the press (``released_early``).
+#: 2.2 mm in the expert's episodes of seeds 0-99); rising further spends the press (``released_early``).
 STROKE_SLACK = 0.003
 
 def hand_quat_pointing_x() -> np.ndarray:
@@ -86,8 +86,8 @@ class PressToasterEnv(VisuoTactileEnv):
     cancelled). It closes the touch-blind route of probing: pressing a little deeper each time,
     letting go, and watching whether the lever stays down, which the camera sees plainly (a lever
     that springs back rises by the whole press; a latched one stays 2 mm past the latch). The
-    slack is above the action noise's jitter of a pressing hand (at most 2.2 mm over the expert's
-    episodes of seeds 0-99).
+    slack is above the action noise's jitter of a pressing hand (before the latch, at most 2.2 mm
+    in the expert's successful episodes of seeds 0-99).
 
     The gripper, turned so that its fingers point along +x and close vertically, is fully open (the
     pads 9 cm apart around the knob) and presses the knob down with the upper pad (the left one):
@@ -151,11 +151,25 @@ class PressToasterEnv(VisuoTactileEnv):
     (its depth at least ``latch_depth - 1.5 mm`` with the ball in over the catch: its slide past
     ``CATCH_IN``).
 
+    ## Measured (seeds 0-99, default config, expert noise 0.1; ``python -m recipes.blind_ceiling``)
+    At ``91800d9`` (``--tasks PressToaster --experts full blind fed-blank``): full expert 98 % [93,
+    99]; touch-blind expert 31 % [23, 41], the blind ceiling; the full expert fed
+    ``envs.blank_touch``: 31 % [23, 41]. The one-stroke rule costs the full expert nothing: over
+    seeds 100-299 (``--experts full --seed 100 --episodes 200``) it succeeds on the same 193
+    episodes with and without it (96 % [93, 98]). The touch-blind probe the one-stroke rule closes (as the
+    touch-blind expert up to the press, then: press 3 mm deeper each time, from 8 mm below the
+    pad's first contact, back the hand off 4 mm, and stop when the lever's depth, which the camera
+    sees, shows that the knob stayed down) succeeded on 89 % of these seeds before the rule and 5 %
+    with it. Left open: the same probe backing off within the slack (2 mm, or 1.5 mm with 2 mm
+    steps) still succeeds on 47 % or 58 %, as it reads the lever's depth (``privileged_state``) to
+    about 1.5 mm, a quarter of a pixel of the 64 px camera (about 6 mm per pixel at the knob); a
+    policy that resolves it could find the latch without touch.
+
     ## Version history
-    v1: initial release (after VT-MUSE's real-robot Press Toaster task). Measured over seeds 0-99
-    (noise 0.1, ``python -m recipes.blind_ceiling --tasks PressToaster --experts full blind
-    fed-blank`` at ``a6870e6``): touch-blind expert 31 %, full expert 98 %, full expert fed
-    ``blank_touch`` 31 %.
+    v1: initial release (after VT-MUSE's real-robot Press Toaster task); measured at ``a6870e6``:
+    touch-blind expert 31 %, full expert 98 %, fed ``blank_touch`` 31 %. Still v1: the one-stroke
+    rule (``released_early``, ``STROKE_SLACK``) added at ``91800d9``: it fails only presses let go
+    short of the latch, which no expert makes, so the experts' figures did not change.
     """
 
     xml_file = "press_toaster.xml"
