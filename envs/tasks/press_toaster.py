@@ -124,10 +124,11 @@ class PressToasterEnv(VisuoTactileEnv):
     [..., 1], mean inside the contact) is zero on the spring alone, grows on the ramp (0.09 mm at an
     8 mm latch, 0.13 mm at 18 mm) and falls back at the click (to 0, or past it to -0.13 mm): a
     shear event, small beside the drop of indentation (under the collection's action noise the
-    pad's jitter slides the knob too, and that slip dominates the shear field). Without touch a
-    policy can only press to a depth chosen from the prior, once (one stroke, above): a press that
-    stops short of the click springs back, one that goes past the latch by more than the stop's 4.5
-    mm jams, so a blind press succeeds for a window of about 5.5 mm of the 22 mm range.
+    pad's jitter slides the knob too, and that slip dominates the shear field). Without touch,
+    seeing the lever at the camera's resolution, a policy can only press to a depth chosen from the
+    prior, once (one stroke, above; "Measured" says what the lever's exact depth reveals): a press
+    that stops short of the click springs back, one that goes past the latch by more than the
+    stop's 4.5 mm jams, so a blind press succeeds for a window of about 5.5 mm of the 22 mm range.
 
     The scripted expert (``envs.experts.press_toaster``) never reads the latch: it presses slowly
     until it feels the drop, then lifts off. Fed no touch it presses to the prior's best depth, as
@@ -142,28 +143,32 @@ class PressToasterEnv(VisuoTactileEnv):
 
     ## Episode end
     ``terminated`` on success; truncated after 100 steps (5 s) by the registered ``TimeLimit``. A
-    jammed toaster does not end the episode; it cannot succeed and earns no dense reward.
+    jammed toaster or a press released early does not end the episode; it cannot succeed and earns
+    no dense reward.
 
     ## Dense reward (``reward_type="dense"``), in [0, 1]
     ``0.2 * exp(-d / 0.03) + 0.2 * press + 0.4 * clip(q / latch_depth, 0, 1) + 0.2 * latched``
-    (0 once jammed or released early), with d the distance from the upper (left) pad's centre to the knob's top, ``press`` 1
-    while a pad touches the knob, q the lever's depth, ``latched`` 1 once the ball holds the lever
-    (its depth at least ``latch_depth - 1.5 mm`` with the ball in over the catch: its slide past
-    ``CATCH_IN``).
+    (0 once jammed or released early), with d the distance from the upper (left) pad's centre to
+    the knob's top, ``press`` 1 while a pad touches the knob, q the lever's depth, ``latched`` 1
+    once the ball holds the lever (its depth at least ``latch_depth - 1.5 mm`` with the ball in
+    over the catch: its slide past ``CATCH_IN``).
 
     ## Measured (seeds 0-99, default config, expert noise 0.1; ``python -m recipes.blind_ceiling``)
     At ``91800d9`` (``--tasks PressToaster --experts full blind fed-blank``): full expert 98 % [93,
     99]; touch-blind expert 31 % [23, 41], the blind ceiling; the full expert fed
     ``envs.blank_touch``: 31 % [23, 41]. The one-stroke rule costs the full expert nothing: over
     seeds 100-299 (``--experts full --seed 100 --episodes 200``) it succeeds on the same 193
-    episodes with and without it (96 % [93, 98]). The touch-blind probe the one-stroke rule closes (as the
-    touch-blind expert up to the press, then: press 3 mm deeper each time, from 8 mm below the
+    episodes with and without it (96 % [93, 98]). The touch-blind probe that the rule closes (as
+    the touch-blind expert up to the press, then: press 3 mm deeper each time, from 8 mm below the
     pad's first contact, back the hand off 4 mm, and stop when the lever's depth, which the camera
-    sees, shows that the knob stayed down) succeeded on 89 % of these seeds before the rule and 5 %
-    with it. Left open: the same probe backing off within the slack (2 mm, or 1.5 mm with 2 mm
-    steps) still succeeds on 47 % or 58 %, as it reads the lever's depth (``privileged_state``) to
-    about 1.5 mm, a quarter of a pixel of the 64 px camera (about 6 mm per pixel at the knob); a
-    policy that resolves it could find the latch without touch.
+    sees, shows that the knob stayed down) succeeded on 89 % of seeds 0-99 before the rule and on
+    5 % with it. Left open, below the camera's resolution (about 6 mm per pixel at the knob, 64 px):
+    the lever's exact depth (``privileged_state``) against the hand's measured pose shows the click.
+    The same probe backing off within the slack (2 mm, or 1.5 mm with 2 mm steps) still succeeds on
+    47 % or 58 %; a single stroke at 1 mm a step that lifts off 1 mm after the knob has run 0.5 mm
+    ahead of the hand in one step (the ball's throw and the gel's release at the click) succeeds on
+    93 % (0.7 mm: 92 %, 1 mm: 75 %). A policy that resolves the lever to a tenth of a pixel could
+    find the latch without touch; the blind ceiling above is that of the camera's resolution.
 
     ## Version history
     v1: initial release (after VT-MUSE's real-robot Press Toaster task); measured at ``a6870e6``:
