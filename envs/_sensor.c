@@ -534,19 +534,21 @@ static PyObject *py_shear_field(PyObject *self, PyObject *args) {
         }
         int decay = 0; /* whether the contact leaves part of the pad free */
         for (Py_ssize_t i = 0; i < n && !decay; i++) decay = !(d[i] > 0.0f);
-        if (decay) chamfer5(d, rows, cols, dist, pad);
-        for (Py_ssize_t i = 0; i < n; i++) {
-            float ux = AFFINE(c, pads, p, 0, x[i], z[i]), uz = AFFINE(c, pads, p, 1, x[i], z[i]);
-            if (g != 1.0f) {
-                ux *= g;
-                uz *= g;
+        /* Each pixel's decay weight (into ``dist``'s place): the table's bin, truncated, beyond the
+         * table its last entry; 1 without decay (a product with 1, as with a gain of 1, is exact). */
+        float *wgt = dist;
+        if (decay) {
+            chamfer5(d, rows, cols, dist, pad);
+            for (Py_ssize_t i = 0; i < n; i++) {
+                float f = dist[i] * fsteps;
+                wgt[i] = wt[f < last ? (Py_ssize_t)f : nw - 1];
             }
-            if (decay) {
-                float f = dist[i] * fsteps; /* the table's bin, truncated; beyond the table its last entry */
-                float wgt = wt[f < last ? (Py_ssize_t)f : nw - 1];
-                ux *= wgt;
-                uz *= wgt;
-            }
+        } else
+            for (Py_ssize_t i = 0; i < n; i++) wgt[i] = 1.0f;
+        const float ax = c[2 * p], az = c[2 * pads + 2 * p], a1 = c[4 * pads + 2 * p]; /* AFFINE's coefficients */
+        const float bx = c[2 * p + 1], bz = c[2 * pads + 2 * p + 1], b1 = c[4 * pads + 2 * p + 1];
+        for (Py_ssize_t i = 0; i < n; i++) { /* (one loop that vectorises) */
+            float ux = (ax * x[i] + az * z[i] + a1) * g * wgt[i], uz = (bx * x[i] + bz * z[i] + b1) * g * wgt[i];
             u[2 * i] = ux < -limit ? -limit : (ux > limit ? limit : ux);
             u[2 * i + 1] = uz < -limit ? -limit : (uz > limit ? limit : uz);
         }
