@@ -5,7 +5,10 @@ from pathlib import Path
 
 import pytest
 
+import envs
+from envs.registry import BUILTIN_TASKS
 from recipes import pipeline
+from vtrl.training.cli import parse_args
 from recipes.compare import methods
 
 
@@ -78,3 +81,19 @@ def test_the_report_names_the_ablations_as_the_paper_and_gives_each_its_own_file
     # The fixed methods keep the result files earlier reports wrote.
     assert stems[:5] == ["act-vision", "act-visuotactile", "act-vt-muse", "act-vt-muse-tuned", "SB3"]
     assert Path(table["act-vt-muse + residual PPO"][0]) == Path("rl")
+
+
+def test_the_paper_preset_runs_every_built_in_task_end_to_end_on_the_paper_presets(tmp_path):
+    args = parse_args(pipeline.Args, ["--preset", "pipeline_paper", "--out", str(tmp_path)])
+    assert args.tasks == list(BUILTIN_TASKS)  # a task added to the suite is added to the paper preset
+    stages = {name: stage_args for name, _, stage_args in pipeline.plan(args)}
+    per_task = ["bc-{}-act-vision", "bc-{}-act-visuotactile", "bc-{}-act-vt-muse", "probe-{}", "rl-{}", "sb3-{}"]
+    assert list(stages) == ["collect", "stage1", "stage2", *(s.format(t) for t in args.tasks for s in per_task), "compare"]
+    assert (stages["collect"].tasks, stages["compare"].tasks, stages["compare"].episodes) == (args.tasks, args.tasks, 100)
+    assert (stages["stage1"].steps, stages["stage2"].steps, stages["stage2"].preset) == (50000, 50000, "pretrain_paper")
+    for task in args.tasks:
+        bc, rl = stages[f"bc-{task}-act-vt-muse"], stages[f"rl-{task}"]
+        assert (bc.task, bc.steps, bc.act_preset) == (task, 20000, "act_paper")
+        assert (rl.task, rl.frames, rl.num_envs, rl.policy) == (task, 2_000_000, 16, bc.out)
+        assert (stages[f"probe-{task}"].task, stages[f"sb3-{task}"].task) == (task, task)
+        envs.make_env(task).close()  # the name resolves to a task that builds
