@@ -125,3 +125,14 @@ def test_every_recipe_refuses_device_cuda_without_a_gpu_before_it_starts(name, t
                 if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING}
     with pytest.raises(SystemExit, match="--device cuda: expected a CUDA device, found none"):
         recipe.main(recipe.Args(**required, device="cuda"))
+
+
+@pytest.mark.slow  # a fresh interpreter importing torch and torchrl
+def test_a_recipe_that_imports_torchrl_first_still_renders_with_the_gl_backend_envs_chooses():
+    # python -m recipes.rl on a headless machine: torchrl imports mujoco, which fixes its GL backend at import;
+    # before envs had set MUJOCO_GL, that was GLFW, and the first rendered frame failed without a display.
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"} | {"OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
+    check = "import recipes.rl, mujoco, os; print(mujoco.GLContext.__module__, os.environ['MUJOCO_GL'])"
+    proc = subprocess.run([sys.executable, "-c", check], cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["mujoco.egl", "egl"]
