@@ -1,7 +1,7 @@
 """Reports laid out as the paper's Table 1, computed only from per-episode result files.
 
-Rows are methods, columns are tasks and their average; a cell is the success rate in percent with
-its bootstrap 95 % interval (TorchRL's ``bootstrap_estimate`` over the episodes). Against a
+Rows are methods, columns are tasks (in the order the results first name them: the job's, as the paper's)
+and their average; a cell is the success rate in percent with its bootstrap 95 % interval (TorchRL's ``bootstrap_estimate`` over the episodes). Against a
 reference method, each other method gets per task the paired difference of success (TorchRL's
 ``paired_comparison`` on the same seeds) and the probability of improvement. Results of one task
 must share their seed list, or the comparison is refused.
@@ -77,7 +77,7 @@ def summarize(results: list[dict], method_of, reference: str | None = None) -> d
                              "results: evaluate every method on the same seeds")
         successes[method, task] = torch.tensor([float(e["success"]) for e in record["episodes"]])
         table[method][task] = {**interval(successes[method, task]), "episodes": len(seeds), "file": record["file"]}
-    tasks = sorted(seeds_of_task)
+    tasks = list(seeds_of_task)  # the order of the results (the job's task list), not the alphabet's
     summary = {"tasks": tasks, "methods": {}, "comparisons": {}}
     for method, cells in table.items():
         average = None

@@ -75,6 +75,14 @@ def test_numbers_are_recomputed_from_the_episodes(files, tmp_path):
     assert (tmp_path / "report" / "success.png").stat().st_size > 0
 
 
+def test_tasks_keep_the_order_the_results_give_them(tmp_path):
+    paths = [result(tmp_path, m, t, [1] * 20) for t in ("LiftBottle", "InsertHole") for m in ("a", "b")]
+    summary = summarize(load_results(paths), lambda r: r["method"], reference="a")
+    assert summary["tasks"] == list(summary["comparisons"]["b vs a"]) == ["LiftBottle", "InsertHole"]  # the paper's order
+    header = next(line for line in write_report(summary, tmp_path / "report").read_text().splitlines() if line.startswith("| method"))
+    assert header == "| method | LiftBottle | InsertHole | avg |"
+
+
 def test_results_on_other_initial_conditions_are_refused(tmp_path):
     paths = [result(tmp_path, "a", "T1", [1] * 20), result(tmp_path, "b", "T1", [1] * 20, seeds=list(range(20)))]
     with pytest.raises(ValueError, match="same seeds"):
