@@ -1,10 +1,10 @@
 """Reports laid out as the paper's Table 1, computed only from per-episode result files.
 
 Rows are methods, columns are tasks (in the order the results first name them: the job's, as the paper's)
-and their average; a cell is the success rate in percent with its bootstrap 95 % interval (TorchRL's ``bootstrap_estimate`` over the episodes). Against a
-reference method, each other method gets per task the paired difference of success (TorchRL's
-``paired_comparison`` on the same seeds) and the probability of improvement. Results of one task
-must share their seed list, or the comparison is refused.
+and their average; a cell is the success rate in percent with its bootstrap 95 % interval (TorchRL's
+``bootstrap_estimate`` over the episodes). Against a reference method, each other method gets per task the
+paired difference of success (TorchRL's ``paired_comparison`` on the same seeds) and the probability of
+improvement. Results of one task must share their seed list, or the comparison is refused.
 """
 
 from __future__ import annotations

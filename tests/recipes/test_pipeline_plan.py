@@ -88,8 +88,9 @@ def test_the_paper_preset_runs_every_built_in_task_end_to_end_on_the_paper_prese
     assert args.tasks == list(BUILTIN_TASKS)  # a task added to the suite is added to the paper preset
     stages = {name: stage_args for name, _, stage_args in pipeline.plan(args)}
     per_task = ["bc-{}-act-vision", "bc-{}-act-visuotactile", "bc-{}-act-vt-muse", "probe-{}", "rl-{}", "sb3-{}"]
-    assert list(stages) == ["collect", "stage1", "stage2", *(s.format(t) for t in args.tasks for s in per_task), "compare"]
-    assert (stages["collect"].tasks, stages["compare"].tasks, stages["compare"].episodes) == (args.tasks, args.tasks, 100)
+    assert list(stages) == ["collect", "stage1", "stage2", *(s.format(t) for t in args.tasks for s in per_task),
+                            "compare"]
+    assert stages["collect"].tasks == stages["compare"].tasks == args.tasks and stages["compare"].episodes == 100
     assert (stages["stage1"].steps, stages["stage2"].steps, stages["stage2"].preset) == (50000, 50000, "pretrain_paper")
     for task in args.tasks:
         bc, rl = stages[f"bc-{task}-act-vt-muse"], stages[f"rl-{task}"]

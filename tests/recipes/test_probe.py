@@ -18,13 +18,15 @@ from ..policies.tiny_act import tiny_policy
 
 
 @pytest.mark.slow
-def test_the_recipe_probes_every_given_feature_on_held_out_replays(tmp_path):
+# LiftBottle: two hidden variables; InsertTube: its tube is held from reset, so no step comes before contact
+@pytest.mark.parametrize("task", ["LiftBottle", "InsertTube"])
+def test_the_recipe_probes_every_given_feature_on_held_out_replays(tmp_path, task):
     cfg = tiny_encoder_config()
     torch.manual_seed(0)
-    encoder = save_model(tmp_path / "encoder", Stage2Model(cfg), cfg, stage=2, tasks=["LiftBottle"])
+    encoder = save_model(tmp_path / "encoder", Stage2Model(cfg), cfg, stage=2, tasks=[task])
     tiny_policy("act-visuotactile").save_pretrained(tmp_path / "policy")
     out = tmp_path / "probe"
-    args = parse_args(probe.Args, ["--task", "LiftBottle", "--encoder", str(encoder), "--policy", str(tmp_path / "policy"),
+    args = parse_args(probe.Args, ["--task", task, "--encoder", str(encoder), "--policy", str(tmp_path / "policy"),
                                    "--out", str(out), "--episodes", "3", "--replays", "2", "--heldout", "1",
                                    "--seed", "5", "--image-size", "16", "--tactile-shape", "8", "8", "--bins", "0", "10"])
     assert probe.main(args) == out / "probes.md"
@@ -33,26 +35,29 @@ def test_the_recipe_probes_every_given_feature_on_held_out_replays(tmp_path):
     assert episodes["settings"]["seed"] == 5 and episodes["settings"]["encoder"] == str(encoder)
     assert [(e["sequence"], e["seed"], e["replay"]) for e in episodes["episodes"]] == [
         (i, 5 + i, j) for i in range(3) for j in range(2)]
-    space = envs.make_env("LiftBottle").unwrapped.hidden_space
+    space = envs.make_env(task).unwrapped.hidden_space
     for i in range(3):  # each sequence's draws, seeded with seed + i
         assert [e["hidden"] for e in episodes["episodes"][2 * i:2 * i + 2]] == sample_hidden(space, 2, 5 + i)
 
+    held = task == "InsertTube"  # the tube is in the gel from reset: every replay touches at step 0
+    assert all(e["first_contact"] == 0 for e in episodes["episodes"]) == held
     names = ["camera", "proprio", "tactile", "vt_muse", "act_tactile_tokens"]
     assert sorted(p.stem for p in (out / "probes").glob("*.json")) == sorted(names)
-    summary = json.loads((out / "probes.json").read_text())["tasks"]["LiftBottle"]
+    summary = json.loads((out / "probes.json").read_text())["tasks"][task]
     report = (out / "probes.md").read_text()
     for name in names:
         record = json.loads((out / "probes" / f"{name}.json").read_text())
         assert record["test_sequences"] == [2] and record["bins"] == ["before contact", "0-9", "10+"]
-        assert set(record["hidden"]) == {"com_offset", "mass"}
+        assert set(record["hidden"]) == set(space.spaces) == ({"socket_dx"} if held else {"com_offset", "mass"})
         for variable, probed in record["hidden"].items():
-            assert probed["bins"], (name, variable)
+            assert probed["bins"] and ("before contact" in probed["bins"]) != held, (name, variable)
             cells = summary["hidden"][variable]["features"][name]["bins"]
             for label, b in probed["bins"].items():
                 assert {e["episode"] for e in b["episodes"]} <= {4, 5}  # sequence 2's replays only
                 assert cells[label]["rate"] == pytest.approx(np.mean([e["score"] for e in b["episodes"]]))
-        assert f"| {name} ({record['dim']}) |" in report
-    assert (out / "probes_LiftBottle.png").stat().st_size > 0
+        row = next(line for line in report.splitlines() if line.startswith(f"| {name} ({record['dim']}) |"))
+        assert (row.split(" | ")[1] == "–") == held  # an empty bin is a dash, not a number
+    assert (out / f"probes_{task}.png").stat().st_size > 0
 
 
 def test_too_few_training_sequences_are_refused():

@@ -78,8 +78,9 @@ def test_numbers_are_recomputed_from_the_episodes(files, tmp_path):
 def test_tasks_keep_the_order_the_results_give_them(tmp_path):
     paths = [result(tmp_path, m, t, [1] * 20) for t in ("LiftBottle", "InsertHole") for m in ("a", "b")]
     summary = summarize(load_results(paths), lambda r: r["method"], reference="a")
-    assert summary["tasks"] == list(summary["comparisons"]["b vs a"]) == ["LiftBottle", "InsertHole"]  # the paper's order
-    header = next(line for line in write_report(summary, tmp_path / "report").read_text().splitlines() if line.startswith("| method"))
+    assert summary["tasks"] == list(summary["comparisons"]["b vs a"]) == ["LiftBottle", "InsertHole"]  # the paper's
+    lines = write_report(summary, tmp_path / "report").read_text().splitlines()
+    header = next(line for line in lines if line.startswith("| method"))
     assert header == "| method | LiftBottle | InsertHole | avg |"
 
 
