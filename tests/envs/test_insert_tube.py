@@ -19,6 +19,7 @@ from envs.tasks.insert_tube import (
     TUBE_RADIUS,
     InsertTubeEnv,
 )
+from tests.envs.dense_episode import expert_dense_rewards
 
 VERTICAL = np.array([1.0, 0.0, 0.0, 0.0])
 #: The rim's distance from the bore's axis, for the tube's axis: the collar's half width and the tube's radius.
@@ -143,17 +144,8 @@ def test_socket_range_beyond_the_slot_is_refused():
 def test_dense_reward_rises_to_success_and_is_zero_once_jammed():
     dense = InsertTubeEnv(rgb=False, reward_type="dense")
     obs, _ = dense.reset(seed=0, options={"hidden": {"socket_dx": 0.01}})
-    expert = InsertTubeExpert(dense, noise=0.0)
-    expert.reset()
-    rewards = []
-    for _ in range(120):
-        obs, reward, terminated, _, _ = dense.step(expert(obs))
-        rewards.append(reward)
-        assert 0.0 <= reward <= 1.0
-        if terminated:
-            break
-    assert terminated and rewards[-1] == 1.0
-    assert max(rewards[:-1]) < 1.0 and rewards[-2] > rewards[0]
+    rewards = expert_dense_rewards(dense, InsertTubeExpert(dense, noise=0.0), obs, 120)
+    assert rewards[-2] > rewards[0]
     dense.jammed = True
     assert dense._dense_reward() == 0.0
     dense.close()

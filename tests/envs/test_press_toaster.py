@@ -11,6 +11,7 @@ import envs  # noqa: F401  (sets MUJOCO_GL before anything renders)
 from envs.experts.base import ScriptedExpert
 from envs.experts.press_toaster import GRIP, HOVER, LIFT, PAD_GAP, PressToasterExpert
 from envs.tasks.press_toaster import HAND_QUAT, KNOB_RADIUS, OVERTRAVEL, PressToasterEnv
+from tests.envs.dense_episode import expert_dense_rewards
 
 LATCH_MM = 18.0
 
@@ -115,18 +116,8 @@ def test_latch_range_outside_the_carriage_is_refused():
 def test_dense_reward_rises_with_the_press_and_is_zero_once_jammed():
     dense = PressToasterEnv(rgb=False, reward_type="dense")
     dense.reset(seed=0, options={"hidden": {"latch_depth_mm": LATCH_MM}})
-    ex = PressToasterExpert(dense, noise=0.0)
-    ex.reset()
-    rewards = []
-    obs = dense._obs
-    for _ in range(100):
-        obs, reward, terminated, _, _ = dense.step(ex(obs))
-        rewards.append(reward)
-        assert 0.0 <= reward <= 1.0
-        if terminated:
-            break
-    assert terminated and rewards[-1] == 1.0
-    assert max(rewards[:-1]) < 1.0 and rewards[len(rewards) // 2] > rewards[0]
+    rewards = expert_dense_rewards(dense, PressToasterExpert(dense, noise=0.0), dense._obs, 100)
+    assert rewards[len(rewards) // 2] > rewards[0]
     dense.jammed = True
     assert dense._dense_reward() == 0.0
     dense.close()

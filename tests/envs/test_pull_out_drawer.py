@@ -18,6 +18,7 @@ from envs.tasks.pull_out_drawer import (
     PullOutDrawerEnv,
     grasp_quat,
 )
+from tests.envs.dense_episode import expert_dense_rewards
 
 
 @pytest.fixture(scope="module")
@@ -112,14 +113,7 @@ def test_success_and_dense_reward():
     assert reward == pytest.approx(0.2 * np.exp(-d / 0.03))  # not grasped: reach only
     expert = envs.make_expert(env, noise=0.1, seed=2)  # the collection's noise (the expert is tuned at it)
     obs, _ = env.reset(seed=2)
-    expert.reset()
-    rewards = []
-    for _ in range(120):
-        obs, reward, terminated, truncated, info = env.step(expert(obs))
-        rewards.append(reward)
-        if terminated:
-            break
-    assert terminated and info["is_success"] and rewards[-1] == 1.0
+    rewards = expert_dense_rewards(env, expert, obs, 120)
     assert env.opening >= OPEN_TARGET and env._grasped() and not env.over_squeezed
     assert 0.8 < max(rewards[:-1]) < 1.0  # 0.2 reach + 0.2 grasp + 0.6 x nearly open, before success
     env.close()

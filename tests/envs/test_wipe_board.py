@@ -14,6 +14,7 @@ from envs.base import MAX_GAP
 from envs.experts.base import ScriptedExpert
 from envs.experts.wipe_board import GRIP, LINE_UP, WipeBoardExpert
 from envs.tasks.wipe_board import BOARD_TOP, CLEAR_FORCE, HAND_QUAT, MAX_FORCE, N_SEGMENTS, SEGMENT_PITCH, WipeBoardEnv
+from tests.envs.dense_episode import expert_dense_rewards
 
 
 @pytest.fixture(scope="module")
@@ -159,16 +160,7 @@ def test_ranges_the_fingers_cannot_straddle_are_refused():
 def test_dense_reward_rises_with_the_wipe_and_is_zero_once_scratched():
     dense = WipeBoardEnv(rgb=False, reward_type="dense")
     obs, _ = dense.reset(seed=0, options={"hidden": {"surface_drop_mm": 0.0, "tilt_deg": 0.0}})
-    ex = WipeBoardExpert(dense, noise=0.0)
-    ex.reset()
-    rewards = []
-    for _ in range(150):
-        obs, reward, terminated, _, _ = dense.step(ex(obs))
-        rewards.append(reward)
-        assert 0.0 <= reward <= 1.0
-        if terminated:
-            break
-    assert terminated and rewards[-1] == 1.0
-    assert max(rewards[:-1]) < 1.0 and rewards[len(rewards) // 2] > rewards[0]
+    rewards = expert_dense_rewards(dense, WipeBoardExpert(dense, noise=0.0), obs, 150)
+    assert rewards[len(rewards) // 2] > rewards[0]
     dense.scratched = True
     assert dense._dense_reward() == 0.0
