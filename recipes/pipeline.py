@@ -57,6 +57,11 @@ class Args(TorchArgs):
     """Pipeline preset (``recipes/configs/<name>.toml``) or path; the flags override it."""
     out: str = "runs/main"
     """The job's run folder."""
+    seed: int = 0
+    """Seed of every training stage (pretraining, BC, residual PPO and SB3: initial weights, samplers, action
+    sampling). The demonstrations, the probes' sequences and the final evaluation's initial conditions do not
+    depend on it, so that runs of different seeds learn from the same data and are compared on the same
+    conditions, episode by episode."""
     tasks: list[str] = field(default_factory=lambda: ["LiftBottle"])
     """Tasks, each one end to end: the built-ins or any registered with an expert (``envs.register_task``)."""
     episodes: int = 60
@@ -124,7 +129,7 @@ def plan(args: Args) -> list[tuple[str, Callable[[Any], Any], Any]]:
         stages.append((name, pretrain.main, load_preset(
             pretrain.Args, args.pretrain_preset, preset=args.pretrain_preset, stage=n, data=str(data), out=str(folder),
             encoder=None if init is None else str(init), steps=args.stage1_steps if n == 1 else args.stage2_steps,
-            ablation=ablation, window_length=window_length, threads=args.threads, **trains)))
+            ablation=ablation, window_length=window_length, seed=args.seed, threads=args.threads, **trains)))
 
     pretraining("stage1", 1, stage1, None)
     pretraining("stage2", 2, out / "encoder" / "stage2", stage1)
@@ -146,7 +151,7 @@ def plan(args: Args) -> list[tuple[str, Callable[[Any], Any], Any]]:
             stages.append((f"bc-{task}-{folder}", bc.main, load_preset(
                 bc.Args, args.bc_preset, preset=args.bc_preset, variant=variant, task=task, data=str(data),
                 out=str(out / task / "bc" / folder), encoder=None if encoder is None else str(encoder),
-                steps=args.bc_steps, threads=args.threads, **trains)))
+                steps=args.bc_steps, seed=args.seed, threads=args.threads, **trains)))
         stages.append((f"probe-{task}", probe.main, probe.Args(
             task=task, out=str(out / task / "probe"), encoder=str(encoders["act-vt-muse"]), episodes=args.probe_episodes,
             policy=str(out / task / "bc" / "act-visuotactile") if "act-visuotactile" in args.variants else None,
@@ -155,10 +160,10 @@ def plan(args: Args) -> list[tuple[str, Callable[[Any], Any], Any]]:
         stages.append((f"rl-{task}", rl.main, load_preset(rl.Args, args.rl_preset, base={
             "policy": str(out / task / "bc" / "act-vt-muse"), "task": task, "frames": args.rl_frames,
             "out": str(out / task / "rl"), "preset": args.rl_preset},
-            episodes=args.rl_eval_episodes, threads=args.threads, **trains)))
+            episodes=args.rl_eval_episodes, seed=args.seed, threads=args.threads, **trains)))
         stages.append((f"sb3-{task}", sb3_baseline.main, load_preset(sb3_baseline.Args, sb3_baseline.Args.preset, base={
             "task": task, "encoder": str(encoders["act-vt-muse"]), "frames": args.sb3_frames, "out": str(out / task / "sb3"),
-            "image_size": args.image_size, "tactile_shape": args.tactile_shape}, **trains)))
+            "image_size": args.image_size, "tactile_shape": args.tactile_shape}, seed=args.seed, **trains)))
     stages.append(("compare", compare.main, compare.Args(
         root=str(out), tasks=args.tasks, out=str(out / "report"), episodes=args.eval_episodes, videos=args.videos,
         workers=args.eval_workers, ablations=args.encoder_ablations, **device)))

@@ -98,3 +98,16 @@ def test_the_paper_preset_runs_every_built_in_task_end_to_end_on_the_paper_prese
         assert (rl.task, rl.frames, rl.num_envs, rl.policy) == (task, 2_000_000, 16, bc.out)
         assert (stages[f"probe-{task}"].task, stages[f"sb3-{task}"].task) == (task, task)
         envs.make_env(task).close()  # the name resolves to a task that builds
+
+
+def test_the_seed_reaches_every_training_stage_and_nothing_else(tmp_path):
+    """``--seed`` seeds pretraining, BC, residual PPO and SB3; the demonstrations, the probes' sequences and the
+    evaluation's conditions stay those of seed 0, so that runs of two seeds are paired."""
+    base = {name: a for name, _, a in pipeline.plan(pipeline.Args(out=str(tmp_path), tasks=["LiftBottle"]))}
+    seeded = {name: a for name, _, a in pipeline.plan(pipeline.Args(out=str(tmp_path), tasks=["LiftBottle"], seed=7))}
+    trained = [n for n in seeded if n.startswith(("stage", "bc-", "rl-", "sb3-"))]
+    assert len(trained) == 7  # two stages, three BC variants, RL and SB3
+    for name in trained:
+        assert (base[name].seed, seeded[name].seed) == (0, 7), name
+    for name in set(seeded) - set(trained):
+        assert seeded[name] == base[name], name  # collect, probe, compare: untouched
