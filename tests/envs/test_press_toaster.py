@@ -1,16 +1,17 @@
 """Task-specific tests of PressToaster v1: the latch (a catch that holds a lever pressed past it),
 the short press that springs back, the over-press that jams, the one stroke, the click as a drop in the pad's
-force, the camera that does not show the latch, and the dense reward."""
+force, the camera that does not show the latch, and the dense reward (against its formula)."""
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 import pytest
 
 import envs  # noqa: F401  (sets MUJOCO_GL before anything renders)
 from envs.experts.base import ScriptedExpert
 from envs.experts.press_toaster import GRIP, HOVER, LIFT, PAD_GAP, PressToasterExpert
-from envs.tasks.press_toaster import HAND_QUAT, KNOB_RADIUS, OVERTRAVEL, PressToasterEnv
+from envs.tasks.press_toaster import CATCH_IN, HAND_QUAT, KNOB_RADIUS, OVERTRAVEL, PressToasterEnv
 from tests.envs.dense_episode import expert_dense_rewards
 
 LATCH_MM = 18.0
@@ -120,6 +121,43 @@ def test_dense_reward_rises_with_the_press_and_is_zero_once_jammed():
     assert rewards[len(rewards) // 2] > rewards[0]
     dense.jammed = True
     assert dense._dense_reward() == 0.0
+    dense.close()
+
+
+def _touching(env, a: int, b: int) -> bool:
+    """Whether geoms ``a`` and ``b`` are in contact, read from MuJoCo's contact list."""
+    return any({g1, g2} == {a, b} for g1, g2 in env.data.contact.geom[: env.data.ncon].tolist())
+
+
+def test_dense_reward_follows_its_formula_at_every_step():
+    """Every step of an expert episode before its success (which earns 1), the reward is the docstring's
+    ``0.2 exp(-d / 0.03) + 0.2 press + 0.4 clip(q / latch_depth, 0, 1) + 0.2 latched``, each term computed from
+    the model by name (the knob's top, the lever's and the catch's joints, the contact list); each term takes its
+    values on the way."""
+    dense = PressToasterEnv(rgb=False, reward_type="dense", tactile_noise_std=0.0)
+    obs, _ = dense.reset(seed=0, options={"hidden": {"latch_depth_mm": LATCH_MM}})
+    m, d = dense.model, dense.data
+    qpos = {name: m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)] for name in ("lever", "catch")}
+    knob = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "knob")
+    lever = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "lever")
+    pads = [dense.pads[side].geom_id for side in ("left", "right")]
+    ex = PressToasterExpert(dense, noise=0.0)
+    ex.reset()
+    seen = set()
+    for _ in range(100):
+        obs, reward, terminated, _, _ = dense.step(ex(obs))
+        top = d.xpos[lever] + [0.0, 0.0, KNOB_RADIUS]
+        press = any(_touching(dense, knob, pad) for pad in pads)
+        q = d.qpos[qpos["lever"]]
+        latched = q >= 1e-3 * LATCH_MM - 0.0015 and d.qpos[qpos["catch"]] > CATCH_IN
+        expected = (0.2 * np.exp(-np.linalg.norm(d.geom_xpos[pads[0]] - top) / 0.03) + 0.2 * press
+                    + 0.4 * np.clip(q / (1e-3 * LATCH_MM), 0.0, 1.0) + 0.2 * latched)
+        if terminated:  # success: the sparse 1
+            break
+        assert reward == pytest.approx(expected, abs=1e-12)
+        seen |= {("press", press), ("latched", latched), ("depth", 0.0 < q < 1e-3 * LATCH_MM)}
+    assert terminated and reward == 1.0
+    assert seen >= {("press", True), ("press", False), ("latched", True), ("latched", False), ("depth", True)}
     dense.close()
 
 

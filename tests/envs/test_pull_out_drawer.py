@@ -3,6 +3,7 @@ invisible, felt as slip in the shear), the pinch's holding force, the over-squee
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -116,4 +117,35 @@ def test_success_and_dense_reward():
     rewards = expert_dense_rewards(env, expert, obs, 120)
     assert env.opening >= OPEN_TARGET and env._grasped() and not env.over_squeezed
     assert 0.8 < max(rewards[:-1]) < 1.0  # 0.2 reach + 0.2 grasp + 0.6 x nearly open, before success
+    env.close()
+
+
+def test_dense_reward_follows_its_formula_at_every_step():
+    """Every step of an expert episode before its success (which earns 1), the reward is the docstring's
+    ``0.2 exp(-d / 0.03) + 0.2 grasp + 0.6 grasp clip(opening / 0.06, 0, 1)``, the grasp read from MuJoCo's
+    contact list and the opening from the drawer's joint by name; 0 once over-squeezed."""
+    env = PullOutDrawerEnv(rgb=False, reward_type="dense", tactile_noise_std=0.0)
+    m, d = env.model, env.data
+    handle = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "handle")
+    slide = m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "drawer")]
+    pads = {env.pads[side].geom_id for side in ("left", "right")}
+    expert = envs.make_expert(env, noise=0.1, seed=2)  # the collection's noise (the expert is tuned at it)
+    obs, _ = env.reset(seed=2)
+    expert.reset()
+    seen = set()
+    for _ in range(120):
+        obs, reward, terminated, truncated, info = env.step(expert(obs))
+        if terminated:
+            break
+        touching = {g2 if g1 == handle else g1 for g1, g2 in d.contact.geom[: d.ncon].tolist() if handle in (g1, g2)}
+        grasp = pads <= touching
+        opened = np.clip(d.qpos[slide] / 0.06, 0.0, 1.0)
+        reach = np.exp(-np.linalg.norm(env.hand_pos - d.geom_xpos[handle]) / 0.03)
+        assert reward == pytest.approx(0.2 * reach + 0.2 * grasp + 0.6 * grasp * opened, abs=1e-12)
+        seen |= {("grasp", grasp), ("open", 0.0 < opened < 1.0)}
+    assert terminated and info["is_success"] and reward == 1.0
+    assert env.opening >= OPEN_TARGET and env._grasped() and not env.over_squeezed
+    assert seen == {("grasp", True), ("grasp", False), ("open", True), ("open", False)}
+    env.over_squeezed = True
+    assert env._dense_reward() == 0.0
     env.close()
