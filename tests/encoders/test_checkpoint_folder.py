@@ -168,7 +168,7 @@ def test_a_failing_writer_beside_aborts_the_publish(tmp_path):
 def test_publish_folder_replaces_or_keeps(tmp_path):
     with publish_folder(tmp_path / "out") as tmp:
         (tmp / "a").write_text("first")
-    with pytest.raises(RuntimeError):
+    with pytest.raises(RuntimeError, match="killed"):
         with publish_folder(tmp_path / "out") as tmp:
             (tmp / "a").write_text("second")
             raise RuntimeError("killed")

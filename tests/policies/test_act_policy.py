@@ -298,7 +298,7 @@ def test_temporal_ensembler_against_hand_computation(coeff):
     chunks = [torch.randn(2, 4, 7, dtype=torch.float64) for _ in range(11)]
     ensembler = TemporalEnsembler(coeff, chunk_size=4)
     got = [ensembler.update(c) for c in chunks]
-    for step, (a, b) in enumerate(zip(got, _ensemble_by_hand(chunks, coeff))):
+    for step, (a, b) in enumerate(zip(got, _ensemble_by_hand(chunks, coeff), strict=True)):
         torch.testing.assert_close(a, b, rtol=1e-12, atol=1e-12, msg=f"step {step}")
     ensembler.reset()
     assert torch.equal(ensembler.update(chunks[5]), chunks[5][:, 0])
@@ -318,7 +318,7 @@ def test_policy_temporal_ensembling():
     sequence = [observations(policy.config, 2, seed=s) for s in range(7)]
     chunks = [policy.predict_chunk(obs) for obs in sequence]
     got = [policy.select_action(obs) for obs in sequence]
-    for a, b in zip(got, _ensemble_by_hand([c.double() for c in chunks], 0.01)):
+    for a, b in zip(got, _ensemble_by_hand([c.double() for c in chunks], 0.01), strict=True):
         torch.testing.assert_close(a, b.float(), rtol=1e-6, atol=1e-6)
     policy.reset()
     assert torch.equal(policy.select_action(sequence[3]), chunks[3][:, 0])

@@ -34,15 +34,17 @@ def test_the_preset_gives_the_defaults_and_flags_override_them(preset):
 
 def test_help_shows_the_presets_values(preset, capsys, monkeypatch):
     monkeypatch.setenv("COLUMNS", "200")  # one line per flag
-    with pytest.raises(SystemExit):
+    with pytest.raises(SystemExit) as exit:
         parse_args(Args, ["--preset", preset, "--help"])
+    assert exit.value.code == 0
     text = capsys.readouterr().out
     assert "Training steps. (default: 70)" in text and "--task STR" in text
 
 
-def test_a_missing_required_flag_and_an_unknown_preset_key_are_errors(preset, tmp_path):
-    with pytest.raises(SystemExit):
+def test_a_missing_required_flag_and_an_unknown_preset_key_are_errors(preset, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit:
         parse_args(Args, ["--preset", preset])
+    assert exit.value.code == 2 and "--task" in capsys.readouterr().err
     bad = tmp_path / "bad.toml"
     bad.write_text("step = 1\n")
     with pytest.raises(ValueError, match=r"unknown keys \['step'\]"):
