@@ -68,6 +68,28 @@ def test_each_record_is_the_direct_episode_of_its_seed_and_the_result_says_what_
     assert returns_vary(result)
 
 
+def test_the_workers_run_the_policy_as_asked(policy_dir, monkeypatch):
+    """``amp``, ``tf32`` and ``execution`` reach the worker's episodes: the record equals the episode loop run
+    directly with the policy executing one action per chunk under bfloat16, and differs when either is left out;
+    the worker sets TF32 as asked (one worker: this process)."""
+    import vtrl.evaluation
+
+    from vtrl.policies import Execution
+
+    tf32 = []
+    monkeypatch.setattr(vtrl.evaluation, "set_tf32", tf32.append)
+    execution = Execution(n_action_steps=1)
+    result = evaluate(policy_dir, episodes=1, workers=1, amp="bf16", tf32=True, execution=execution)
+    assert tf32 == [True]
+    env = envs.make_env("InsertHDMI", **RunInfo.read(policy_dir).env)
+    actor = PolicyActor(load_policy(policy_dir, execution), "InsertHDMI", amp="bf16")
+    assert result["episodes"] == [envs.run_episode(env, actor, EVAL_SEED_BASE, reset=actor.reset).record()]
+    assert returns_vary(result)
+    for left_out in ({"amp": "none"}, {"execution": None}):
+        other = evaluate(policy_dir, episodes=1, workers=1, **{"amp": "bf16", "execution": execution, **left_out})
+        assert other["episodes"] != result["episodes"], left_out
+
+
 def test_videos_need_a_folder(policy_dir):
     with pytest.raises(ValueError, match="video_dir"):
         evaluate(policy_dir, episodes=1, workers=1, videos=1)
