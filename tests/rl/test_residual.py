@@ -2,9 +2,11 @@
 and loads exactly (no pickle)."""
 
 import functools
+import re
 
 import pytest
 import torch
+from torch import nn
 from torchrl.envs import SerialEnv, TransformedEnv
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
@@ -18,6 +20,7 @@ from vtrl.transforms import BaseActionTransform
 from vtrl.transforms.episode_state import EpisodeStateTransform
 
 from ..vtrl.dense_reward import returns_vary, save_dense
+from ..policies.tiny_act import tiny_policy
 from .conftest import TASK
 from envs import PROPRIO_DIM
 
@@ -104,8 +107,6 @@ def test_a_cloned_residual_env_transform_leaves_the_training_env_alone(bc_dir, t
 
 
 def test_the_base_must_execute_chunks():
-    from ..policies.tiny_act import tiny_policy
-
     with pytest.raises(ValueError, match="temporal_ensembling"):
         BaseActionTransform(tiny_policy("act-vision", temporal_ensembling=True))
 
@@ -202,7 +203,7 @@ def test_the_statistics_fold_in_batches_of_any_shape_and_normalise_actor_and_cri
     assert agent.critic_net.inputs is inputs  # one normaliser for both
     # The critic is its MLP on the normalised state (clipped to +-10) and the base action as it is.
     x_vt, x_p, base = torch.randn(6, 3) * 4 + 1, torch.randn(6, 2), torch.rand(6, 4) * 2 - 1
-    x_p[0] = 1e3  # far outside the statistics: clipped
+    x_p[0], x_p[1] = 1e3, -1e3  # far outside the statistics: clipped, above and below
     state = (torch.cat([x_vt, x_p], -1) - inputs.mean) / (inputs.var + 1e-8).sqrt()
     expected = agent.critic_net.mlp(torch.cat([state.clamp(-10, 10), base], -1))
     torch.testing.assert_close(agent.critic_net(x_vt, x_p, base), expected, rtol=0, atol=0)
@@ -220,3 +221,37 @@ def test_load_tensors_names_what_does_not_fit():
     other = _small_agent(hidden_sizes=(8,))
     other.load_tensors({k: v + 1 for k, v in agent.tensors().items()})
     assert all(torch.equal(v, agent.tensors()[k] + 1) for k, v in other.tensors().items())
+
+
+def test_the_config_refuses_empty_or_zero_widths_and_a_scale_that_is_not_positive():
+    for widths in ((), (8, 0)):
+        with pytest.raises(ValueError, match=rf"^hidden_sizes must be positive widths, got {re.escape(str(widths))}$"):
+            ResidualConfig(hidden_sizes=widths)
+    for scale in (0.0, -0.1):
+        with pytest.raises(ValueError, match=rf"^residual_scale must be > 0, got {scale}$"):
+            ResidualConfig(residual_scale=scale)
+    config = ResidualConfig(hidden_sizes=[1, 2], residual_scale=1e-6, vt_feature_dim=3, proprio_dim=2, action_dim=4)
+    assert config.hidden_sizes == (1, 2) and config.input_dim == 9  # the smallest valid ones
+    assert config.to_dict()["hidden_sizes"] == [1, 2] and ResidualConfig(**config.to_dict()) == config
+
+
+def test_the_networks_have_the_configured_widths_and_the_actor_starts_at_zero_with_its_sigma():
+    agent = _small_agent(hidden_sizes=(8, 5), log_std_init=-1.5)
+    for mlp, out in ((agent.actor_net.mlp, 4), (agent.critic_net.mlp, 1)):
+        layers = list(mlp)
+        assert [tuple(m.weight.shape) for m in layers if isinstance(m, nn.Linear)] == [(8, 9), (5, 8), (out, 5)]
+        assert [type(m) for m in layers if not isinstance(m, nn.Linear)] == [nn.Tanh, nn.Tanh]
+    assert not agent.actor_net.mlp[-1].weight.any() and not agent.actor_net.mlp[-1].bias.any()
+    assert agent.critic_net.mlp[-1].weight.any()  # the critic starts random
+    loc, scale = agent.actor_net(torch.randn(6, 3), torch.randn(6, 2), torch.rand(6, 4) * 2 - 1)
+    assert not loc.any() and torch.equal(scale, torch.tensor(-1.5).exp().expand(6, 4))
+
+
+def test_an_agent_for_a_base_takes_its_sizes_and_the_given_settings():
+    base = tiny_policy("act-vt-muse", proprio_dim=5, action_dim=3)  # its vt_feature_dim: 24
+    config = ResidualAgent.for_base(base).config
+    assert (config.vt_feature_dim, config.proprio_dim, config.action_dim) == (24, 5, 3)
+    assert config.hidden_sizes == ResidualConfig().hidden_sizes
+    config = ResidualAgent.for_base(base, ResidualConfig(hidden_sizes=(8,), residual_scale=0.3), 16).config
+    assert (config.vt_feature_dim, config.proprio_dim, config.action_dim) == (16, 5, 3)
+    assert config.hidden_sizes == (8,) and config.residual_scale == 0.3
