@@ -14,7 +14,7 @@ from vtrl.evaluation import evaluate, load_policy
 from vtrl.policies import ACTPolicy
 from vtrl.rl import ResidualAgent, ResidualConfig, ResidualPolicy, make_rl_env
 from vtrl.rl.env import make_task_env
-from vtrl.rl.residual import BASE_FOLDER
+from vtrl.rl.residual import BASE_FOLDER, OBSERVATION_KEYS
 from vtrl.run_info import RunInfo
 from vtrl.transforms import BaseActionTransform
 from vtrl.transforms.episode_state import EpisodeStateTransform
@@ -255,3 +255,23 @@ def test_an_agent_for_a_base_takes_its_sizes_and_the_given_settings():
     config = ResidualAgent.for_base(base, ResidualConfig(hidden_sizes=(8,), residual_scale=0.3), 16).config
     assert (config.vt_feature_dim, config.proprio_dim, config.action_dim) == (16, 5, 3)
     assert config.hidden_sizes == (8,) and config.residual_scale == 0.3
+
+
+def test_the_actor_samples_the_residual_with_its_log_prob_and_the_critic_writes_the_value():
+    """What PPO reads: ``residual`` ~ N(loc, scale), its log-prob under that Gaussian in ``residual_log_prob``
+    (summed over the action's dimensions), ``action`` the base plus the scaled residual, ``state_value``."""
+    from tensordict import TensorDict
+
+    agent = _small_agent(residual_scale=0.5)
+    torch.nn.init.normal_(agent.actor_net.mlp[-1].weight)  # a state-dependent mean
+    obs = TensorDict({"vt_feature": torch.randn(6, 3), "proprio": torch.randn(6, 2),
+                      "base_action": torch.rand(6, 4) - 0.5}, batch_size=[6])
+    with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+        td = agent.policy(obs.clone())
+        value = agent.critic(obs.clone())["state_value"]
+    loc, scale = agent.actor_net(obs["vt_feature"], obs["proprio"], obs["base_action"])
+    assert torch.equal(td["loc"], loc) and torch.equal(td["scale"], scale) and not torch.equal(td["residual"], loc)
+    expected = torch.distributions.Normal(loc, scale).log_prob(td["residual"]).sum(-1)
+    torch.testing.assert_close(td["residual_log_prob"], expected)
+    assert torch.equal(td["action"], (obs["base_action"] + 0.5 * td["residual"]).clamp(-1, 1))
+    assert value.shape == (6, 1) and torch.equal(value, agent.critic_net(*(obs[k] for k in OBSERVATION_KEYS)))
