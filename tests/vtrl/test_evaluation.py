@@ -90,6 +90,18 @@ def test_the_workers_run_the_policy_as_asked(policy_dir, monkeypatch):
         assert other["episodes"] != result["episodes"], left_out
 
 
+def test_the_actor_is_reset_at_each_episode_start(policy_dir, monkeypatch):
+    """A policy's episode state (its chunk queue, its ensembler's history, the VT-MUSE transform's frames) must not
+    carry over: the worker resets the actor after each ``env.reset`` and before the episode's first action."""
+    events = []
+    reset, call = PolicyActor.reset, PolicyActor.__call__
+    monkeypatch.setattr(PolicyActor, "reset", lambda self: events.append("reset") or reset(self))
+    monkeypatch.setattr(PolicyActor, "__call__", lambda self, obs: events.append("act") or call(self, obs))
+    result = evaluate(policy_dir, episodes=2, workers=1)
+    first, second = (e["length"] for e in result["episodes"])
+    assert events == ["reset", *["act"] * first, "reset", *["act"] * second]
+
+
 def test_videos_need_a_folder(policy_dir):
     with pytest.raises(ValueError, match="video_dir"):
         evaluate(policy_dir, episodes=1, workers=1, videos=1)
