@@ -82,7 +82,7 @@ def test_publishing_is_atomic_and_refuses_to_overwrite(tmp_path, episode_files):
     assert not unfinished(out)
     with pytest.raises(DatasetError, match="exists already"):
         build(tmp_path, files)
-    with pytest.raises(DatasetError, match="no episodes to write"):
+    with pytest.raises(DatasetError, match="^no episodes to write: collect or convert at least one episode$"):
         build_dataset([], tmp_path / "ds3", ["A"])
     broken = [files[0], tmp_path / "missing.npz"]
     with pytest.raises(FileNotFoundError, match="missing.npz"):
