@@ -2,6 +2,7 @@
 
 import hashlib
 import json
+import re
 import shutil
 
 import numpy as np
@@ -296,12 +297,25 @@ def test_features_are_read_from_the_data(tmp_path):
     np.testing.assert_array_equal(ds.td["action"][3:].numpy(), read_episode(files[1])[0]["action"])
 
 
-def test_episodes_with_different_features_are_refused(tmp_path, episode_files):
+def test_episodes_with_different_features_shapes_or_an_unlisted_task_are_refused(tmp_path, episode_files):
+    """Each refusal names the episode file and what differs from the first episode (or the task list)."""
+    first = episode_files[0][0]
     steps = make_steps(3, seed=9)
     steps.pop("tactile_shear_left")
     odd = write_episode(tmp_path / "odd.npz", steps, "A", 9)
-    with pytest.raises(DatasetError, match="every episode of a dataset must have the same"):
-        build(tmp_path, [episode_files[0][0], odd])
+    features = sorted(make_steps(1, seed=0))
+    with pytest.raises(DatasetError, match=re.escape(
+            f"{odd}: has the features {sorted(steps)}, the first episode {features}; every episode of a dataset must "
+            "have the same ones")):
+        build(tmp_path, [first, odd])
+    wide = write_episode(tmp_path / "wide.npz", make_steps(3, seed=9, image=6), "A", 9)
+    with pytest.raises(DatasetError, match=re.escape(f"{wide}: rgb has shape (6, 6, 3) per step, the first episode "
+                                                     "(8, 8, 3)")):
+        build(tmp_path, [first, wide])
+    other = write_episode(tmp_path / "other.npz", make_steps(3, seed=9), "C", 9)
+    with pytest.raises(DatasetError, match=re.escape(f"{other}: task 'C' is not in the task list ['A', 'B']")):
+        build(tmp_path, [first, other])
+    assert not (tmp_path / "ds").exists()
 
 
 def test_a_format_1_dataset_still_opens(tmp_path, episode_files):
