@@ -103,7 +103,7 @@ def test_the_actor_is_reset_at_each_episode_start(policy_dir, monkeypatch):
 
 
 def test_videos_need_a_folder(policy_dir):
-    with pytest.raises(ValueError, match="video_dir"):
+    with pytest.raises(ValueError, match="^videos > 0 needs a video_dir$"):
         evaluate(policy_dir, episodes=1, workers=1, videos=1)
 
 
