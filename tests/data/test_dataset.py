@@ -1,5 +1,6 @@
 """Episode files and datasets: exact round trips, atomic publishing, refusal of damaged data, splits."""
 
+import datetime
 import hashlib
 import json
 import re
@@ -75,6 +76,18 @@ def test_dataset_round_trip_is_exact(tmp_path, episode_files):
         assert (ds.td["task_id"][rows] == ("AAABB"[i] == "B")).all()
         start += n
     assert ds.meta["note"] == "test" and ds.meta["episodes"][1]["success"] is False
+
+
+def test_the_episode_table_holds_each_file_s_task_seed_rows_success_and_hidden_values(tmp_path):
+    files = [write_episode(tmp_path / "a.npz", make_steps(3, seed=0), "B", 42, hidden={"mass": 1.5}),
+             write_episode(tmp_path / "b.npz", make_steps(2, seed=1), "A", 7)]
+    before = datetime.datetime.now(datetime.timezone.utc).replace(microsecond=0)
+    ds = open_dataset(build(tmp_path, files))
+    assert sorted((e.__dict__ for e in ds.episodes()), key=lambda e: e["episode"]) == [
+        {"episode": 0, "task": "B", "seed": 42, "start": 0, "length": 3, "success": True, "hidden": {"mass": 1.5}},
+        {"episode": 1, "task": "A", "seed": 7, "start": 3, "length": 2, "success": True, "hidden": {}}]
+    created = datetime.datetime.strptime(ds.meta["created"], "%Y-%m-%dT%H:%M:%S%z")  # when it was built
+    assert before <= created <= datetime.datetime.now(datetime.timezone.utc)
 
 
 def test_publishing_is_atomic_and_refuses_to_overwrite(tmp_path, episode_files):
