@@ -275,3 +275,17 @@ def test_the_actor_samples_the_residual_with_its_log_prob_and_the_critic_writes_
     torch.testing.assert_close(td["residual_log_prob"], expected)
     assert torch.equal(td["action"], (obs["base_action"] + 0.5 * td["residual"]).clamp(-1, 1))
     assert value.shape == (6, 1) and torch.equal(value, agent.critic_net(*(obs[k] for k in OBSERVATION_KEYS)))
+
+
+def test_the_base_executes_as_asked_and_temporal_ensembling_is_refused():
+    from vtrl.policies import Execution
+
+    base = tiny_policy("act-vt-muse", vt_feature_dim=16)
+    policy = ResidualPolicy(base, ResidualAgent.for_base(base, vt_feature_dim=16))
+    assert policy.with_execution(Execution(n_action_steps=2)) is policy
+    assert policy.execution() == base.execution() == {"n_action_steps": 2, "temporal_ensembling": False}
+    with pytest.raises(ValueError, match=r"^temporal ensembling: an RL-tuned policy's base runs in "
+                                         r"BaseActionTransform, which executes action chunks; choose its execution "
+                                         r"with n_action_steps instead$"):
+        policy.with_execution(Execution(n_action_steps=1, temporal_ensembling=True))
+    assert policy.execution()["temporal_ensembling"] is False
