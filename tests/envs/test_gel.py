@@ -94,6 +94,9 @@ def test_winkler_solve_balances_the_force_and_bottoms_out():
     flat = winkler_depth(np.zeros((10, 10), np.float32), 1e6, 0.125, 1.0, 4.0)
     assert np.all(flat == 4.0)  # bottomed out
     assert not winkler_depth(gap, 0.0, 0.125, 0.15, 4.0).any()
+    # Gaps of any float dtype and layout (the kernel reads contiguous float32): the same solve.
+    for other in (gap.astype(np.float64), np.asfortranarray(gap)):
+        np.testing.assert_array_equal(winkler_depth(other, 5.0, 0.125, 0.15, 4.0), d)
 
 
 def contact_change(img, blank, depth):
