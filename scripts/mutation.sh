@@ -28,7 +28,9 @@ declare -A TESTS=(
   [vtrl/data/samplers.py]="tests/data/test_samplers.py"
   [vtrl/evaluation.py]="tests/vtrl/test_evaluation.py"
   [vtrl/report.py]="tests/vtrl/test_report.py tests/vtrl/test_comparison.py"
-  [envs/tactile.py]="tests/envs/test_tactile.py tests/envs/test_gel.py"
+  # the Python part of the sensor only: mutmut cannot mutate the C kernel (envs/_sensor.c)
+  [envs/tactile.py]="tests/envs/test_tactile.py tests/envs/test_gel.py tests/envs/test_sensor_kernel.py"
+  [envs/shear.py]="tests/envs/test_shear.py tests/envs/test_tactile.py"
 )
 
 modules=("$@")
