@@ -10,11 +10,12 @@ from torch import nn
 from torchrl.envs import SerialEnv, TransformedEnv
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
+from encoders.checkpoint import write_checkpoint
 from vtrl.evaluation import evaluate, load_policy
 from vtrl.policies import ACTPolicy
 from vtrl.rl import ResidualAgent, ResidualConfig, ResidualPolicy, make_rl_env
 from vtrl.rl.env import make_task_env
-from vtrl.rl.residual import BASE_FOLDER, OBSERVATION_KEYS
+from vtrl.rl.residual import BASE_FOLDER, CHECKPOINT_KIND, OBSERVATION_KEYS
 from vtrl.run_info import RunInfo
 from vtrl.transforms import BaseActionTransform
 from vtrl.transforms.episode_state import EpisodeStateTransform
@@ -152,6 +153,17 @@ def test_a_corrupted_residual_checkpoint_is_refused(bc_dir, tmp_path):
         ResidualPolicy.from_pretrained(folder)
 
 
+def test_weights_that_do_not_fit_their_config_are_refused_naming_the_checkpoint(bc_dir, tmp_path):
+    base = ACTPolicy.from_pretrained(bc_dir)
+    agent = ResidualAgent.for_base(base, vt_feature_dim=16)
+    tensors = agent.tensors()
+    del tensors["critic.0.bias"]
+    folder = write_checkpoint(tmp_path / "p", CHECKPOINT_KIND, agent.config.to_dict(), tensors,
+                              beside=[lambda tmp: base.save_pretrained(tmp / BASE_FOLDER)])
+    with pytest.raises(ValueError, match=rf"^{re.escape(str(folder))}: the weights do not fit the residual agent"):
+        ResidualPolicy.from_pretrained(folder)
+
+
 def test_missing_observations_are_named(bc_dir):
     base = ACTPolicy.from_pretrained(bc_dir)
     policy = ResidualPolicy(base, ResidualAgent.for_base(base, vt_feature_dim=16))
@@ -277,11 +289,12 @@ def test_the_actor_samples_the_residual_with_its_log_prob_and_the_critic_writes_
     assert value.shape == (6, 1) and torch.equal(value, agent.critic_net(*(obs[k] for k in OBSERVATION_KEYS)))
 
 
-def test_the_base_executes_as_asked_and_temporal_ensembling_is_refused():
+def test_the_base_is_frozen_executes_as_asked_and_temporal_ensembling_is_refused():
     from vtrl.policies import Execution
 
     base = tiny_policy("act-vt-muse", vt_feature_dim=16)
     policy = ResidualPolicy(base, ResidualAgent.for_base(base, vt_feature_dim=16))
+    assert not any(p.requires_grad for p in policy.base.parameters())  # the base is frozen
     assert policy.with_execution(Execution(n_action_steps=2)) is policy
     assert policy.execution() == base.execution() == {"n_action_steps": 2, "temporal_ensembling": False}
     with pytest.raises(ValueError, match=r"^temporal ensembling: an RL-tuned policy's base runs in "
