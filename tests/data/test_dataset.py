@@ -3,6 +3,7 @@
 import datetime
 import hashlib
 import json
+import os
 import re
 import shutil
 
@@ -329,6 +330,28 @@ def test_episodes_with_different_features_shapes_or_an_unlisted_task_are_refused
     with pytest.raises(DatasetError, match=re.escape(f"{other}: task 'C' is not in the task list ['A', 'B']")):
         build(tmp_path, [first, other])
     assert not (tmp_path / "ds").exists()
+
+
+def test_an_episode_file_holding_a_pickle_is_refused_unread(tmp_path, episode_files):
+    """An object array (a pickle, which runs code when loaded) in a later episode file: refused, never unpickled."""
+    ran = tmp_path / "the pickle ran"
+    steps = make_steps(3, seed=9)
+    steps["action"] = np.array([_Runs(ran)], dtype=object)
+    evil = tmp_path / "evil.npz"
+    np.savez(evil, **steps, task="A", seed=9)
+    with pytest.raises(ValueError, match="allow_pickle=False"):
+        build(tmp_path, [episode_files[0][0], evil])
+    assert not ran.exists() and not (tmp_path / "ds").exists()
+
+
+class _Runs:
+    """Unpickled, makes the folder ``path``."""
+
+    def __init__(self, path):
+        self.path = str(path)
+
+    def __reduce__(self):
+        return os.mkdir, (self.path,)
 
 
 def test_a_format_1_dataset_still_opens(tmp_path, episode_files):
