@@ -1,5 +1,6 @@
 """Tactile physics: contact, force, location, orientation and side of the imprint; the shading model."""
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -7,6 +8,7 @@ import envs
 from envs.base import ASSETS
 from envs.gel_shading import MARKER_ALPHA, GelShader, no_contact_image
 from envs.rotations import rotvec_to_quat
+from envs.tactile import GelPads, GelPadSensor
 
 from tests.envs.scene_env import SceneEnv
 
@@ -81,6 +83,38 @@ def test_harder_grip_indents_deeper_and_balances_the_force(tmp_path):
     assert (depths[0] > 0.2).all(), depths  # millimetre scale
     assert (np.diff(depths, axis=0) > 0.1).all(), depths
     assert (depths < 4.0).all(), depths  # never through the 4 mm gel
+
+
+@pytest.mark.parametrize("cone", ["elliptic", "pyramidal"])
+def test_each_pad_s_force_is_the_normal_force_of_its_contacts_and_its_partner_the_body_pressing(tmp_path, cone):
+    """``GelPads.capture`` under either friction cone: each pad's normal force is the sum of MuJoCo's contact normal
+    forces (``mj_contactForce``) over the pad's contacts, and its partner the block squeezed between the pads."""
+    env = ProbeEnv(tmp_path, (0.005, 0.015, 0.005), (0.0, 0.0, 0.0))
+    env.model.opt.cone = getattr(mujoco.mjtCone, f"mjCONE_{cone.upper()}")
+    gel = GelPads(env.model, list(env.pads.values()))  # reads the cone
+    env.reset(seed=0)
+    hold(env, 0.75, steps=15)
+    mujoco.mj_step(env.model, env.data)  # a physics step: its contacts and their forces belong together
+    gel.capture(env.model, env.data)
+    probe = mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_BODY, "probe")
+    force = np.zeros(6)
+    for pad in env.pads.values():
+        total = 0.0
+        for i in range(env.data.ncon):
+            if pad.geom_id in env.data.contact.geom[i]:
+                mujoco.mj_contactForce(env.model, env.data, i, force)
+                total += force[0]
+        assert total > 1.0 and pad.normal_force == pytest.approx(total, rel=1e-9) and pad.partner_body == probe
+    env.close()
+
+
+def test_pads_of_other_shapes_or_ray_grids_are_refused(tmp_path):
+    model = ProbeEnv(tmp_path, (0.003, 0.003, 0.003), (0.0, 0.0, -0.2)).model
+    left = GelPadSensor(model, "pad_left", -1, (48, 36))  # 0.8 mm rays: a 23 x 18 grid
+    for right in (GelPadSensor(model, "pad_right", 1, (48, 30)), GelPadSensor(model, "pad_right", 1, (48, 36), 0.0)):
+        with pytest.raises(ValueError, match="^all pads of a GelPads must share their shape and ray grid$"):
+            GelPads(model, [left, right])
+    assert GelPads(model, [left, GelPadSensor(model, "pad_right", 1, (48, 36))]).shape == (48, 36)
 
 
 def test_left_only_contact_shows_only_on_the_left(tmp_path):
