@@ -59,6 +59,7 @@ def test_no_contact_gives_zero_indentation_and_background_image(tmp_path):
     env = ProbeEnv(tmp_path, (0.003, 0.003, 0.003), (0.0, 0.0, -0.2))  # probe far below the fingers
     obs, _ = env.reset(seed=0)
     obs = hold(env, 1.0)  # fingers fully closed on nothing
+    assert all(pad.normal_force == 0.0 and pad.partner_body == -1 for pad in env.pads.values())  # no partner
     blank = envs.blank_touch(obs)
     for side in ("left", "right"):
         assert obs[f"tactile_depth_{side}"].shape == (48, 36)
