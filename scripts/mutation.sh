@@ -43,8 +43,17 @@ for module in "${modules[@]}"; do
   fi
   work=${MUTATION_DIR:-/tmp/vtrl-mutation}/${module//\//_}
   rm -rf "$work" && mkdir -p "$work"
-  # the working tree as it is (tracked and untracked, not ignored), without the virtualenv
+  # the working tree as it is (tracked and untracked, not ignored), without the virtualenv, and the sensor's C
+  # extension built from it (git-ignored): without it the tests would import whatever build the virtualenv's
+  # editable install points at, perhaps of another checkout's kernel
   git ls-files -co --exclude-standard -z | grep -zv '^\.venv' | tar -c --null -T - | tar -x -C "$work"
+  so=(envs/_sensor*.so)
+  if [ ! -e "${so[0]}" ] || [ envs/_sensor.c -nt "${so[0]}" ]; then
+    echo "expected envs/_sensor*.so built from envs/_sensor.c here, found ${so[0]} missing or older than the source:" \
+         "run $PY setup.py --quiet build_ext --inplace, then rerun" >&2
+    exit 2
+  fi
+  cp "${so[@]}" "$work/envs/"
   selection=$(printf '    %s\n' $tests)
   # mutants/ holds a copy of every package (the tests import them all); only MODULE is mutated.
   cat >> "$work/pyproject.toml" <<EOF
