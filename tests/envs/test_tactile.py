@@ -62,7 +62,7 @@ def test_no_contact_gives_zero_indentation_and_background_image(tmp_path):
     assert all(pad.normal_force == 0.0 and pad.partner_body == -1 for pad in env.pads.values())  # no partner
     blank = envs.blank_touch(obs)
     for side in ("left", "right"):
-        assert obs[f"tactile_depth_{side}"].shape == (48, 36)
+        assert obs[f"tactile_depth_{side}"].shape == (48, 36) and obs[f"tactile_depth_{side}"].dtype == np.float32
         assert not obs[f"tactile_depth_{side}"].any() and not obs[f"tactile_shear_{side}"].any()
         np.testing.assert_array_equal(obs[f"tactile_{side}"], blank[f"tactile_{side}"])
         np.testing.assert_array_equal(obs[f"tactile_{side}"], no_contact_image((48, 36)))
@@ -116,6 +116,20 @@ def test_pads_of_other_shapes_or_ray_grids_are_refused(tmp_path):
         with pytest.raises(ValueError, match="^all pads of a GelPads must share their shape and ray grid$"):
             GelPads(model, [left, right])
     assert GelPads(model, [left, GelPadSensor(model, "pad_right", 1, (48, 36))]).shape == (48, 36)
+
+
+def test_a_light_touch_under_a_newton_shows_on_both_pads(tmp_path):
+    """Half a newton on each pad (the servo's target 0.3 mm inside the block): a faint imprint that still carries
+    the force (the Winkler law) and names the block as the pads' partner."""
+    env = ProbeEnv(tmp_path, (0.005, 0.015, 0.005), (0.0, 0.0, 0.0))
+    env.reset(seed=0)
+    obs = hold(env, 0.37, steps=15)
+    probe = mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_BODY, "probe")
+    for side, pad in env.pads.items():
+        d = obs[f"tactile_depth_{side}"]
+        assert 0.1 < pad.normal_force < 1.0 and pad.partner_body == probe
+        assert 0.0 < d.max() < 0.1 and pad.stiffness * d.sum() * pad.pixel_area == pytest.approx(pad.normal_force, rel=1e-3)
+    env.close()
 
 
 def test_left_only_contact_shows_only_on_the_left(tmp_path):
