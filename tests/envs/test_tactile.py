@@ -128,7 +128,8 @@ def test_a_light_touch_under_a_newton_shows_on_both_pads(tmp_path):
     for side, pad in env.pads.items():
         d = obs[f"tactile_depth_{side}"]
         assert 0.1 < pad.normal_force < 1.0 and pad.partner_body == probe
-        assert 0.0 < d.max() < 0.1 and pad.stiffness * d.sum() * pad.pixel_area == pytest.approx(pad.normal_force, rel=1e-3)
+        assert 0.0 < d.max() < 0.1
+        assert pad.stiffness * d.sum() * pad.pixel_area == pytest.approx(pad.normal_force, rel=1e-3)
     env.close()
 
 
