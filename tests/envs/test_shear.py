@@ -112,6 +112,23 @@ def test_a_tangential_slide_moves_the_markers_in_the_contact_by_the_slide(tmp_pa
     np.testing.assert_array_equal(obs["tactile_left"], env._shader.render(depth, None, shear))
 
 
+def test_the_right_pad_alone_shows_its_slide(tmp_path):
+    """The flat probe on the right pad, the left pad touching nothing: the right field moves by the slide (a pad
+    without contact leaves only its own field at zero)."""
+    env = ProbeEnv(tmp_path, FLAT)
+    env.reset(seed=0)
+    env.data.mocap_pos[1] = HAND - [0.0, SURFACE_Y - env.half_y - 0.002, 0.0]  # 2 mm off the right gel
+    env.move(dy=-0.0035, steps=5)
+    env.move(steps=5)
+    start = env.data.mocap_pos[1] - env.data.geom_xpos[env.pads["right"].geom_id]
+    obs = env.move(dz=0.001, steps=4)
+    moved = 1000.0 * (env.data.mocap_pos[1] - env.data.geom_xpos[env.pads["right"].geom_id] - start)[2]  # mm
+    inside = obs["tactile_depth_right"] > 0.05
+    assert inside.sum() > 10 and not obs["tactile_depth_left"].any() and not obs["tactile_shear_left"].any()
+    assert moved == pytest.approx(1.0, rel=0.15)
+    np.testing.assert_allclose(obs["tactile_shear_right"][inside][:, 1], moved, atol=0.05)
+
+
 def test_the_field_decays_outside_the_contact(tmp_path):
     env, obs = pressed(tmp_path)
     obs = env.move(dz=0.001, steps=4)

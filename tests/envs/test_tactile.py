@@ -63,6 +63,7 @@ def test_no_contact_gives_zero_indentation_and_background_image(tmp_path):
     blank = envs.blank_touch(obs)
     for side in ("left", "right"):
         assert obs[f"tactile_depth_{side}"].shape == (48, 36) and obs[f"tactile_depth_{side}"].dtype == np.float32
+        assert obs[f"tactile_shear_{side}"].dtype == np.float32
         assert not obs[f"tactile_depth_{side}"].any() and not obs[f"tactile_shear_{side}"].any()
         np.testing.assert_array_equal(obs[f"tactile_{side}"], blank[f"tactile_{side}"])
         np.testing.assert_array_equal(obs[f"tactile_{side}"], no_contact_image((48, 36)))
