@@ -179,3 +179,27 @@ def test_a_slide_beyond_the_stick_limit_slips(tmp_path):
     obs = env.move(dz=-0.0005, steps=2)  # back a little: the gel relaxes from the limit
     inside = obs["tactile_depth_left"] > 0
     assert obs["tactile_shear_left"][inside][:, 1].mean() == pytest.approx(STICK_MM - 0.5, abs=0.1)
+
+
+def _rotation(pad, obs) -> tuple[float, float]:
+    """The left field's rotation about the pad centre (rad, least squares of u = theta (z, -x) over the contact) and
+    its largest displacement (mm)."""
+    inside = obs["tactile_depth_left"] > 0
+    x, z, u = pad.pixel_x[inside], pad.pixel_z[inside], obs["tactile_shear_left"][inside]
+    return float((u[:, 0] @ z - u[:, 1] @ x) / (z @ z + x @ x)), float(np.hypot(u[:, 0], u[:, 1]).max())
+
+
+def test_a_twist_beyond_the_stick_limit_slips_and_the_anchor_turns_with_it(tmp_path):
+    """Twisted 25 degrees, the 8 x 8 mm face's corners would move 2.5 mm: the field peaks at the limit, a rotation
+    of about the limit over the contact's radius; twisted back 5 degrees, the rotation is 5 degrees less (the
+    anchor turned with the slip, about the pad normal)."""
+    env, obs = pressed(tmp_path, BOX)
+    pad = env.pads["left"]
+    obs = env.move(rotvec=(0.0, np.radians(25.0), 0.0), steps=5)
+    held, peak = _rotation(pad, obs)
+    inside = obs["tactile_depth_left"] > 0
+    assert peak == pytest.approx(STICK_MM, abs=1e-3)
+    assert held == pytest.approx(STICK_MM / np.hypot(pad.pixel_x[inside], pad.pixel_z[inside]).max(), abs=0.01)
+    obs = env.move(rotvec=(0.0, np.radians(20.0), 0.0), steps=1)  # back by 5 degrees
+    back, peak = _rotation(pad, obs)
+    assert back == pytest.approx(held - np.radians(5.0), abs=0.01) and peak < STICK_MM - 0.3
