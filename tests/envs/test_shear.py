@@ -139,6 +139,12 @@ def test_the_field_decays_outside_the_contact(tmp_path):
     far = shear[47, 18, 1]
     assert inside > near > far > 0
     assert near / inside == pytest.approx(np.exp(-1.2 / 2.0), abs=0.15)
+    # Down the contact's middle column to the pad's edge (5.5 mm): exp(-dist / 2 mm), the pixel distance in mm at
+    # the pads' mean pitch, all the way out (the table reaches 12 decay lengths).
+    edge, pitch = rows.max(), float(np.mean(env.pads["left"].mm_per_pixel))
+    beyond = np.arange(edge + 1, 48)
+    np.testing.assert_allclose(shear[beyond, 18, 1], shear[edge, 18, 1] * np.exp(-(beyond - edge) * pitch / 2.0),
+                               rtol=1e-3)
 
 
 def test_a_release_resets_the_field_and_a_new_contact_starts_from_zero(tmp_path):
