@@ -80,7 +80,8 @@ def test_the_workers_run_the_policy_as_asked(policy_dir, monkeypatch):
     monkeypatch.setattr(vtrl.evaluation, "set_tf32", tf32.append)
     execution = Execution(n_action_steps=1)
     result = evaluate(policy_dir, episodes=1, workers=1, amp="bf16", tf32=True, execution=execution)
-    assert tf32 == [True]
+    assert tf32 == [True] and result["execution_override"] == {"n_action_steps": 1}
+    assert result["execution"] == {"n_action_steps": 1, "temporal_ensembling": False}
     env = envs.make_env("InsertHDMI", **RunInfo.read(policy_dir).env)
     actor = PolicyActor(load_policy(policy_dir, execution), "InsertHDMI", amp="bf16")
     assert result["episodes"] == [envs.run_episode(env, actor, EVAL_SEED_BASE, reset=actor.reset).record()]
@@ -88,6 +89,13 @@ def test_the_workers_run_the_policy_as_asked(policy_dir, monkeypatch):
     for left_out in ({"amp": "none"}, {"execution": None}):
         other = evaluate(policy_dir, episodes=1, workers=1, **{"amp": "bf16", "execution": execution, **left_out})
         assert other["episodes"] != result["episodes"], left_out
+
+
+def test_the_actor_moves_the_policy_to_its_device():
+    """The meta device stands in for a GPU: the policy's weights and buffers go where the actor runs."""
+    actor = PolicyActor(tiny_policy("act-vision").eval(), "InsertHDMI", device="meta")
+    assert actor.device == torch.device("meta")
+    assert {t.device.type for t in (*actor.policy.parameters(), *actor.policy.buffers())} == {"meta"}
 
 
 def test_the_actor_is_reset_at_each_episode_start(policy_dir, monkeypatch):
