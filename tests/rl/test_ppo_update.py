@@ -10,6 +10,7 @@ import torch
 import torch.nn.functional as F
 from tensordict import TensorDict
 from torch.distributions import Normal
+from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from recipes import rl
 from vtrl.rl.residual import LOG_PROB_KEY, OBSERVATION_KEYS, RESIDUAL_KEY, ResidualAgent, ResidualConfig
@@ -45,8 +46,11 @@ def make_batch(agent: ResidualAgent, first: bool = False, T: int = T) -> TensorD
     actor = copy.deepcopy(agent)
     if first:
         actor.update_statistics(data)
-    with torch.no_grad():
-        actor.actor(data)  # residual, residual_log_prob: sampled
+    # Sampled, whatever the process-wide exploration type is: the actor's default is its mode, at which the
+    # log-prob's gradient in the mean is exactly zero and the step on the actor's weights Adam's noise.
+    with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+        actor.actor(data)  # residual, residual_log_prob
+    assert not torch.equal(data[RESIDUAL_KEY], data["loc"])  # drawn, not the mean
     data[LOG_PROB_KEY] = data[LOG_PROB_KEY] + 0.2 * torch.randn(E, T, generator=g)
     terminated = torch.zeros(E, T, 1, dtype=torch.bool)
     terminated[0, 3] = True
