@@ -179,7 +179,6 @@ class PressToasterEnv(VisuoTactileEnv):
 
     xml_file = "press_toaster.xml"
     workspace_low = np.array([-0.25, -0.25, 0.03])
-    workspace_high = np.array([0.25, 0.25, 0.35])
     ranges = {
         "toaster_x": (-0.03, 0.03),
         "toaster_y": (-0.03, 0.03),

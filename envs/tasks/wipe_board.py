@@ -146,7 +146,6 @@ class WipeBoardEnv(VisuoTactileEnv):
 
     xml_file = "wipe_board.xml"
     workspace_low = np.array([-0.25, -0.25, 0.03])
-    workspace_high = np.array([0.25, 0.25, 0.35])
     ranges = {
         "board_x": (-0.03, 0.03),
         "board_y": (-0.03, 0.03),
