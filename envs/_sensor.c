@@ -133,6 +133,19 @@ static inline float sample_padded(const float *src, int rows, int cols, int marg
 
 #define FAR_MM 1000.0f
 
+/* The smallest of ``n`` (>= 1) values, with 8 running minima (a minimum does not round, so their
+ * order does not matter, and the minima of one chain wait for each other). */
+static float min_of(const float *v, Py_ssize_t n) {
+    float acc[8];
+    for (int j = 0; j < 8; j++) acc[j] = v[0];
+    Py_ssize_t i = 0;
+    for (; i + 8 <= n; i += 8)
+        for (int j = 0; j < 8; j++) acc[j] = v[i + j] < acc[j] ? v[i + j] : acc[j];
+    for (; i < n; i++) acc[0] = v[i] < acc[0] ? v[i] : acc[0];
+    for (int j = 1; j < 8; j++) acc[0] = acc[j] < acc[0] ? acc[j] : acc[0];
+    return acc[0];
+}
+
 /* sum(max(t - g, 0)) over ``n`` gaps, in float32 with 8 running sums (for a bound only). */
 static float volume_below(const float *gap, Py_ssize_t n, float t) {
     float acc[8] = {0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f};
@@ -181,8 +194,7 @@ static double sum_below(const float *gap, Py_ssize_t m, double level, Py_ssize_t
  * exceeds ``volume`` (by a margin far above the float32 sum's rounding, so that the bound is
  * safe). ``work``: n floats of scratch. */
 static float winkler_offset(const float *gap, Py_ssize_t n, double volume, float thickness, float *work) {
-    float g0 = gap[0];
-    for (Py_ssize_t i = 1; i < n; i++) g0 = gap[i] < g0 ? gap[i] : g0;
+    float g0 = min_of(gap, n);
     double cap = (double)g0 + (double)thickness;
     double bound = cap;
     for (int halving = 0; halving < 6; halving++) {
@@ -191,8 +203,10 @@ static float winkler_offset(const float *gap, Py_ssize_t n, double volume, float
         bound = (double)half; /* the level lies below ``half`` */
     }
     Py_ssize_t m = 0;
-    for (Py_ssize_t i = 0; i < n; i++)
-        if ((double)gap[i] < bound) work[m++] = gap[i];
+    for (Py_ssize_t i = 0; i < n; i++) { /* (without a branch: whether a gap is kept is hard to predict) */
+        work[m] = gap[i];
+        m += (double)gap[i] < bound;
+    }
     double level = bound;
     Py_ssize_t count = -1;
     for (int step = 0; step < 200; step++) { /* (a bound on the steps: rounding cannot make it cycle for ever) */
@@ -590,25 +604,32 @@ typedef struct {
     int r0, r1, c0, c1;
 } Box;
 
-/* The correlation of each row of ``src`` (h, w) with ``taps`` (odd) weights, borders replicated,
- * into ``dst``, for the rows ``rows.r0..r1`` and the columns ``cols.c0..c1`` of ``out`` only (the
- * rest of ``dst`` is left as it is); ``line``: w + taps - 1 floats of scratch. Each output sums its
- * taps in order from 0.0f (the loops run over the pixels innermost, so that they vectorise without
- * reordering a sum). */
-static void filter_rows(const float *src, float *dst, int w, const float *kern, int taps, float *line, Box out) {
-    int half = taps / 2, n = out.c1 - out.c0 + 1;
+/* ``n`` outputs ``o[q] = sum_t kern[t] line[q + t]``, each summed over its ``taps`` in order from
+ * 0.0f (the loops run over the outputs innermost, so that they vectorise without reordering a sum). */
+static inline void correlate(const float *line, const float *kern, int taps, float *o, int n) {
+    for (int q = 0; q < n; q++) o[q] = 0.0f;
+    for (int t = 0; t < taps; t++) {
+        const float k = kern[t], *l = line + t;
+        for (int q = 0; q < n; q++) o[q] += k * l[q];
+    }
+}
+
+/* The correlations of each row of ``src`` (h, w) with two kernels of odd lengths (``ka``, ``taps_a``
+ * into ``da``; ``kb``, ``taps_b`` into ``db``), borders replicated, for the rows ``out.r0..r1`` and
+ * the columns ``out.c0..c1`` only (the rest of the outputs is left as it is): one copy of the row
+ * with its replicated border serves both. ``line``: w + max(taps) - 1 floats of scratch. */
+static void filter_rows(const float *src, int w, const float *ka, int taps_a, float *da, const float *kb, int taps_b, float *db,
+                        float *line, Box out) {
+    int half = (taps_a > taps_b ? taps_a : taps_b) / 2, n = out.c1 - out.c0 + 1;
     for (int r = out.r0; r <= out.r1; r++) {
         const float *s = src + (Py_ssize_t)r * w;
-        float *o = dst + (Py_ssize_t)r * w + out.c0;
         for (int j = 0; j < n + 2 * half; j++) {
             int q = out.c0 + j - half;
             line[j] = s[q < 0 ? 0 : (q >= w ? w - 1 : q)];
         }
-        for (int q = 0; q < n; q++) o[q] = 0.0f;
-        for (int t = 0; t < taps; t++) {
-            const float k = kern[t], *l = line + t;
-            for (int q = 0; q < n; q++) o[q] += k * l[q];
-        }
+        const Py_ssize_t at = (Py_ssize_t)r * w + out.c0;
+        correlate(line + half - taps_a / 2, ka, taps_a, da + at, n);
+        correlate(line + half - taps_b / 2, kb, taps_b, db + at, n);
     }
 }
 
@@ -784,10 +805,10 @@ static PyObject *py_shade(PyObject *self, PyObject *args) {
         memset(lit, 0, (size_t)n * 3 * sizeof(float));
         if (live.r0 <= live.r1) {
             Box rows = {live.r0, live.r1, region.c0, region.c1}; /* the row filters' outputs that can be non-zero */
-            filter_rows(d, rx, w, slope_c, taps[1], line, rows); /* the slope along x: the difference along the columns, */
-            filter_cols(rx, sx, h, w, smooth_r, taps[2], region, live); /* the blur along the rows */
-            filter_rows(d, ry, w, smooth_c, taps[0], line, rows); /* the slope along y */
-            filter_cols(ry, sy, h, w, slope_r, taps[3], region, live);
+            /* each row: the difference along it (for the slope along x) and the blur (for the slope along y) */
+            filter_rows(d, w, slope_c, taps[1], rx, smooth_c, taps[0], ry, line, rows);
+            filter_cols(rx, sx, h, w, smooth_r, taps[2], region, live); /* then each column: the blur */
+            filter_cols(ry, sy, h, w, slope_r, taps[3], region, live); /* and the difference */
             shade_box(sx, sy, d, neg_inv_depth, tc, tm, flat, w, region, line, lit);
         }
         const float *u = shear ? shear + p * n * 2 : NULL;

@@ -93,7 +93,7 @@ class ShearFields:
         self._weights = np.exp(-bins * pitch / DECAY_MM).astype(np.float32)
         self._coeffs = np.zeros((3, 2 * len(self.pads)), np.float32)
         self._peaks = np.zeros(len(self.pads))  # each pad's largest displacement inside its contact, mm
-        self._gain = np.zeros(len(self.pads), np.float32)  # each field's factor: 0 = no live field
+        self._gain = np.zeros(len(self.pads), np.float32)  # each field's factor (``update``)
         self.reset()
 
     def reset(self) -> None:
@@ -123,10 +123,13 @@ class ShearFields:
         n = rows * cols
         depth = np.ascontiguousarray(depth, np.float32)
         self._coeffs[:] = 0.0
+        # Whether each pad has contact, one call for all pads (depths are >= 0: the largest is 0 only
+        # where all are, as with ``any``).
+        contact = depth.reshape(n_pads, n).max(axis=1).tolist()
         live = []
         for p, pad in enumerate(self.pads):
             body = pad.partner_body
-            if body < 0 or not depth[p].any():
+            if body < 0 or contact[p] == 0.0:
                 self._body[p] = -1
                 continue
             rot, pos = self._pose(data, p, body)
@@ -137,10 +140,10 @@ class ShearFields:
             live.append((p, rot, pos))
         if not live:
             return np.zeros((n_pads, rows, cols, 2), np.float32)
-        peaks = self._peaks
-        _sensor.shear_peaks(depth, self._coeffs, self._x, self._z, n_pads, n, peaks)  # (P,) mm inside the contact
-        gain = self._gain
-        gain[:] = 0.0
+        _sensor.shear_peaks(depth, self._coeffs, self._x, self._z, n_pads, n, self._peaks)  # (P,) mm inside the contact
+        peaks = self._peaks.tolist()
+        gain = [0.0] * n_pads  # each field's factor: 0 = no live field
+        slipped = []
         for p, rot, pos in live:
             gain[p] = 1.0
             if peaks[p] > STICK_MM:  # slip: move the anchor towards the pose now
@@ -154,11 +157,14 @@ class ShearFields:
                 self._r0[p] = anchor
                 self._c0[p] = self._c0[p] + (1.0 - keep) * (pos - self._c0[p])
                 self._set_coeffs(p, rot, pos)
-        if any(peaks[p] > STICK_MM for p, _, _ in live):
-            _sensor.shear_peaks(depth, self._coeffs, self._x, self._z, n_pads, n, peaks)  # after the anchors moved
-            for p, _, _ in live:
+                slipped.append(p)
+        if slipped:
+            _sensor.shear_peaks(depth, self._coeffs, self._x, self._z, n_pads, n, self._peaks)  # after the anchors moved
+            peaks = self._peaks.tolist()
+            for p in slipped:
                 if peaks[p] > STICK_MM:  # the rotation's lever arm made the step approximate: scale exactly
                     gain[p] = STICK_MM / peaks[p]
+        self._gain[:] = gain
         u = np.empty((n_pads, rows, cols, 2), np.float32)
-        _sensor.shear_field(depth, self._coeffs, gain, self._x, self._z, self._weights, n_pads, _STEPS, MAX_SHEAR_MM, rows, cols, u)
+        _sensor.shear_field(depth, self._coeffs, self._gain, self._x, self._z, self._weights, n_pads, _STEPS, MAX_SHEAR_MM, rows, cols, u)
         return u
