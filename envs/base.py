@@ -356,8 +356,9 @@ class VisuoTactileEnv(gym.Env):
         self._apply_action(action)
         mujoco.mj_step(self.model, self.data, nstep=self.n_substeps)
         self._capture_touch()
-        # (A NaN or an infinity makes the sum non-finite; MuJoCo flags positions beyond 1e10 itself.)
-        unstable = self._divergence_count() > self._divergences or not math.isfinite(self.data.qpos.sum())
+        # (A NaN or an infinity makes the sum non-finite; MuJoCo flags positions beyond 1e10 itself. A
+        # Python sum of the few positions is cheaper than NumPy's call.)
+        unstable = self._divergence_count() > self._divergences or not math.isfinite(sum(self.data.qpos.tolist()))
         if unstable:
             self._needs_reset = True
             info = {"is_success": False, "sim_unstable": True}
@@ -383,7 +384,7 @@ class VisuoTactileEnv(gym.Env):
             self._renderer = None
 
     # ----------------------------------------------------------------- internals
-    def _check_action(self, action) -> np.ndarray:
+    def _check_action(self, action) -> list[float]:
         a = np.asarray(action, dtype=np.float64)
         if a.shape != (7,):
             raise ValueError(
@@ -392,12 +393,16 @@ class VisuoTactileEnv(gym.Env):
         values = a.tolist()  # seven Python floats: cheaper to check and clip than NumPy calls
         if not all(map(math.isfinite, values)):
             raise ValueError(f"action must be finite; got {values} (NaN or infinity): the step was not taken")
-        return np.array([min(max(v, -1.0), 1.0) for v in values])  # (7,) float64, clipped to [-1, 1]
+        return [min(max(v, -1.0), 1.0) for v in values]  # clipped to [-1, 1]
 
-    def _apply_action(self, a: np.ndarray) -> None:
+    def _apply_action(self, a: list[float]) -> None:
+        """Moves the commanded target by the (checked) action ``a``. The elementwise arithmetic is on
+        Python floats, the same IEEE operations as NumPy's without their calls; the dot products stay
+        NumPy's (``x.dot(x)`` and ``@`` call BLAS, whose summation order Python cannot repeat)."""
         cfg = self.config
         q = self._hand_qpos
-        hand_pos, hand_quat = self.data.qpos[q : q + 3], self.data.qpos[q + 3 : q + 7]  # views, read only
+        qpos = self.data.qpos
+        hand_pos, hand_quat = qpos[q : q + 3], qpos[q + 3 : q + 7]  # views, read only
         # Anti-windup first: the target is kept within the controller's error limit of the measured
         # pose (a blocked hand's target does not run away); then the commanded increment.
         # (Norms as math.sqrt(x . x): what np.linalg.norm computes for a vector, without its overhead.)
@@ -409,13 +414,21 @@ class VisuoTactileEnv(gym.Env):
         angle = math.sqrt(rot_error.dot(rot_error))
         if angle > MAX_TRACKING_ROTATION:
             self._target_quat = quat_mul(rotvec_to_quat(rot_error * (MAX_TRACKING_ROTATION / angle)), hand_quat)
-        target = self._target_pos + a[:3] * cfg.max_translation
-        self._target_pos = np.minimum(np.maximum(target, self.workspace_low), self.workspace_high)
-        quat = quat_mul(rotvec_to_quat(a[3:6] * cfg.max_rotation), self._target_quat)
+        # target + delta, then clipped to the workspace as np.maximum and np.minimum do (an equal bound,
+        # a zero of the other sign, is the result)
+        step = cfg.max_translation
+        target = []
+        for t, v, low, high in zip(self._target_pos.tolist(), a[:3], self.workspace_low.tolist(), self.workspace_high.tolist()):
+            t = t + v * step
+            t = t if t > low else low
+            target.append(t if t < high else high)
+        self._target_pos = np.array(target)
+        turn = cfg.max_rotation
+        quat = quat_mul(rotvec_to_quat(np.array([a[3] * turn, a[4] * turn, a[5] * turn])), self._target_quat)
         self._target_quat = canonical(quat / math.sqrt(quat.dot(quat)))
         self.data.mocap_pos[self._mocap] = self._target_pos
         self.data.mocap_quat[self._mocap] = self._target_quat
-        half = MIN_HALF_GAP + (MAX_GAP / 2.0 - MIN_HALF_GAP) * (1.0 - float(a[6])) / 2.0
+        half = MIN_HALF_GAP + (MAX_GAP / 2.0 - MIN_HALF_GAP) * (1.0 - a[6]) / 2.0
         ctrl = self.data.ctrl
         for actuator in self._finger_act:
             ctrl[actuator] = half
