@@ -378,6 +378,35 @@ done:
     return finish(b, 8, ok);
 }
 
+/* MuJoCo's mju_dot of two 3-vectors, in its order of additions: 0 + ((a0 b0 + a1 b1) + a2 b2). */
+static inline double dot3(const double *a, const double *b) { return 0.0 + ((a[0] * b[0] + a[1] * b[1]) + a[2] * b[2]); }
+
+/* ray_frame(rot (9,) f64, pos (3,) f64, origin_local (3,) f64, dirs_local (R, 3) f64, origin (3,) f64,
+ *           dirs (R, 3) f64): a pad's rays in the world frame from its pose (rot row-major, pad to
+ * world), origin = rot origin_local + pos and dirs[i] = rot dirs_local[i]: the values of MuJoCo's
+ * mju_mulMatVec and mju_mulMatMatT (each product as mju_dot sums it), without a call per ray. */
+static PyObject *py_ray_frame(PyObject *self, PyObject *args) {
+    PyObject *o[6];
+    if (!PyArg_ParseTuple(args, "OOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5])) return NULL;
+    Buf b[6];
+    memset(b, 0, sizeof(b));
+    int ok = 0;
+    Py_ssize_t rays = item_count(o[3], 3 * sizeof(double), "dirs_local");
+    if (rays < 0) goto done;
+    if (get_buf(o[0], &b[0], 'd', 9, 0, "rot") || get_buf(o[1], &b[1], 'd', 3, 0, "pos") || get_buf(o[2], &b[2], 'd', 3, 0, "origin_local") ||
+        get_buf(o[3], &b[3], 'd', 3 * rays, 0, "dirs_local") || get_buf(o[4], &b[4], 'd', 3, 1, "origin") ||
+        get_buf(o[5], &b[5], 'd', 3 * rays, 1, "dirs"))
+        goto done;
+    const double *rot = b[0].view.buf, *pos = b[1].view.buf, *local = b[2].view.buf, *dl = b[3].view.buf;
+    double *origin = b[4].view.buf, *dirs = b[5].view.buf;
+    for (int k = 0; k < 3; k++) origin[k] = dot3(rot + 3 * k, local) + pos[k];
+    for (Py_ssize_t i = 0; i < rays; i++)
+        for (int k = 0; k < 3; k++) dirs[3 * i + k] = dot3(dl + 3 * i, rot + 3 * k);
+    ok = 1;
+done:
+    return finish(b, 6, ok);
+}
+
 /* ------------------------------------------------------------------------------------------ */
 /* Shear */
 
@@ -908,6 +937,7 @@ done:
 static PyMethodDef methods[] = {
     {"indent", py_indent, METH_VARARGS, "Indentation maps of the pads from their rays (see the C source)."},
     {"winkler", py_winkler, METH_VARARGS, "The Winkler layer's depths from gaps and volumes (see the C source)."},
+    {"ray_frame", py_ray_frame, METH_VARARGS, "A pad's rays in the world frame."},
     {"shear_pose", py_shear_pose, METH_VARARGS, "A body's pose in a pad's frame."},
     {"shear_coeffs", py_shear_coeffs, METH_VARARGS, "A pad's affine displacement field from its anchor and pose."},
     {"shear_peaks", py_shear_peaks, METH_VARARGS, "Each pad's largest displacement inside its contact."},

@@ -176,11 +176,8 @@ class GelPadSensor:
 
     def cast(self, model: mujoco.MjModel, data: mujoco.MjData, static: bool, geomid: np.ndarray, dist: np.ndarray) -> None:
         """Cast this pad's rays into ``geomid`` and ``dist`` (each (N,), N = rays)."""
-        rot = data.geom_xmat[self.geom_id].reshape(3, 3)  # pad frame -> world
-        origin, vec = self._origin, self._vec  # (3,), (N, 3): MuJoCo's plain C products
-        mujoco.mju_mulMatVec(origin, rot, self._origin_local)
-        origin += data.geom_xpos[self.geom_id]
-        mujoco.mju_mulMatMatT(vec, self._dirs_local, rot)  # the world directions
+        g, origin, vec = self.geom_id, self._origin, self._vec  # (3,), (N, 3): the world frame (MuJoCo's products)
+        _sensor.ray_frame(data.geom_xmat[g], data.geom_xpos[g], self._origin_local, self._dirs_local, origin, vec)
         # (mj_multiRay's cutoff only drops the geoms whose bounding sphere lies beyond it: a ray can still
         # report a farther hit on a geom that reaches inside it, the table half a metre away; the
         # indentation kernel counts such a hit as a miss.)

@@ -1,6 +1,7 @@
 """The C sensor kernel (``envs._sensor``) against small independent NumPy/OpenCV computations."""
 
 import cv2
+import mujoco
 import numpy as np
 import pytest
 
@@ -66,6 +67,23 @@ def test_chamfer_distance_follows_the_contact_from_call_to_call():
         for p in range(2):
             dist = cv2.distanceTransform((depth[p] == 0).astype(np.uint8), cv2.DIST_L2, 5)
             np.testing.assert_array_equal(out[p, ..., 0], (dist * np.float32(16)).astype(np.intp))
+
+
+def test_ray_frame_is_mujocos_products():
+    """The rays' world frame is bit for bit what mju_mulMatVec and mju_mulMatMatT compute (signed
+    zeros included: a sum of zeros is +0 there)."""
+    rng = np.random.default_rng(2)
+    dirs = rng.standard_normal((414, 3))
+    dirs[:4] = [[0.0, 0.0, -1.0], [-0.0, 0.0, -0.0], [1.0, -0.0, 0.0], [0.0, 1.0, -0.0]]
+    signs = np.array([[1.0, -1.0, 1.0], [1.0, 1.0, 1.0], [-1.0, -1.0, -1.0]])  # three -0 terms for dirs[1]
+    for rot in [rng.standard_normal((3, 3)), np.eye(3), signs]:
+        pos, local = rng.standard_normal(3), np.array([0.0, -0.0, -0.013])
+        origin, vec = np.empty(3), np.empty((414, 3))
+        _sensor.ray_frame(rot.reshape(-1), pos, local, dirs, origin, vec)
+        expected_origin, expected_vec = np.empty(3), np.empty((414, 3))
+        mujoco.mju_mulMatVec(expected_origin, rot, local)
+        mujoco.mju_mulMatMatT(expected_vec, dirs, rot)
+        assert (origin.tobytes(), vec.tobytes()) == ((expected_origin + pos).tobytes(), expected_vec.tobytes())
 
 
 SHAPE, PITCH = (48, 36), (18.6 / 48, 14.3 / 36)
