@@ -220,17 +220,21 @@ static float winkler_offset(const float *gap, Py_ssize_t n, double volume, float
     return (float)(level < cap ? level : cap);
 }
 
-/* Depths (n,) of one pad from its gaps (n,): ``work`` n floats of scratch. */
-static void winkler_pad(const float *gap, Py_ssize_t n, double volume, float thickness, float *depth, float *work) {
+/* Depths (n,) of one pad from its gaps (n,), and the number of them > 0 (the pixels in contact):
+ * ``work`` n floats of scratch. */
+static Py_ssize_t winkler_pad(const float *gap, Py_ssize_t n, double volume, float thickness, float *depth, float *work) {
     if (!(volume > 0.0) || n < 1) {
         memset(depth, 0, (size_t)n * sizeof(float));
-        return;
+        return 0;
     }
     float offset = winkler_offset(gap, n, volume, thickness, work);
+    Py_ssize_t contact = 0;
     for (Py_ssize_t i = 0; i < n; i++) {
         float d = offset - gap[i];
         depth[i] = d < 0.0f ? 0.0f : (d > thickness ? thickness : d);
+        contact += depth[i] > 0.0f;
     }
+    return contact;
 }
 
 /* winkler(gap (P, N) f32, volume (P,) f64, thickness, out (P, N) f32) */
@@ -258,21 +262,22 @@ done:
 
 /* indent(dist (P, R) f64, geomid (P, R) i32, cutoff (P,) f64, gap_a (P, R) f64, gap_b (P, R) f64,
  *        volume (P,) f64, offsets (rows cols 2) f32, rr, rc, rows, cols, gap_floor, inv_surface,
- *        thickness, out (P, rows, cols) f32)
+ *        thickness, out (P, rows, cols) f32, contact (P,) i32)
  * Per pad with volume > 0 (the others read zero): each ray's gap ``dist a - b`` (mm; 0 and weight 0
  * for a miss: no geom, or a hit beyond the pad's ``cutoff``, m, which mj_multiRay can report: its
  * cutoff only drops the geoms whose bounding sphere lies beyond it), its perspective scale ``1 / (1 + max(gap, floor) inv_surface)``; per image pixel the
  * scale bilinearly upsampled (at the pixel's own ray-grid position), the pixel's sample position
  * ``centre + offset * scale`` (clamped to the grid), the (gap, weight) pair interpolated there
- * (normalised interpolation: gap / weight, a miss where weight < 0.5), and the Winkler solve. */
+ * (normalised interpolation: gap / weight, a miss where weight < 0.5), and the Winkler solve;
+ * ``contact``: each pad's number of pixels with depth > 0. */
 static PyObject *py_indent(PyObject *self, PyObject *args) {
-    PyObject *o_dist, *o_geom, *o_cut, *o_a, *o_b, *o_vol, *o_off, *o_out;
+    PyObject *o_dist, *o_geom, *o_cut, *o_a, *o_b, *o_vol, *o_off, *o_out, *o_contact;
     int rr, rc, rows, cols;
     float gap_floor, inv_surface, thickness;
-    if (!PyArg_ParseTuple(args, "OOOOOOOiiiifffO", &o_dist, &o_geom, &o_cut, &o_a, &o_b, &o_vol, &o_off, &rr, &rc, &rows, &cols,
-                          &gap_floor, &inv_surface, &thickness, &o_out))
+    if (!PyArg_ParseTuple(args, "OOOOOOOiiiifffOO", &o_dist, &o_geom, &o_cut, &o_a, &o_b, &o_vol, &o_off, &rr, &rc, &rows, &cols,
+                          &gap_floor, &inv_surface, &thickness, &o_out, &o_contact))
         return NULL;
-    Buf b[8];
+    Buf b[9];
     memset(b, 0, sizeof(b));
     int ok = 0;
     Py_ssize_t pads = item_count(o_vol, sizeof(double), "volume");
@@ -286,7 +291,8 @@ static PyObject *py_indent(PyObject *self, PyObject *args) {
     if (get_buf(o_dist, &b[0], 'd', pads * nr, 0, "dist") || get_buf(o_geom, &b[1], 'i', pads * nr, 0, "geomid") ||
         get_buf(o_a, &b[2], 'd', pads * nr, 0, "gap_a") || get_buf(o_b, &b[3], 'd', pads * nr, 0, "gap_b") ||
         get_buf(o_vol, &b[4], 'd', pads, 0, "volume") || get_buf(o_off, &b[5], 'f', ni * 2, 0, "offsets") ||
-        get_buf(o_out, &b[6], 'f', pads * ni, 1, "out") || get_buf(o_cut, &b[7], 'd', pads, 0, "cutoff"))
+        get_buf(o_out, &b[6], 'f', pads * ni, 1, "out") || get_buf(o_cut, &b[7], 'd', pads, 0, "cutoff") ||
+        get_buf(o_contact, &b[8], 'i', pads, 1, "contact"))
         goto done;
     float *work = scratch((size_t)(3 * nr + (Py_ssize_t)rr * cols + 6 * ni + 2 * (cols + rows)));
     if (!work) goto done;
@@ -294,6 +300,7 @@ static PyObject *py_indent(PyObject *self, PyObject *args) {
     const int32_t *geom = b[1].view.buf;
     const float *off = b[5].view.buf;
     float *out = b[6].view.buf;
+    int32_t *contact = b[8].view.buf;
     /* scratch: the (gap, weight) pairs and the scale per ray, the scale upsampled along the rows,
      * then to the image; each column's and row's bilinear taps; the image's gaps; the solve's N;
      * each pixel's sample cell and fractions */
@@ -324,6 +331,7 @@ static PyObject *py_indent(PyObject *self, PyObject *args) {
     const int dx1 = rc > 1, dy1 = rr > 1, last_x = rc > 1 ? rc - 2 : 0, last_y = rr > 1 ? rr - 2 : 0;
     for (Py_ssize_t p = 0; p < pads; p++) {
         float *depth = out + p * ni;
+        contact[p] = 0;
         if (!(vol[p] > 0.0)) {
             memset(depth, 0, (size_t)ni * sizeof(float));
             continue;
@@ -371,11 +379,11 @@ static PyObject *py_indent(PyObject *self, PyObject *args) {
             float gt = t0[0] * (1.0f - fx) + t1[0] * fx, gb_ = b0[0] * (1.0f - fx) + b1[0] * fx;
             gap[i] = weight < 0.5f ? FAR_MM : (gt * (1.0f - fy) + gb_ * fy) / weight;
         }
-        winkler_pad(gap, ni, vol[p], thickness, depth, solve);
+        contact[p] = (int32_t)winkler_pad(gap, ni, vol[p], thickness, depth, solve);
     }
     ok = 1;
 done:
-    return finish(b, 8, ok);
+    return finish(b, 9, ok);
 }
 
 /* MuJoCo's mju_dot of two 3-vectors, in its order of additions: 0 + ((a0 b0 + a1 b1) + a2 b2). */

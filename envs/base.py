@@ -131,6 +131,7 @@ class VisuoTactileEnv(gym.Env):
         self.model = self._build_spec().compile()
         self.model.opt.timestep = self.config.physics_dt
         self.data = mujoco.MjData(self.model)
+        self._warning_number = self.data.warning.number  # a view (MuJoCo's warning counters), read every step
         self.n_substeps = self.config.n_substeps
         self.metadata = {**self.metadata, "render_fps": self.config.control_hz}
 
@@ -451,7 +452,7 @@ class VisuoTactileEnv(gym.Env):
     def _divergence_count(self) -> int:
         """How often MuJoCo found NaN, infinite or huge positions, velocities or accelerations (it
         then resets the state by itself, so the count is the only trace)."""
-        number = self.data.warning.number.tolist()
+        number = self._warning_number.tolist()
         return sum(number[i] for i in _DIVERGENCE_INDEX)
 
     def _get_obs(self) -> dict:
@@ -466,7 +467,7 @@ class VisuoTactileEnv(gym.Env):
             obs["rgb"] = self._renderer.render()
         if cfg.tactile:
             depth = self._gel.read(self.model, self.data)  # (2, h, w): left, right
-            shear = self._shear.update(self.data, depth)
+            shear = self._shear.update(self.data, depth, self._gel.contact_pixels)
             images = self._shader.render(depth, self.np_random, shear)
             for p, side in enumerate(self.pads):
                 obs[f"tactile_{side}"] = images[p]

@@ -177,8 +177,10 @@ class GelShader:
         sigma_r, sigma_c = (BLUR_MM / p for p in self.mm_per_pixel)
         smooth_c, slope_c = _blur_kernels(sigma_c, 1.0 / self.mm_per_pixel[1])
         smooth_r, slope_r = _blur_kernels(sigma_r, 1.0 / self.mm_per_pixel[0])
-        self._kernels = (smooth_c, slope_c, smooth_r, slope_r)
         h, w = self.shape
+        # ``envs._sensor.shade``'s arguments after the maps, fields and noise, and before the output
+        self._shade_args = (self.background, self.markers.padded_factor, self.markers.margin, *self.markers.per_mm,
+                            smooth_c, slope_c, smooth_r, slope_r, TINT_CONTACT, TINT_PER_MM, TINT_DEPTH_MM, h, w)
         if self.noise_std > 0:  # whole grey levels (int16: a quarter of float32's memory traffic)
             normal = np.random.default_rng(0).standard_normal(NOISE_BANK_IMAGES * h * w * 3)
             self._noise = np.rint(self.noise_std * normal).astype(np.int16)
@@ -190,8 +192,7 @@ class GelShader:
         h, w = self.shape
         out = np.empty((depth.shape[0], h, w, 3), np.uint8)
         _sensor.shade(np.ascontiguousarray(depth, np.float32), None if shear is None else np.ascontiguousarray(shear, np.float32),
-                      noise, self.background, self.markers.padded_factor, self.markers.margin, *self.markers.per_mm, *self._kernels,
-                      TINT_CONTACT, TINT_PER_MM, TINT_DEPTH_MM, h, w, out)
+                      noise, *self._shade_args, out)
         return out
 
     def render(self, depth_mm: np.ndarray, rng: np.random.Generator | None = None, shear_mm: np.ndarray | None = None) -> np.ndarray:

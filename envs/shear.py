@@ -115,21 +115,19 @@ class ShearFields:
         ``t = c0 - m c``, as an affine map of the pixel's (x, z, 1): columns 2p, 2p + 1."""
         _sensor.shear_coeffs(self._r0[p], self._c0[p], rot, pos, self._surface_y[p], p, len(self.pads), self._coeffs)
 
-    def update(self, data: mujoco.MjData, depth: np.ndarray) -> np.ndarray:
+    def update(self, data: mujoco.MjData, depth: np.ndarray, contact_pixels: list[int]) -> np.ndarray:
         """The fields (P, rows, cols, 2) float32 mm for the current state and indentation maps
-        (P, rows, cols). The per-pixel work (the affine field, its peak inside the contact, the
-        decay outside it, the clip) is in C (``envs._sensor``), in float32."""
+        (P, rows, cols), with each map's number of pixels in contact (``GelPads.contact_pixels``).
+        The per-pixel work (the affine field, its peak inside the contact, the decay outside it, the
+        clip) is in C (``envs._sensor``), in float32."""
         n_pads, (rows, cols) = len(self.pads), self.shape
         n = rows * cols
         depth = np.ascontiguousarray(depth, np.float32)
         self._coeffs[:] = 0.0
-        # Whether each pad has contact, one call for all pads (depths are >= 0: the largest is 0 only
-        # where all are, as with ``any``).
-        contact = depth.reshape(n_pads, n).max(axis=1).tolist()
         live = []
         for p, pad in enumerate(self.pads):
             body = pad.partner_body
-            if body < 0 or contact[p] == 0.0:
+            if body < 0 or not contact_pixels[p]:
                 self._body[p] = -1
                 continue
             rot, pos = self._pose(data, p, body)

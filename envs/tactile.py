@@ -216,8 +216,11 @@ class GelPads:
         self._inv_surface_mm = float(first._inv_surface_mm)
         self._offsets = np.ascontiguousarray(first._offsets, np.float32)  # (rows, cols, 2 = x, y) from the ray grid's centre
         self._thickness_mm = first._thickness_mm
-        self._volume_scale = np.array([1.0 / (p.stiffness * p.pixel_area) for p in self.pads])  # mm per N
+        self._volume_scale = [1.0 / (p.stiffness * p.pixel_area) for p in self.pads]  # mm per N (Python floats: the per-step products)
         self._cutoff = np.array([p._cutoff for p in self.pads])  # m: each pad's rays' hits beyond it are misses
+        self._contact = np.zeros(n_pads, np.int32)
+        #: Each pad's number of pixels in contact (indentation > 0) in the last ``read``.
+        self.contact_pixels = [0] * n_pads
 
     def capture(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Record each pad's total normal contact force (N) and its main partner body (the one
@@ -268,9 +271,11 @@ class GelPads:
         volume = [f * scale if t and f > 0.0 else 0.0 for t, f, scale in zip(touching, self.normal_force.tolist(), self._volume_scale)]
         touching = [v > 0.0 for v in volume]
         if not any(touching):
+            self.contact_pixels = [0] * n_pads
             return np.zeros((n_pads, rows, cols), np.float32)
         self._cast(model, data, touching, static)
         (rr, rc), depth = self.pads[0].ray_shape, np.empty((n_pads, rows, cols), np.float32)
         _sensor.indent(self._dist, self._geomid, self._cutoff, self._gap_a, self._gap_b, np.array(volume), self._offsets,
-                       rr, rc, rows, cols, self._gap_floor, self._inv_surface_mm, self._thickness_mm, depth)
+                       rr, rc, rows, cols, self._gap_floor, self._inv_surface_mm, self._thickness_mm, depth, self._contact)
+        self.contact_pixels = self._contact.tolist()
         return depth

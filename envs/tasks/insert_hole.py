@@ -246,12 +246,12 @@ class InsertHoleEnv(VisuoTactileEnv):
     @property
     def bore_axis(self) -> np.ndarray:
         """Unit vector along the bore, pointing into it (down)."""
-        return -self.data.xmat[self._bore_body].reshape(3, 3)[:, 2]
+        return -self.data.xmat[self._bore_body, 2::3]  # the rotation's third column
 
     @property
     def peg_axis(self) -> np.ndarray:
         """Unit vector along the peg, from its centre towards its tip."""
-        return -self.data.xmat[self._peg_body].reshape(3, 3)[:, 2]
+        return -self.data.xmat[self._peg_body, 2::3]  # the rotation's third column
 
     @property
     def peg_tip(self) -> np.ndarray:

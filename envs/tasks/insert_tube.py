@@ -241,7 +241,7 @@ class InsertTubeEnv(VisuoTactileEnv):
     @property
     def tube_axis(self) -> np.ndarray:
         """Unit vector along the tube, from its centre towards its tip."""
-        return -self.data.xmat[self._tube_body].reshape(3, 3)[:, 2]
+        return -self.data.xmat[self._tube_body, 2::3]  # the rotation's third column
 
     @property
     def tube_tip(self) -> np.ndarray:

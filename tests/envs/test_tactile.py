@@ -142,6 +142,8 @@ def test_left_only_contact_shows_only_on_the_left(tmp_path):
     assert obs["tactile_depth_left"].max() > 0.1
     assert not obs["tactile_depth_right"].any()
     assert (obs["tactile_right"] == no_contact_image((48, 36))).all()
+    # the pixels in contact the kernel counts (the shear fields read them)
+    assert env.unwrapped._gel.contact_pixels == [int((obs["tactile_depth_left"] > 0).sum()), 0]
 
 
 @pytest.mark.parametrize("dx, dz", [(0.005, -0.004), (-0.006, 0.005)])
