@@ -541,47 +541,67 @@ static void chamfer5(const float *depth, int rows, int cols, float *dist, float 
         for (int q = 0; q < cols; q++) dist[r * cols + q] = pad[(r + 2) * W + q + 2];
 }
 
-/* The chamfer distances of the contacts seen last, one per pad index below ``MEMO_PADS``: the
- * distance is a function of the contact's outline alone, and the outline changes on few steps (an
- * object at rest in the grasp keeps it while its depths change), so a pad whose contact mask is the
- * one it had in the previous call reuses that call's distances (on 20-65 % of the steps of the
- * tasks' expert episodes) instead of computing them again. Entries are kept by the pad's index in
- * the call: several envs in one process take turns in them, which only costs hits. */
+/* The decay weights of the contacts seen last, one per pad index below ``MEMO_PADS``: they are a
+ * function of the contact's outline (its chamfer distance) and the weight table alone, and the
+ * outline changes on few steps (an object at rest in the grasp keeps it while its depths change),
+ * so a pad whose contact mask and table are the ones it had in the previous call reuses that
+ * call's weights (on 20-65 % of the steps of the tasks' expert episodes) instead of computing the
+ * distance and the look-ups again. Entries are kept by the pad's index in the call: several envs in
+ * one process take turns in them, which only costs hits. */
 #define MEMO_PADS 4
 static struct {
-    Py_ssize_t n;   /* pixels held (0: empty) */
-    int rows, cols; /* the map's shape */
-    uint8_t *mask;  /* (n,) 1 where depth > 0 */
-    float *dist;    /* (n,) the chamfer distance of that mask */
+    Py_ssize_t n, nw; /* pixels and table entries held (0: empty) */
+    int rows, cols;   /* the map's shape */
+    int steps;        /* the table's bins per pixel */
+    uint8_t *mask;    /* (n,) 1 where depth > 0 */
+    float *table;     /* (nw,) the weight table */
+    float *weights;   /* (n,) the weights of that mask */
 } memo[MEMO_PADS];
 
-/* The chamfer distance of pad ``p``'s contact ``depth`` (rows, cols), whose mask ``mask`` (n,) the
- * caller has built, from the memo when it holds that mask, else computed (into the memo when it has
- * room, else into ``dist``). ``pad``: chamfer5's scratch. */
-static const float *contact_distance(Py_ssize_t p, const float *depth, const uint8_t *mask, int rows, int cols, float *dist, float *pad) {
+/* Each pixel's decay weight into ``out`` (n,) from the chamfer distance ``dist`` of its contact: the
+ * table's bin ``floor(steps dist)``, truncated, beyond the table its last entry. */
+static void weights_of(const float *dist, Py_ssize_t n, const float *wt, Py_ssize_t nw, int steps, float *out) {
+    const float fsteps = (float)steps, last = (float)(nw - 1);
+    for (Py_ssize_t i = 0; i < n; i++) {
+        float f = dist[i] * fsteps;
+        out[i] = wt[f < last ? (Py_ssize_t)f : nw - 1];
+    }
+}
+
+/* Whether memo entry ``e`` holds exactly these sizes (allocating it for them if not; 0 without
+ * memory, then the entry stays empty). */
+static int memo_fit(int e, Py_ssize_t n, Py_ssize_t nw) {
+    if (memo[e].n == n && memo[e].nw == nw) return 1;
+    PyMem_Free(memo[e].mask), PyMem_Free(memo[e].table), PyMem_Free(memo[e].weights);
+    memo[e].n = memo[e].nw = 0;
+    memo[e].mask = PyMem_Malloc((size_t)n);
+    memo[e].table = PyMem_Malloc((size_t)nw * sizeof(float));
+    memo[e].weights = PyMem_Malloc((size_t)n * sizeof(float));
+    if (!memo[e].mask || !memo[e].table || !memo[e].weights) return 0;
+    memo[e].n = n, memo[e].nw = nw;
+    return 1;
+}
+
+/* The decay weights (n,) of pad ``p``'s contact ``depth`` (rows, cols), whose mask ``mask`` (n,) the
+ * caller has built, from the memo when it holds that mask and table, else computed (into the memo
+ * when it has room, else into ``out``). ``dist``: n floats, ``pad``: chamfer5's scratch. */
+static const float *decay_weights(Py_ssize_t p, const float *depth, const uint8_t *mask, int rows, int cols, const float *wt,
+                                  Py_ssize_t nw, int steps, float *out, float *dist, float *pad) {
     const Py_ssize_t n = (Py_ssize_t)rows * cols;
-    if (p >= MEMO_PADS) {
-        chamfer5(depth, rows, cols, dist, pad);
-        return dist;
+    const int e = (int)p;
+    if (p < MEMO_PADS && memo[e].n == n && memo[e].nw == nw && memo[e].rows == rows && memo[e].cols == cols && memo[e].steps == steps &&
+        memcmp(memo[e].mask, mask, (size_t)n) == 0 && memcmp(memo[e].table, wt, (size_t)nw * sizeof(float)) == 0)
+        return memo[e].weights;
+    chamfer5(depth, rows, cols, dist, pad);
+    if (!(p < MEMO_PADS && memo_fit(e, n, nw))) {
+        weights_of(dist, n, wt, nw, steps, out);
+        return out;
     }
-    if (memo[p].n == n && memo[p].rows == rows && memo[p].cols == cols && memcmp(memo[p].mask, mask, (size_t)n) == 0)
-        return memo[p].dist;
-    if (memo[p].n != n) { /* (re)allocate the entry; without memory, compute without it */
-        PyMem_Free(memo[p].mask);
-        PyMem_Free(memo[p].dist);
-        memo[p].n = 0;
-        memo[p].mask = PyMem_Malloc((size_t)n);
-        memo[p].dist = PyMem_Malloc((size_t)n * sizeof(float));
-        if (!memo[p].mask || !memo[p].dist) {
-            chamfer5(depth, rows, cols, dist, pad);
-            return dist;
-        }
-        memo[p].n = n;
-    }
-    memo[p].rows = rows, memo[p].cols = cols;
-    memcpy(memo[p].mask, mask, (size_t)n);
-    chamfer5(depth, rows, cols, memo[p].dist, pad);
-    return memo[p].dist;
+    memo[e].rows = rows, memo[e].cols = cols, memo[e].steps = steps;
+    memcpy(memo[e].mask, mask, (size_t)n);
+    memcpy(memo[e].table, wt, (size_t)nw * sizeof(float));
+    weights_of(dist, n, wt, nw, steps, memo[e].weights);
+    return memo[e].weights;
 }
 
 /* shear_field(depth (P, rows, cols) f32, coeffs (3, 2 P) f32, gain (P,) f32, x (N,) f32,
@@ -612,13 +632,12 @@ static PyObject *py_shear_field(PyObject *self, PyObject *args) {
         get_buf(o_g, &b[2], 'f', pads, 0, "gain") || get_buf(o_x, &b[3], 'f', n, 0, "x") || get_buf(o_z, &b[4], 'f', n, 0, "z") ||
         get_buf(o_wt, &b[5], 'f', nw, 0, "weights") || get_buf(o_out, &b[6], 'f', pads * n * 2, 1, "out"))
         goto done;
-    float *work = scratch((size_t)(n + (rows + 4) * (cols + 4) + n / 4 + 1));
+    float *work = scratch((size_t)(2 * n + (rows + 4) * (cols + 4) + n / 4 + 1));
     if (!work) goto done;
     const float *depth = b[0].view.buf, *c = b[1].view.buf, *gain = b[2].view.buf, *x = b[3].view.buf, *z = b[4].view.buf;
     const float *wt = b[5].view.buf;
     float *out = b[6].view.buf;
-    const float fsteps = (float)steps, last = (float)(nw - 1);
-    float *wgt = work, *pad = work + n; /* (``wgt`` also takes the distances computed without the memo) */
+    float *weights = work, *dist = work + n, *pad = work + 2 * n;
     uint8_t *mask = (uint8_t *)(pad + (rows + 4) * (cols + 4));
     for (Py_ssize_t p = 0; p < pads; p++) {
         const float *d = depth + p * n;
@@ -629,16 +648,12 @@ static PyObject *py_shear_field(PyObject *self, PyObject *args) {
         }
         int contact = 0; /* pixels in contact: the field decays unless all are */
         for (Py_ssize_t i = 0; i < n; i++) contact += mask[i] = d[i] > 0.0f;
-        /* Each pixel's decay weight (into ``wgt``): the table's bin, truncated, beyond the table its
-         * last entry; 1 without decay (a product with 1, as with a gain of 1, is exact). */
-        if (contact < n) {
-            const float *dist = contact_distance(p, d, mask, rows, cols, wgt, pad);
-            for (Py_ssize_t i = 0; i < n; i++) {
-                float f = dist[i] * fsteps;
-                wgt[i] = wt[f < last ? (Py_ssize_t)f : nw - 1];
-            }
-        } else
-            for (Py_ssize_t i = 0; i < n; i++) wgt[i] = 1.0f;
+        /* Each pixel's decay weight; 1 without decay (a product with 1, as with a gain of 1, is exact). */
+        const float *wgt = weights;
+        if (contact < n)
+            wgt = decay_weights(p, d, mask, rows, cols, wt, nw, steps, weights, dist, pad);
+        else
+            for (Py_ssize_t i = 0; i < n; i++) weights[i] = 1.0f;
         const float ax = c[2 * p], az = c[2 * pads + 2 * p], a1 = c[4 * pads + 2 * p]; /* AFFINE's coefficients */
         const float bx = c[2 * p + 1], bz = c[2 * pads + 2 * p + 1], b1 = c[4 * pads + 2 * p + 1];
         for (Py_ssize_t i = 0; i < n; i++) { /* (one loop that vectorises) */

@@ -49,24 +49,26 @@ def test_chamfer_distance_is_opencvs():
         np.testing.assert_array_equal(out[p, ..., 0], (dist * np.float32(16)).astype(np.intp))
 
 
-def test_chamfer_distance_follows_the_contact_from_call_to_call():
-    """The kernel reuses a pad's distances while its contact mask stays the same: other depths on the
-    same mask, a new mask, the old one back and the pads swapped each read their own distances."""
+def test_decay_weights_follow_the_contact_and_the_table_from_call_to_call():
+    """The kernel reuses a pad's decay weights while its contact mask and weight table stay the same:
+    other depths on the same mask, a new mask, the old one back, the pads swapped and another table
+    each read their own weights."""
     rows, cols = 48, 36
     yy, xx = np.mgrid[:rows, :cols]
     disc = ((yy - 10) ** 2 + (xx - 30) ** 2 < 30).astype(np.float32)
     band = ((yy > 30) & (xx < 12)).astype(np.float32)
     coeffs = np.zeros((3, 4), np.float32)
     coeffs[2] = 1.0
-    weights = np.arange(4096, dtype=np.float32)
+    bins = np.arange(4096, dtype=np.float32)  # the weight is its bin (times the scale)
     zero = np.zeros(rows * cols, np.float32)
-    for first, second in [(disc, band), (2.0 * disc, band), (band, disc), (disc, 0.5 * band), (band, disc)]:
+    calls = [(disc, band, 1), (2.0 * disc, band, 1), (band, disc, 1), (disc, 0.5 * band, 1), (band, disc, 1), (band, disc, 3)]
+    for first, second, scale in calls:
         depth = np.stack([first, second])
         out = np.empty((2, rows, cols, 2), np.float32)
-        _sensor.shear_field(depth, coeffs, np.ones(2, np.float32), zero, zero, weights, 2, 16, 1e9, rows, cols, out)
+        _sensor.shear_field(depth, coeffs, np.ones(2, np.float32), zero, zero, scale * bins, 2, 16, 1e9, rows, cols, out)
         for p in range(2):
             dist = cv2.distanceTransform((depth[p] == 0).astype(np.uint8), cv2.DIST_L2, 5)
-            np.testing.assert_array_equal(out[p, ..., 0], (dist * np.float32(16)).astype(np.intp))
+            np.testing.assert_array_equal(out[p, ..., 0], scale * (dist * np.float32(16)).astype(np.intp))
 
 
 def test_ray_frame_is_mujocos_products():
