@@ -773,23 +773,29 @@ static void shade_box(const float *restrict sx, const float *restrict sy, const 
     }
 }
 
-/* The smallest box holding every pixel of ``d`` (h, w) with ``d > 0`` (empty: r0 > r1). */
-static Box contact_box(const float *d, int h, int w) {
+/* The smallest box holding every pixel of ``d`` (h, w) with ``d > 0`` (empty: r0 > r1), from
+ * which columns and rows hold one: one pass without a branch per pixel (it vectorises) into
+ * ``cols`` (w bytes of scratch), then a scan of the columns and rows. */
+static Box contact_box(const float *d, int h, int w, uint8_t *cols) {
     Box box = {h, -1, w, -1};
+    memset(cols, 0, (size_t)w);
     for (int r = 0; r < h; r++) {
         const float *row = d + (Py_ssize_t)r * w;
-        int first = -1, last = -1;
-        for (int q = 0; q < w; q++)
-            if (row[q] > 0.0f) {
-                if (first < 0) first = q;
-                last = q;
-            }
-        if (first < 0) continue;
+        uint8_t any = 0;
+        for (int q = 0; q < w; q++) {
+            uint8_t hit = row[q] > 0.0f;
+            cols[q] |= hit;
+            any |= hit;
+        }
+        if (!any) continue;
         if (box.r0 > r) box.r0 = r;
         box.r1 = r;
-        if (box.c0 > first) box.c0 = first;
-        if (box.c1 < last) box.c1 = last;
     }
+    for (int q = 0; q < w; q++)
+        if (cols[q]) {
+            if (box.c0 > q) box.c0 = q;
+            box.c1 = q;
+        }
     return box;
 }
 
@@ -896,7 +902,7 @@ static PyObject *py_shade(PyObject *self, PyObject *args) {
     const int half_c = (taps[0] > taps[1] ? taps[0] : taps[1]) / 2, half_r = (taps[2] > taps[3] ? taps[2] : taps[3]) / 2;
     for (Py_ssize_t p = 0; p < pads; p++) {
         const float *d = depth + p * n;
-        Box live = contact_box(d, h, w), region = grow(live, half_r, half_c, h, w);
+        Box live = contact_box(d, h, w, (uint8_t *)line), region = grow(live, half_r, half_c, h, w);
         memset(lit, 0, (size_t)n * 3 * sizeof(float));
         if (live.r0 <= live.r1) {
             Box rows = {live.r0, live.r1, region.c0, region.c1}; /* the row filters' outputs that can be non-zero */
