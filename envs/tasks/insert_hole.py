@@ -195,10 +195,19 @@ class InsertHoleEnv(VisuoTactileEnv):
 
     def _is_success(self) -> bool:
         # Called by the base once per step, on the state after the physics: the jam latches here.
-        s = self._measures()
-        self.jammed = self.jammed or s["turn"] > _MAX_TURN or s["slip"] > MAX_AXIAL_SLIP
+        # (``_measures``' quantities one test at a time, the depth first: most steps fail on it.)
+        peg_axis = self.peg_axis
+        signed_turn, signed_slip = self._in_hand(peg_axis)
+        self.jammed = self.jammed or abs(signed_turn) > _MAX_TURN or abs(signed_slip) > MAX_AXIAL_SLIP
+        if self.jammed:
+            return False
+        axis = self.bore_axis
+        rel, depth = self._tip(peg_axis, axis)
         return bool(
-            self._held(s) and s["lateral"] < MAX_LATERAL and s["depth"] > MIN_DEPTH and s["align"] > MIN_ALIGN
+            depth > MIN_DEPTH
+            and self._lateral(rel, depth, axis) < MAX_LATERAL
+            and float(peg_axis @ axis) > MIN_ALIGN
+            and all(self.pads_touching({self._peg_geom}))
         )
 
     def _dense_reward(self) -> float:
@@ -263,19 +272,32 @@ class InsertHoleEnv(VisuoTactileEnv):
     def _held(self, s: dict) -> bool:
         return s["pads"] and not self.jammed
 
-    def _measures(self) -> dict:
-        # (Each quantity once: the values of the properties, with fewer NumPy calls.)
-        axis, peg_axis = self.bore_axis, self.peg_axis
+    def _tip(self, peg_axis: np.ndarray, axis: np.ndarray) -> tuple[np.ndarray, float]:
+        """The peg tip relative to the entry centre (m, world) and its depth along the bore ``axis``."""
         rel = self.data.xpos[self._peg_body] + PEG_HALF_LENGTH * peg_axis - self.data.xpos[self._bore_body]  # peg_tip - entry_pos
-        depth = float(rel @ axis)
+        return rel, float(rel @ axis)
+
+    @staticmethod
+    def _lateral(rel: np.ndarray, depth: float, axis: np.ndarray) -> float:
+        """The tip's distance (m) from the bore axis."""
         off_axis = rel - depth * axis
-        lateral = math.sqrt(off_axis.dot(off_axis))  # np.linalg.norm's value, without its overhead
+        return math.sqrt(off_axis.dot(off_axis))  # np.linalg.norm's value, without its overhead
+
+    def _in_hand(self, peg_axis: np.ndarray) -> tuple[float, float]:
+        """The peg's signed in-hand turn (rad) and slip (m) since the grasp at reset."""
         q = self._hand_qpos
         signed_turn = in_hand_angle(self.data.qpos[q + 3 : q + 7], peg_axis) - self._turn_ref
         signed_slip = grasp_axial(self.data.qpos[q : q + 3], self.data.xpos[self._peg_body], peg_axis) - self._grasp_ref
+        return signed_turn, signed_slip
+
+    def _measures(self) -> dict:
+        # (Each quantity once: the values of the properties, with fewer NumPy calls.)
+        axis, peg_axis = self.bore_axis, self.peg_axis
+        rel, depth = self._tip(peg_axis, axis)
+        signed_turn, signed_slip = self._in_hand(peg_axis)
         return {
             "depth": depth,
-            "lateral": lateral,
+            "lateral": self._lateral(rel, depth, axis),
             "align": float(peg_axis @ axis),
             "pads": all(self.pads_touching({self._peg_geom})),
             "signed_turn": signed_turn,
