@@ -161,6 +161,7 @@ class VisuoTactileEnv(gym.Env):
             for side, inward in (("left", -1), ("right", +1))
         }
         self._gel = GelPads(self.model, list(self.pads.values()))
+        self._tactile_keys = [(f"tactile_{side}", f"tactile_depth_{side}", f"tactile_shear_{side}") for side in self.pads]
         self._shear = ShearFields(list(self.pads.values()))
         self._shader = GelShader(cfg.tactile_shape, self.pads["left"].mm_per_pixel, cfg.tactile_noise_std)
         self._renderer = None
@@ -469,10 +470,8 @@ class VisuoTactileEnv(gym.Env):
             depth = self._gel.read(self.model, self.data)  # (2, h, w): left, right
             shear = self._shear.update(self.data, depth, self._gel.contact_pixels)
             images = self._shader.render(depth, self.np_random, shear)
-            for p, side in enumerate(self.pads):
-                obs[f"tactile_{side}"] = images[p]
-                obs[f"tactile_depth_{side}"] = depth[p]
-                obs[f"tactile_shear_{side}"] = shear[p]
+            for p, (image_key, depth_key, shear_key) in enumerate(self._tactile_keys):
+                obs[image_key], obs[depth_key], obs[shear_key] = images[p], depth[p], shear[p]
         obs["proprio"] = self._proprio()
         return obs
 

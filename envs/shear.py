@@ -94,6 +94,8 @@ class ShearFields:
         self._coeffs = np.zeros((3, 2 * len(self.pads)), np.float32)
         self._peaks = np.zeros(len(self.pads))  # each pad's largest displacement inside its contact, mm
         self._gain = np.zeros(len(self.pads), np.float32)  # each field's factor (``update``)
+        self._rot = [np.empty((3, 3)) for _ in self.pads]  # each pad's partner pose now (``_pose``)
+        self._pos = [np.empty(3) for _ in self.pads]
         self.reset()
 
     def reset(self) -> None:
@@ -104,9 +106,9 @@ class ShearFields:
 
     def _pose(self, data: mujoco.MjData, p: int, body: int) -> tuple[np.ndarray, np.ndarray]:
         """The body's rotation (3, 3) and position (3,) mm in pad ``p``'s frame (in C, plain
-        products: the observation must be the same for the same seed)."""
-        g = self.pads[p].geom_id
-        rot, pos = np.empty((3, 3)), np.empty(3)
+        products: the observation must be the same for the same seed), in the pad's buffers
+        (rewritten by the next call: copy what is kept)."""
+        g, rot, pos = self.pads[p].geom_id, self._rot[p], self._pos[p]
         _sensor.shear_pose(data.geom_xmat[g], data.geom_xpos[g], data.xmat[body], data.xpos[body], rot, pos)
         return rot, pos
 
@@ -123,7 +125,7 @@ class ShearFields:
         n_pads, (rows, cols) = len(self.pads), self.shape
         n = rows * cols
         depth = np.ascontiguousarray(depth, np.float32)
-        self._coeffs[:] = 0.0
+        self._coeffs.fill(0.0)
         live = []
         for p, pad in enumerate(self.pads):
             body = pad.partner_body
@@ -132,7 +134,7 @@ class ShearFields:
                 continue
             rot, pos = self._pose(data, p, body)
             if body != self._body[p]:  # onset (or a new partner): anchor here, zero displacement
-                self._body[p], self._r0[p], self._c0[p] = body, rot, pos
+                self._body[p], self._r0[p], self._c0[p] = body, rot.copy(), pos.copy()
                 continue
             self._set_coeffs(p, rot, pos)
             live.append((p, rot, pos))
