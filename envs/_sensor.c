@@ -133,8 +133,9 @@ static inline float sample_padded(const float *src, int rows, int cols, int marg
 
 #define FAR_MM 1000.0f
 
-/* The smallest of ``n`` (>= 1) values, with 8 running minima (a minimum does not round, so their
- * order does not matter, and the minima of one chain wait for each other). */
+/* The smallest of ``n`` (>= 1) values, with 8 running minima: a minimum does not round, so their
+ * order does not change it, and one chain of n dependent minima (each waiting for the one before)
+ * took a tenth of the indentation's time. */
 static float min_of(const float *v, Py_ssize_t n) {
     float acc[8];
     for (int j = 0; j < 8; j++) acc[j] = v[0];
@@ -646,8 +647,11 @@ static PyObject *py_shear_field(PyObject *self, PyObject *args) {
             memset(u, 0, (size_t)n * 2 * sizeof(float));
             continue;
         }
-        int contact = 0; /* pixels in contact: the field decays unless all are */
-        for (Py_ssize_t i = 0; i < n; i++) contact += mask[i] = d[i] > 0.0f;
+        Py_ssize_t contact = 0; /* pixels in contact: the field decays unless all are */
+        for (Py_ssize_t i = 0; i < n; i++) {
+            mask[i] = d[i] > 0.0f;
+            contact += mask[i];
+        }
         /* Each pixel's decay weight; 1 without decay (a product with 1, as with a gain of 1, is exact). */
         const float *wgt = weights;
         if (contact < n)
