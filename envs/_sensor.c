@@ -543,12 +543,12 @@ static void chamfer5(const float *depth, int rows, int cols, float *dist, float 
 }
 
 /* The decay weights of the contacts seen last, one per pad index below ``MEMO_PADS``: they are a
- * function of the contact's outline (its chamfer distance) and the weight table alone, and the
- * outline changes on few steps (an object at rest in the grasp keeps it while its depths change),
- * so a pad whose contact mask and table are the ones it had in the previous call reuses that
- * call's weights (on 20-65 % of the steps of the tasks' expert episodes) instead of computing the
- * distance and the look-ups again. Entries are kept by the pad's index in the call: several envs in
- * one process take turns in them, which only costs hits. */
+ * function of the contact's outline (its chamfer distance) and the weight table alone, and an object
+ * at rest in the grasp keeps its outline while its depths change, so a pad whose contact mask and
+ * table are the ones it had in the previous call reuses that call's weights instead of computing the
+ * distance and the look-ups again (on 0-65 % of the contact steps of the tasks' expert episodes, 44 %
+ * in InsertHole's). Entries are kept by the pad's index in the call: several envs in one process take
+ * turns in them, which only costs hits. */
 #define MEMO_PADS 4
 static struct {
     Py_ssize_t n, nw; /* pixels and table entries held (0: empty) */
