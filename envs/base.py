@@ -418,12 +418,12 @@ class VisuoTactileEnv(gym.Env):
             self._target_quat = quat_mul(rotvec_to_quat(rot_error * (MAX_TRACKING_ROTATION / angle)), hand_quat)
         # target + delta, then clipped to the workspace as np.maximum and np.minimum do (an equal bound,
         # a zero of the other sign, is the result)
-        step = cfg.max_translation
+        step, low, high = cfg.max_translation, self.workspace_low.tolist(), self.workspace_high.tolist()
         target = []
-        for t, v, low, high in zip(self._target_pos.tolist(), a[:3], self.workspace_low.tolist(), self.workspace_high.tolist()):
+        for t, v, lo, hi in zip(self._target_pos.tolist(), a[:3], low, high):
             t = t + v * step
-            t = t if t > low else low
-            target.append(t if t < high else high)
+            t = t if t > lo else lo
+            target.append(t if t < hi else hi)
         self._target_pos = np.array(target)
         turn = cfg.max_rotation
         quat = quat_mul(rotvec_to_quat(np.array([a[3] * turn, a[4] * turn, a[5] * turn])), self._target_quat)

@@ -216,7 +216,7 @@ class GelPads:
         self._inv_surface_mm = float(first._inv_surface_mm)
         self._offsets = np.ascontiguousarray(first._offsets, np.float32)  # (rows, cols, 2 = x, y) from the ray grid's centre
         self._thickness_mm = first._thickness_mm
-        self._volume_scale = [1.0 / (p.stiffness * p.pixel_area) for p in self.pads]  # mm per N (Python floats: the per-step products)
+        self._volume_scale = [1.0 / (p.stiffness * p.pixel_area) for p in self.pads]  # mm per N (Python floats)
         self._cutoff = np.array([p._cutoff for p in self.pads])  # m: each pad's rays' hits beyond it are misses
         self._contact = np.zeros(n_pads, np.int32)
         #: Each pad's number of pixels in contact (indentation > 0) in the last ``read``.
