@@ -133,6 +133,20 @@ static inline float sample_padded(const float *src, int rows, int cols, int marg
 
 #define FAR_MM 1000.0f
 
+/* The smallest of ``n`` (>= 1) values, with 8 running minima: a minimum does not round, so their
+ * order does not change it, and one chain of n dependent minima (each waiting for the one before)
+ * took a tenth of the indentation's time. */
+static float min_of(const float *v, Py_ssize_t n) {
+    float acc[8];
+    for (int j = 0; j < 8; j++) acc[j] = v[0];
+    Py_ssize_t i = 0;
+    for (; i + 8 <= n; i += 8)
+        for (int j = 0; j < 8; j++) acc[j] = v[i + j] < acc[j] ? v[i + j] : acc[j];
+    for (; i < n; i++) acc[0] = v[i] < acc[0] ? v[i] : acc[0];
+    for (int j = 1; j < 8; j++) acc[0] = acc[j] < acc[0] ? acc[j] : acc[0];
+    return acc[0];
+}
+
 /* sum(max(t - g, 0)) over ``n`` gaps, in float32 with 8 running sums (for a bound only). */
 static float volume_below(const float *gap, Py_ssize_t n, float t) {
     float acc[8] = {0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f};
@@ -181,8 +195,7 @@ static double sum_below(const float *gap, Py_ssize_t m, double level, Py_ssize_t
  * exceeds ``volume`` (by a margin far above the float32 sum's rounding, so that the bound is
  * safe). ``work``: n floats of scratch. */
 static float winkler_offset(const float *gap, Py_ssize_t n, double volume, float thickness, float *work) {
-    float g0 = gap[0];
-    for (Py_ssize_t i = 1; i < n; i++) g0 = gap[i] < g0 ? gap[i] : g0;
+    float g0 = min_of(gap, n);
     double cap = (double)g0 + (double)thickness;
     double bound = cap;
     for (int halving = 0; halving < 6; halving++) {
@@ -191,8 +204,10 @@ static float winkler_offset(const float *gap, Py_ssize_t n, double volume, float
         bound = (double)half; /* the level lies below ``half`` */
     }
     Py_ssize_t m = 0;
-    for (Py_ssize_t i = 0; i < n; i++)
-        if ((double)gap[i] < bound) work[m++] = gap[i];
+    for (Py_ssize_t i = 0; i < n; i++) { /* (without a branch: whether a gap is kept is hard to predict) */
+        work[m] = gap[i];
+        m += (double)gap[i] < bound;
+    }
     double level = bound;
     Py_ssize_t count = -1;
     for (int step = 0; step < 200; step++) { /* (a bound on the steps: rounding cannot make it cycle for ever) */
@@ -206,17 +221,21 @@ static float winkler_offset(const float *gap, Py_ssize_t n, double volume, float
     return (float)(level < cap ? level : cap);
 }
 
-/* Depths (n,) of one pad from its gaps (n,): ``work`` n floats of scratch. */
-static void winkler_pad(const float *gap, Py_ssize_t n, double volume, float thickness, float *depth, float *work) {
+/* Depths (n,) of one pad from its gaps (n,), and the number of them > 0 (the pixels in contact):
+ * ``work`` n floats of scratch. */
+static Py_ssize_t winkler_pad(const float *gap, Py_ssize_t n, double volume, float thickness, float *depth, float *work) {
     if (!(volume > 0.0) || n < 1) {
         memset(depth, 0, (size_t)n * sizeof(float));
-        return;
+        return 0;
     }
     float offset = winkler_offset(gap, n, volume, thickness, work);
+    Py_ssize_t contact = 0;
     for (Py_ssize_t i = 0; i < n; i++) {
         float d = offset - gap[i];
         depth[i] = d < 0.0f ? 0.0f : (d > thickness ? thickness : d);
+        contact += depth[i] > 0.0f;
     }
+    return contact;
 }
 
 /* winkler(gap (P, N) f32, volume (P,) f64, thickness, out (P, N) f32) */
@@ -244,21 +263,22 @@ done:
 
 /* indent(dist (P, R) f64, geomid (P, R) i32, cutoff (P,) f64, gap_a (P, R) f64, gap_b (P, R) f64,
  *        volume (P,) f64, offsets (rows cols 2) f32, rr, rc, rows, cols, gap_floor, inv_surface,
- *        thickness, out (P, rows, cols) f32)
+ *        thickness, out (P, rows, cols) f32, contact (P,) i32)
  * Per pad with volume > 0 (the others read zero): each ray's gap ``dist a - b`` (mm; 0 and weight 0
  * for a miss: no geom, or a hit beyond the pad's ``cutoff``, m, which mj_multiRay can report: its
  * cutoff only drops the geoms whose bounding sphere lies beyond it), its perspective scale ``1 / (1 + max(gap, floor) inv_surface)``; per image pixel the
  * scale bilinearly upsampled (at the pixel's own ray-grid position), the pixel's sample position
  * ``centre + offset * scale`` (clamped to the grid), the (gap, weight) pair interpolated there
- * (normalised interpolation: gap / weight, a miss where weight < 0.5), and the Winkler solve. */
+ * (normalised interpolation: gap / weight, a miss where weight < 0.5), and the Winkler solve;
+ * ``contact``: each pad's number of pixels with depth > 0. */
 static PyObject *py_indent(PyObject *self, PyObject *args) {
-    PyObject *o_dist, *o_geom, *o_cut, *o_a, *o_b, *o_vol, *o_off, *o_out;
+    PyObject *o_dist, *o_geom, *o_cut, *o_a, *o_b, *o_vol, *o_off, *o_out, *o_contact;
     int rr, rc, rows, cols;
     float gap_floor, inv_surface, thickness;
-    if (!PyArg_ParseTuple(args, "OOOOOOOiiiifffO", &o_dist, &o_geom, &o_cut, &o_a, &o_b, &o_vol, &o_off, &rr, &rc, &rows, &cols,
-                          &gap_floor, &inv_surface, &thickness, &o_out))
+    if (!PyArg_ParseTuple(args, "OOOOOOOiiiifffOO", &o_dist, &o_geom, &o_cut, &o_a, &o_b, &o_vol, &o_off, &rr, &rc, &rows, &cols,
+                          &gap_floor, &inv_surface, &thickness, &o_out, &o_contact))
         return NULL;
-    Buf b[8];
+    Buf b[9];
     memset(b, 0, sizeof(b));
     int ok = 0;
     Py_ssize_t pads = item_count(o_vol, sizeof(double), "volume");
@@ -272,7 +292,8 @@ static PyObject *py_indent(PyObject *self, PyObject *args) {
     if (get_buf(o_dist, &b[0], 'd', pads * nr, 0, "dist") || get_buf(o_geom, &b[1], 'i', pads * nr, 0, "geomid") ||
         get_buf(o_a, &b[2], 'd', pads * nr, 0, "gap_a") || get_buf(o_b, &b[3], 'd', pads * nr, 0, "gap_b") ||
         get_buf(o_vol, &b[4], 'd', pads, 0, "volume") || get_buf(o_off, &b[5], 'f', ni * 2, 0, "offsets") ||
-        get_buf(o_out, &b[6], 'f', pads * ni, 1, "out") || get_buf(o_cut, &b[7], 'd', pads, 0, "cutoff"))
+        get_buf(o_out, &b[6], 'f', pads * ni, 1, "out") || get_buf(o_cut, &b[7], 'd', pads, 0, "cutoff") ||
+        get_buf(o_contact, &b[8], 'i', pads, 1, "contact"))
         goto done;
     float *work = scratch((size_t)(3 * nr + (Py_ssize_t)rr * cols + 6 * ni + 2 * (cols + rows)));
     if (!work) goto done;
@@ -280,6 +301,7 @@ static PyObject *py_indent(PyObject *self, PyObject *args) {
     const int32_t *geom = b[1].view.buf;
     const float *off = b[5].view.buf;
     float *out = b[6].view.buf;
+    int32_t *contact = b[8].view.buf;
     /* scratch: the (gap, weight) pairs and the scale per ray, the scale upsampled along the rows,
      * then to the image; each column's and row's bilinear taps; the image's gaps; the solve's N;
      * each pixel's sample cell and fractions */
@@ -310,6 +332,7 @@ static PyObject *py_indent(PyObject *self, PyObject *args) {
     const int dx1 = rc > 1, dy1 = rr > 1, last_x = rc > 1 ? rc - 2 : 0, last_y = rr > 1 ? rr - 2 : 0;
     for (Py_ssize_t p = 0; p < pads; p++) {
         float *depth = out + p * ni;
+        contact[p] = 0;
         if (!(vol[p] > 0.0)) {
             memset(depth, 0, (size_t)ni * sizeof(float));
             continue;
@@ -357,11 +380,40 @@ static PyObject *py_indent(PyObject *self, PyObject *args) {
             float gt = t0[0] * (1.0f - fx) + t1[0] * fx, gb_ = b0[0] * (1.0f - fx) + b1[0] * fx;
             gap[i] = weight < 0.5f ? FAR_MM : (gt * (1.0f - fy) + gb_ * fy) / weight;
         }
-        winkler_pad(gap, ni, vol[p], thickness, depth, solve);
+        contact[p] = (int32_t)winkler_pad(gap, ni, vol[p], thickness, depth, solve);
     }
     ok = 1;
 done:
-    return finish(b, 8, ok);
+    return finish(b, 9, ok);
+}
+
+/* MuJoCo's mju_dot of two 3-vectors, in its order of additions: 0 + ((a0 b0 + a1 b1) + a2 b2). */
+static inline double dot3(const double *a, const double *b) { return 0.0 + ((a[0] * b[0] + a[1] * b[1]) + a[2] * b[2]); }
+
+/* ray_frame(rot (9,) f64, pos (3,) f64, origin_local (3,) f64, dirs_local (R, 3) f64, origin (3,) f64,
+ *           dirs (R, 3) f64): a pad's rays in the world frame from its pose (rot row-major, pad to
+ * world), origin = rot origin_local + pos and dirs[i] = rot dirs_local[i]: the values of MuJoCo's
+ * mju_mulMatVec and mju_mulMatMatT (each product as mju_dot sums it), without a call per ray. */
+static PyObject *py_ray_frame(PyObject *self, PyObject *args) {
+    PyObject *o[6];
+    if (!PyArg_ParseTuple(args, "OOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5])) return NULL;
+    Buf b[6];
+    memset(b, 0, sizeof(b));
+    int ok = 0;
+    Py_ssize_t rays = item_count(o[3], 3 * sizeof(double), "dirs_local");
+    if (rays < 0) goto done;
+    if (get_buf(o[0], &b[0], 'd', 9, 0, "rot") || get_buf(o[1], &b[1], 'd', 3, 0, "pos") || get_buf(o[2], &b[2], 'd', 3, 0, "origin_local") ||
+        get_buf(o[3], &b[3], 'd', 3 * rays, 0, "dirs_local") || get_buf(o[4], &b[4], 'd', 3, 1, "origin") ||
+        get_buf(o[5], &b[5], 'd', 3 * rays, 1, "dirs"))
+        goto done;
+    const double *rot = b[0].view.buf, *pos = b[1].view.buf, *local = b[2].view.buf, *dl = b[3].view.buf;
+    double *origin = b[4].view.buf, *dirs = b[5].view.buf;
+    for (int k = 0; k < 3; k++) origin[k] = dot3(rot + 3 * k, local) + pos[k];
+    for (Py_ssize_t i = 0; i < rays; i++)
+        for (int k = 0; k < 3; k++) dirs[3 * i + k] = dot3(dl + 3 * i, rot + 3 * k);
+    ok = 1;
+done:
+    return finish(b, 6, ok);
 }
 
 /* ------------------------------------------------------------------------------------------ */
@@ -490,6 +542,69 @@ static void chamfer5(const float *depth, int rows, int cols, float *dist, float 
         for (int q = 0; q < cols; q++) dist[r * cols + q] = pad[(r + 2) * W + q + 2];
 }
 
+/* The decay weights of the contacts seen last, one per pad index below ``MEMO_PADS``: they are a
+ * function of the contact's outline (its chamfer distance) and the weight table alone, and an object
+ * at rest in the grasp keeps its outline while its depths change, so a pad whose contact mask and
+ * table are the ones it had in the previous call reuses that call's weights instead of computing the
+ * distance and the look-ups again (on 0-65 % of the contact steps of the tasks' expert episodes, 44 %
+ * in InsertHole's). Entries are kept by the pad's index in the call: several envs in one process take
+ * turns in them, which only costs hits. */
+#define MEMO_PADS 4
+static struct {
+    Py_ssize_t n, nw; /* pixels and table entries held (0: empty) */
+    int rows, cols;   /* the map's shape */
+    int steps;        /* the table's bins per pixel */
+    uint8_t *mask;    /* (n,) 1 where depth > 0 */
+    float *table;     /* (nw,) the weight table */
+    float *weights;   /* (n,) the weights of that mask */
+} memo[MEMO_PADS];
+
+/* Each pixel's decay weight into ``out`` (n,) from the chamfer distance ``dist`` of its contact: the
+ * table's bin ``floor(steps dist)``, truncated, beyond the table its last entry. */
+static void weights_of(const float *dist, Py_ssize_t n, const float *wt, Py_ssize_t nw, int steps, float *out) {
+    const float fsteps = (float)steps, last = (float)(nw - 1);
+    for (Py_ssize_t i = 0; i < n; i++) {
+        float f = dist[i] * fsteps;
+        out[i] = wt[f < last ? (Py_ssize_t)f : nw - 1];
+    }
+}
+
+/* Whether memo entry ``e`` holds exactly these sizes (allocating it for them if not; 0 without
+ * memory, then the entry stays empty). */
+static int memo_fit(int e, Py_ssize_t n, Py_ssize_t nw) {
+    if (memo[e].n == n && memo[e].nw == nw) return 1;
+    PyMem_Free(memo[e].mask), PyMem_Free(memo[e].table), PyMem_Free(memo[e].weights);
+    memo[e].n = memo[e].nw = 0;
+    memo[e].mask = PyMem_Malloc((size_t)n);
+    memo[e].table = PyMem_Malloc((size_t)nw * sizeof(float));
+    memo[e].weights = PyMem_Malloc((size_t)n * sizeof(float));
+    if (!memo[e].mask || !memo[e].table || !memo[e].weights) return 0;
+    memo[e].n = n, memo[e].nw = nw;
+    return 1;
+}
+
+/* The decay weights (n,) of pad ``p``'s contact ``depth`` (rows, cols), whose mask ``mask`` (n,) the
+ * caller has built, from the memo when it holds that mask and table, else computed (into the memo
+ * when it has room, else into ``out``). ``dist``: n floats, ``pad``: chamfer5's scratch. */
+static const float *decay_weights(Py_ssize_t p, const float *depth, const uint8_t *mask, int rows, int cols, const float *wt,
+                                  Py_ssize_t nw, int steps, float *out, float *dist, float *pad) {
+    const Py_ssize_t n = (Py_ssize_t)rows * cols;
+    const int e = (int)p;
+    if (p < MEMO_PADS && memo[e].n == n && memo[e].nw == nw && memo[e].rows == rows && memo[e].cols == cols && memo[e].steps == steps &&
+        memcmp(memo[e].mask, mask, (size_t)n) == 0 && memcmp(memo[e].table, wt, (size_t)nw * sizeof(float)) == 0)
+        return memo[e].weights;
+    chamfer5(depth, rows, cols, dist, pad);
+    if (!(p < MEMO_PADS && memo_fit(e, n, nw))) {
+        weights_of(dist, n, wt, nw, steps, out);
+        return out;
+    }
+    memo[e].rows = rows, memo[e].cols = cols, memo[e].steps = steps;
+    memcpy(memo[e].mask, mask, (size_t)n);
+    memcpy(memo[e].table, wt, (size_t)nw * sizeof(float));
+    weights_of(dist, n, wt, nw, steps, memo[e].weights);
+    return memo[e].weights;
+}
+
 /* shear_field(depth (P, rows, cols) f32, coeffs (3, 2 P) f32, gain (P,) f32, x (N,) f32,
  *             z (N,) f32, weights (K,) f32, steps, limit, rows, cols, out (P, N, 2) f32)
  * Each pad's field: the affine displacement times ``gain`` (0: no live field, zero), multiplied
@@ -518,13 +633,13 @@ static PyObject *py_shear_field(PyObject *self, PyObject *args) {
         get_buf(o_g, &b[2], 'f', pads, 0, "gain") || get_buf(o_x, &b[3], 'f', n, 0, "x") || get_buf(o_z, &b[4], 'f', n, 0, "z") ||
         get_buf(o_wt, &b[5], 'f', nw, 0, "weights") || get_buf(o_out, &b[6], 'f', pads * n * 2, 1, "out"))
         goto done;
-    float *work = scratch((size_t)(n + (rows + 4) * (cols + 4)));
+    float *work = scratch((size_t)(2 * n + (rows + 4) * (cols + 4) + n / 4 + 1));
     if (!work) goto done;
     const float *depth = b[0].view.buf, *c = b[1].view.buf, *gain = b[2].view.buf, *x = b[3].view.buf, *z = b[4].view.buf;
     const float *wt = b[5].view.buf;
     float *out = b[6].view.buf;
-    const float fsteps = (float)steps, last = (float)(nw - 1);
-    float *dist = work, *pad = work + n;
+    float *weights = work, *dist = work + n, *pad = work + 2 * n;
+    uint8_t *mask = (uint8_t *)(pad + (rows + 4) * (cols + 4));
     for (Py_ssize_t p = 0; p < pads; p++) {
         const float *d = depth + p * n;
         float *u = out + p * n * 2, g = gain[p];
@@ -532,19 +647,17 @@ static PyObject *py_shear_field(PyObject *self, PyObject *args) {
             memset(u, 0, (size_t)n * 2 * sizeof(float));
             continue;
         }
-        int decay = 0; /* whether the contact leaves part of the pad free */
-        for (Py_ssize_t i = 0; i < n && !decay; i++) decay = !(d[i] > 0.0f);
-        /* Each pixel's decay weight (into ``dist``'s place): the table's bin, truncated, beyond the
-         * table its last entry; 1 without decay (a product with 1, as with a gain of 1, is exact). */
-        float *wgt = dist;
-        if (decay) {
-            chamfer5(d, rows, cols, dist, pad);
-            for (Py_ssize_t i = 0; i < n; i++) {
-                float f = dist[i] * fsteps;
-                wgt[i] = wt[f < last ? (Py_ssize_t)f : nw - 1];
-            }
-        } else
-            for (Py_ssize_t i = 0; i < n; i++) wgt[i] = 1.0f;
+        Py_ssize_t contact = 0; /* pixels in contact: the field decays unless all are */
+        for (Py_ssize_t i = 0; i < n; i++) {
+            mask[i] = d[i] > 0.0f;
+            contact += mask[i];
+        }
+        /* Each pixel's decay weight; 1 without decay (a product with 1, as with a gain of 1, is exact). */
+        const float *wgt = weights;
+        if (contact < n)
+            wgt = decay_weights(p, d, mask, rows, cols, wt, nw, steps, weights, dist, pad);
+        else
+            for (Py_ssize_t i = 0; i < n; i++) weights[i] = 1.0f;
         const float ax = c[2 * p], az = c[2 * pads + 2 * p], a1 = c[4 * pads + 2 * p]; /* AFFINE's coefficients */
         const float bx = c[2 * p + 1], bz = c[2 * pads + 2 * p + 1], b1 = c[4 * pads + 2 * p + 1];
         for (Py_ssize_t i = 0; i < n; i++) { /* (one loop that vectorises) */
@@ -590,25 +703,32 @@ typedef struct {
     int r0, r1, c0, c1;
 } Box;
 
-/* The correlation of each row of ``src`` (h, w) with ``taps`` (odd) weights, borders replicated,
- * into ``dst``, for the rows ``rows.r0..r1`` and the columns ``cols.c0..c1`` of ``out`` only (the
- * rest of ``dst`` is left as it is); ``line``: w + taps - 1 floats of scratch. Each output sums its
- * taps in order from 0.0f (the loops run over the pixels innermost, so that they vectorise without
- * reordering a sum). */
-static void filter_rows(const float *src, float *dst, int w, const float *kern, int taps, float *line, Box out) {
-    int half = taps / 2, n = out.c1 - out.c0 + 1;
+/* ``n`` outputs ``o[q] = sum_t kern[t] line[q + t]``, each summed over its ``taps`` in order from
+ * 0.0f (the loops run over the outputs innermost, so that they vectorise without reordering a sum). */
+static inline void correlate(const float *line, const float *kern, int taps, float *o, int n) {
+    for (int q = 0; q < n; q++) o[q] = 0.0f;
+    for (int t = 0; t < taps; t++) {
+        const float k = kern[t], *l = line + t;
+        for (int q = 0; q < n; q++) o[q] += k * l[q];
+    }
+}
+
+/* The correlations of each row of ``src`` (h, w) with two kernels of odd lengths (``ka``, ``taps_a``
+ * into ``da``; ``kb``, ``taps_b`` into ``db``), borders replicated, for the rows ``out.r0..r1`` and
+ * the columns ``out.c0..c1`` only (the rest of the outputs is left as it is): one copy of the row
+ * with its replicated border serves both. ``line``: w + max(taps) - 1 floats of scratch. */
+static void filter_rows(const float *src, int w, const float *ka, int taps_a, float *da, const float *kb, int taps_b, float *db,
+                        float *line, Box out) {
+    int half = (taps_a > taps_b ? taps_a : taps_b) / 2, n = out.c1 - out.c0 + 1;
     for (int r = out.r0; r <= out.r1; r++) {
         const float *s = src + (Py_ssize_t)r * w;
-        float *o = dst + (Py_ssize_t)r * w + out.c0;
         for (int j = 0; j < n + 2 * half; j++) {
             int q = out.c0 + j - half;
             line[j] = s[q < 0 ? 0 : (q >= w ? w - 1 : q)];
         }
-        for (int q = 0; q < n; q++) o[q] = 0.0f;
-        for (int t = 0; t < taps; t++) {
-            const float k = kern[t], *l = line + t;
-            for (int q = 0; q < n; q++) o[q] += k * l[q];
-        }
+        const Py_ssize_t at = (Py_ssize_t)r * w + out.c0;
+        correlate(line + half - taps_a / 2, ka, taps_a, da + at, n);
+        correlate(line + half - taps_b / 2, kb, taps_b, db + at, n);
     }
 }
 
@@ -657,23 +777,29 @@ static void shade_box(const float *restrict sx, const float *restrict sy, const 
     }
 }
 
-/* The smallest box holding every pixel of ``d`` (h, w) with ``d > 0`` (empty: r0 > r1). */
-static Box contact_box(const float *d, int h, int w) {
+/* The smallest box holding every pixel of ``d`` (h, w) with ``d > 0`` (empty: r0 > r1), from
+ * which columns and rows hold one: one pass without a branch per pixel (it vectorises) into
+ * ``cols`` (w bytes of scratch), then a scan of the columns and rows. */
+static Box contact_box(const float *d, int h, int w, uint8_t *cols) {
     Box box = {h, -1, w, -1};
+    memset(cols, 0, (size_t)w);
     for (int r = 0; r < h; r++) {
         const float *row = d + (Py_ssize_t)r * w;
-        int first = -1, last = -1;
-        for (int q = 0; q < w; q++)
-            if (row[q] > 0.0f) {
-                if (first < 0) first = q;
-                last = q;
-            }
-        if (first < 0) continue;
+        uint8_t any = 0;
+        for (int q = 0; q < w; q++) {
+            uint8_t hit = row[q] > 0.0f;
+            cols[q] |= hit;
+            any |= hit;
+        }
+        if (!any) continue;
         if (box.r0 > r) box.r0 = r;
         box.r1 = r;
-        if (box.c0 > first) box.c0 = first;
-        if (box.c1 < last) box.c1 = last;
     }
+    for (int q = 0; q < w; q++)
+        if (cols[q]) {
+            if (box.c0 > q) box.c0 = q;
+            box.c1 = q;
+        }
     return box;
 }
 
@@ -780,14 +906,14 @@ static PyObject *py_shade(PyObject *self, PyObject *args) {
     const int half_c = (taps[0] > taps[1] ? taps[0] : taps[1]) / 2, half_r = (taps[2] > taps[3] ? taps[2] : taps[3]) / 2;
     for (Py_ssize_t p = 0; p < pads; p++) {
         const float *d = depth + p * n;
-        Box live = contact_box(d, h, w), region = grow(live, half_r, half_c, h, w);
+        Box live = contact_box(d, h, w, (uint8_t *)line), region = grow(live, half_r, half_c, h, w);
         memset(lit, 0, (size_t)n * 3 * sizeof(float));
         if (live.r0 <= live.r1) {
             Box rows = {live.r0, live.r1, region.c0, region.c1}; /* the row filters' outputs that can be non-zero */
-            filter_rows(d, rx, w, slope_c, taps[1], line, rows); /* the slope along x: the difference along the columns, */
-            filter_cols(rx, sx, h, w, smooth_r, taps[2], region, live); /* the blur along the rows */
-            filter_rows(d, ry, w, smooth_c, taps[0], line, rows); /* the slope along y */
-            filter_cols(ry, sy, h, w, slope_r, taps[3], region, live);
+            /* each row: the difference along it (for the slope along x) and the blur (for the slope along y) */
+            filter_rows(d, w, slope_c, taps[1], rx, smooth_c, taps[0], ry, line, rows);
+            filter_cols(rx, sx, h, w, smooth_r, taps[2], region, live); /* then each column: the blur */
+            filter_cols(ry, sy, h, w, slope_r, taps[3], region, live); /* and the difference */
             shade_box(sx, sy, d, neg_inv_depth, tc, tm, flat, w, region, line, lit);
         }
         const float *u = shear ? shear + p * n * 2 : NULL;
@@ -844,6 +970,7 @@ done:
 static PyMethodDef methods[] = {
     {"indent", py_indent, METH_VARARGS, "Indentation maps of the pads from their rays (see the C source)."},
     {"winkler", py_winkler, METH_VARARGS, "The Winkler layer's depths from gaps and volumes (see the C source)."},
+    {"ray_frame", py_ray_frame, METH_VARARGS, "A pad's rays in the world frame."},
     {"shear_pose", py_shear_pose, METH_VARARGS, "A body's pose in a pad's frame."},
     {"shear_coeffs", py_shear_coeffs, METH_VARARGS, "A pad's affine displacement field from its anchor and pose."},
     {"shear_peaks", py_shear_peaks, METH_VARARGS, "Each pad's largest displacement inside its contact."},

@@ -93,7 +93,9 @@ class ShearFields:
         self._weights = np.exp(-bins * pitch / DECAY_MM).astype(np.float32)
         self._coeffs = np.zeros((3, 2 * len(self.pads)), np.float32)
         self._peaks = np.zeros(len(self.pads))  # each pad's largest displacement inside its contact, mm
-        self._gain = np.zeros(len(self.pads), np.float32)  # each field's factor: 0 = no live field
+        self._gain = np.zeros(len(self.pads), np.float32)  # each field's factor (``update``)
+        self._rot = [np.empty((3, 3)) for _ in self.pads]  # each pad's partner pose now (``_pose``)
+        self._pos = [np.empty(3) for _ in self.pads]
         self.reset()
 
     def reset(self) -> None:
@@ -104,9 +106,9 @@ class ShearFields:
 
     def _pose(self, data: mujoco.MjData, p: int, body: int) -> tuple[np.ndarray, np.ndarray]:
         """The body's rotation (3, 3) and position (3,) mm in pad ``p``'s frame (in C, plain
-        products: the observation must be the same for the same seed)."""
-        g = self.pads[p].geom_id
-        rot, pos = np.empty((3, 3)), np.empty(3)
+        products: the observation must be the same for the same seed), in the pad's buffers
+        (rewritten by the next call: copy what is kept)."""
+        g, rot, pos = self.pads[p].geom_id, self._rot[p], self._pos[p]
         _sensor.shear_pose(data.geom_xmat[g], data.geom_xpos[g], data.xmat[body], data.xpos[body], rot, pos)
         return rot, pos
 
@@ -115,32 +117,33 @@ class ShearFields:
         ``t = c0 - m c``, as an affine map of the pixel's (x, z, 1): columns 2p, 2p + 1."""
         _sensor.shear_coeffs(self._r0[p], self._c0[p], rot, pos, self._surface_y[p], p, len(self.pads), self._coeffs)
 
-    def update(self, data: mujoco.MjData, depth: np.ndarray) -> np.ndarray:
+    def update(self, data: mujoco.MjData, depth: np.ndarray, contact_pixels: list[int]) -> np.ndarray:
         """The fields (P, rows, cols, 2) float32 mm for the current state and indentation maps
-        (P, rows, cols). The per-pixel work (the affine field, its peak inside the contact, the
-        decay outside it, the clip) is in C (``envs._sensor``), in float32."""
+        (P, rows, cols), with each map's number of pixels in contact (``GelPads.contact_pixels``).
+        The per-pixel work (the affine field, its peak inside the contact, the decay outside it, the
+        clip) is in C (``envs._sensor``), in float32."""
         n_pads, (rows, cols) = len(self.pads), self.shape
         n = rows * cols
         depth = np.ascontiguousarray(depth, np.float32)
-        self._coeffs[:] = 0.0
+        self._coeffs.fill(0.0)
         live = []
         for p, pad in enumerate(self.pads):
             body = pad.partner_body
-            if body < 0 or not depth[p].any():
+            if body < 0 or not contact_pixels[p]:
                 self._body[p] = -1
                 continue
             rot, pos = self._pose(data, p, body)
             if body != self._body[p]:  # onset (or a new partner): anchor here, zero displacement
-                self._body[p], self._r0[p], self._c0[p] = body, rot, pos
+                self._body[p], self._r0[p], self._c0[p] = body, rot.copy(), pos.copy()
                 continue
             self._set_coeffs(p, rot, pos)
             live.append((p, rot, pos))
         if not live:
             return np.zeros((n_pads, rows, cols, 2), np.float32)
-        peaks = self._peaks
-        _sensor.shear_peaks(depth, self._coeffs, self._x, self._z, n_pads, n, peaks)  # (P,) mm inside the contact
-        gain = self._gain
-        gain[:] = 0.0
+        _sensor.shear_peaks(depth, self._coeffs, self._x, self._z, n_pads, n, self._peaks)  # (P,) mm inside the contact
+        peaks = self._peaks.tolist()
+        gain = [0.0] * n_pads  # each field's factor: 0 = no live field
+        slipped = []
         for p, rot, pos in live:
             gain[p] = 1.0
             if peaks[p] > STICK_MM:  # slip: move the anchor towards the pose now
@@ -154,11 +157,14 @@ class ShearFields:
                 self._r0[p] = anchor
                 self._c0[p] = self._c0[p] + (1.0 - keep) * (pos - self._c0[p])
                 self._set_coeffs(p, rot, pos)
-        if any(peaks[p] > STICK_MM for p, _, _ in live):
-            _sensor.shear_peaks(depth, self._coeffs, self._x, self._z, n_pads, n, peaks)  # after the anchors moved
-            for p, _, _ in live:
+                slipped.append(p)
+        if slipped:
+            _sensor.shear_peaks(depth, self._coeffs, self._x, self._z, n_pads, n, self._peaks)  # after the anchors moved
+            peaks = self._peaks.tolist()
+            for p in slipped:
                 if peaks[p] > STICK_MM:  # the rotation's lever arm made the step approximate: scale exactly
                     gain[p] = STICK_MM / peaks[p]
+        self._gain[:] = gain
         u = np.empty((n_pads, rows, cols, 2), np.float32)
-        _sensor.shear_field(depth, self._coeffs, gain, self._x, self._z, self._weights, n_pads, _STEPS, MAX_SHEAR_MM, rows, cols, u)
+        _sensor.shear_field(depth, self._coeffs, self._gain, self._x, self._z, self._weights, n_pads, _STEPS, MAX_SHEAR_MM, rows, cols, u)
         return u

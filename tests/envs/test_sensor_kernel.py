@@ -1,6 +1,7 @@
 """The C sensor kernel (``envs._sensor``) against small independent NumPy/OpenCV computations."""
 
 import cv2
+import mujoco
 import numpy as np
 import pytest
 
@@ -46,6 +47,45 @@ def test_chamfer_distance_is_opencvs():
     for p in range(2):
         dist = cv2.distanceTransform((depth[p] == 0).astype(np.uint8), cv2.DIST_L2, 5)
         np.testing.assert_array_equal(out[p, ..., 0], (dist * np.float32(16)).astype(np.intp))
+
+
+def test_decay_weights_follow_the_contact_and_the_table_from_call_to_call():
+    """The kernel reuses a pad's decay weights while its contact mask and weight table stay the same:
+    other depths on the same mask, a new mask, the old one back, the pads swapped and another table
+    each read their own weights."""
+    rows, cols = 48, 36
+    yy, xx = np.mgrid[:rows, :cols]
+    disc = ((yy - 10) ** 2 + (xx - 30) ** 2 < 30).astype(np.float32)
+    band = ((yy > 30) & (xx < 12)).astype(np.float32)
+    coeffs = np.zeros((3, 4), np.float32)
+    coeffs[2] = 1.0
+    bins = np.arange(4096, dtype=np.float32)  # the weight is its bin (times the scale)
+    zero = np.zeros(rows * cols, np.float32)
+    calls = [(disc, band, 1), (2.0 * disc, band, 1), (band, disc, 1), (disc, 0.5 * band, 1), (band, disc, 1), (band, disc, 3)]
+    for first, second, scale in calls:
+        depth = np.stack([first, second])
+        out = np.empty((2, rows, cols, 2), np.float32)
+        _sensor.shear_field(depth, coeffs, np.ones(2, np.float32), zero, zero, scale * bins, 2, 16, 1e9, rows, cols, out)
+        for p in range(2):
+            dist = cv2.distanceTransform((depth[p] == 0).astype(np.uint8), cv2.DIST_L2, 5)
+            np.testing.assert_array_equal(out[p, ..., 0], scale * (dist * np.float32(16)).astype(np.intp))
+
+
+def test_ray_frame_is_mujocos_products():
+    """The rays' world frame is bit for bit what mju_mulMatVec and mju_mulMatMatT compute (signed
+    zeros included: a sum of zeros is +0 there)."""
+    rng = np.random.default_rng(2)
+    dirs = rng.standard_normal((414, 3))
+    dirs[:4] = [[0.0, 0.0, -1.0], [-0.0, 0.0, -0.0], [1.0, -0.0, 0.0], [0.0, 1.0, -0.0]]
+    signs = np.array([[1.0, -1.0, 1.0], [1.0, 1.0, 1.0], [-1.0, -1.0, -1.0]])  # three -0 terms for dirs[1]
+    for rot in [rng.standard_normal((3, 3)), np.eye(3), signs]:
+        pos, local = rng.standard_normal(3), np.array([0.0, -0.0, -0.013])
+        origin, vec = np.empty(3), np.empty((414, 3))
+        _sensor.ray_frame(rot.reshape(-1), pos, local, dirs, origin, vec)
+        expected_origin, expected_vec = np.empty(3), np.empty((414, 3))
+        mujoco.mju_mulMatVec(expected_origin, rot, local)
+        mujoco.mju_mulMatMatT(expected_vec, dirs, rot)
+        assert (origin.tobytes(), vec.tobytes()) == ((expected_origin + pos).tobytes(), expected_vec.tobytes())
 
 
 SHAPE, PITCH = (48, 36), (18.6 / 48, 14.3 / 36)
