@@ -32,7 +32,8 @@ class VTMuseConfig:
     tactile_image_size: int = 32
     """Side (px) of the tactile ViT's input: left and right images side by side, (rows, 2 cols), resized to it."""
     num_tasks: int = 4
-    """Task identities c with a learnable task token (LiftBottle, PullOutKey, InsertHole, InsertHDMI)."""
+    """Task identities c with a learnable task token (UniVTAC's four: LiftBottle, PullOutKey, InsertHole,
+    InsertHDMI). Stage I pretraining raises it to its dataset's task count (``recipes/pretrain.py``)."""
 
     # --- the two ViTs (same shape, separate parameters) ---------------------------------------------
     patch_size: int = 8

@@ -63,7 +63,11 @@ class Args(TorchArgs):
     depend on it, so that runs of different seeds learn from the same data and are compared on the same
     conditions, episode by episode."""
     tasks: list[str] = field(default_factory=lambda: ["LiftBottle"])
-    """Tasks, each one end to end: the built-ins or any registered with an expert (``envs.register_task``)."""
+    """Tasks whose demonstrations are collected and pretrain the encoder (multi-task, as the paper): the built-ins
+    or any registered with an expert (``envs.register_task``)."""
+    policy_tasks: list[str] | None = None
+    """The tasks of ``tasks`` that are cloned, probed, refined, evaluated and reported (None: all of them). The
+    paper pretrains one encoder on every task; a study on 2 cores affords its policies on a few."""
     episodes: int = 60
     """Demonstrations per task: the BC split (``bc_per_task``) plus the held-out split and the rest for pretraining."""
     bc_per_task: int = 50
@@ -144,7 +148,7 @@ def plan(args: Args) -> list[tuple[str, Callable[[Any], Any], Any]]:
         if ablation != "stage1-only":  # "Stage I only" deploys its Stage I
             encoders[f"act-vt-muse-{name}"] = out / "encoder" / name / "stage2"
             pretraining(f"stage2-{name}", 2, encoders[f"act-vt-muse-{name}"], first, ablation, window_length)
-    for task in args.tasks:
+    for task in _policy_tasks(args):
         clones = [(v, v, encoders["act-vt-muse"] if v == "act-vt-muse" else None) for v in args.variants]
         clones += [("act-vt-muse", folder, encoder) for folder, encoder in encoders.items() if folder != "act-vt-muse"]
         for variant, folder, encoder in clones:
@@ -165,9 +169,21 @@ def plan(args: Args) -> list[tuple[str, Callable[[Any], Any], Any]]:
             "task": task, "encoder": str(encoders["act-vt-muse"]), "frames": args.sb3_frames, "out": str(out / task / "sb3"),
             "image_size": args.image_size, "tactile_shape": args.tactile_shape}, seed=args.seed, **trains)))
     stages.append(("compare", compare.main, compare.Args(
-        root=str(out), tasks=args.tasks, out=str(out / "report"), episodes=args.eval_episodes, videos=args.videos,
+        root=str(out), tasks=_policy_tasks(args), out=str(out / "report"), episodes=args.eval_episodes, videos=args.videos,
         workers=args.eval_workers, ablations=args.encoder_ablations, **device)))
     return stages
+
+
+def _policy_tasks(args: Args) -> list[str]:
+    """``policy_tasks`` checked against ``tasks`` (None: ``tasks``)."""
+    if args.policy_tasks is None:
+        return list(args.tasks)
+    unknown = [t for t in args.policy_tasks if t not in args.tasks]
+    if unknown or not args.policy_tasks:
+        raise SystemExit(f"policy_tasks: expected a non-empty subset of tasks {args.tasks}, found {args.policy_tasks}"
+                         f" ({unknown or 'empty'}): a policy needs its task's demonstrations; add the task to tasks, "
+                         f"or leave policy_tasks out to run policies on every task")
+    return list(args.policy_tasks)
 
 
 @locks_out

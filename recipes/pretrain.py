@@ -148,6 +148,8 @@ def main(args: Args) -> Path:
 
     # ---------------------------------------------------------------- data
     ds = open_dataset(args.data, verify="full")  # every file's sha256: about 1 s per 400 MB, against minutes of training
+    if args.stage == 1 and len(ds.tasks) > cfg.num_tasks:  # one task token per task of the data (Stage II keeps I's)
+        cfg = VTMuseConfig.from_dict({**cfg.to_dict(), "num_tasks": len(ds.tasks)})
     _check_fits(cfg, ds)
     rows = ds.rows(split="pretrain")
     if rows.numel() == 0:

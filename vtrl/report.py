@@ -1,7 +1,9 @@
 """Reports laid out as the paper's Table 1, computed only from per-episode result files.
 
 Rows are methods, columns are tasks (in the order the results first name them: the job's, as the paper's)
-and their average; a cell is the success rate in percent with its bootstrap 95 % interval (TorchRL's
+and their average, and, when a report spans tasks of both of the paper's tables, each table's own average
+(``PAPER_GROUPS``: Table 1's four UniVTAC tasks, without InsertHDMI too, and Table 2's four real-robot tasks);
+a cell is the success rate in percent with its bootstrap 95 % interval (TorchRL's
 ``bootstrap_estimate`` over the episodes). Against a reference method, each other method gets per task the
 paired difference of success (TorchRL's ``paired_comparison`` on the same seeds) and the probability of
 improvement. Results of one task must share their seed list, or the comparison is refused.
@@ -20,6 +22,13 @@ from torchrl.collectors import bootstrap_estimate, paired_comparison
 from encoders.atomic import write_atomic
 
 RESAMPLES, CONFIDENCE, STAT_SEED = 2000, 0.95, 0
+
+#: The paper's averages over task groups: its Table 1 (UniVTAC: "Avg." and "w/o IHD") and Table 2 (real robot).
+PAPER_GROUPS = {
+    "UniVTAC avg": ("LiftBottle", "PullOutKey", "InsertHole", "InsertHDMI"),
+    "UniVTAC w/o IHD": ("LiftBottle", "PullOutKey", "InsertHole"),
+    "real-robot avg": ("InsertTube", "WipeBoard", "PullOutDrawer", "PressToaster"),
+}
 
 
 def read_record(path: str | Path, what: str, redo: str) -> dict:
@@ -78,13 +87,20 @@ def summarize(results: list[dict], method_of, reference: str | None = None) -> d
         successes[method, task] = torch.tensor([float(e["success"]) for e in record["episodes"]])
         table[method][task] = {**interval(successes[method, task]), "episodes": len(seeds), "file": record["file"]}
     tasks = list(seeds_of_task)  # the order of the results (the job's task list), not the alphabet's
-    summary = {"tasks": tasks, "methods": {}, "comparisons": {}}
+    # A group's column only where the report holds all of its tasks and others besides (else it is the average).
+    groups = {name: list(members) for name, members in PAPER_GROUPS.items()
+              if set(members) <= set(tasks) and set(members) != set(tasks)}
+    summary = {"tasks": tasks, "groups": groups, "methods": {}, "comparisons": {}}
+
+    def average(method: str, cells: dict, over: list[str]) -> dict | None:
+        """The mean of the task rates over ``over``, its interval from resampling the seed index, tasks jointly."""
+        if not all(t in cells for t in over) or len({cells[t]["episodes"] for t in over}) != 1:
+            return None
+        return interval(torch.stack([successes[method, t] for t in over]).mean(0))  # (T, N) -> (N,)
+
     for method, cells in table.items():
-        average = None
-        if all(t in cells for t in tasks) and len({cells[t]["episodes"] for t in tasks}) == 1:
-            # The average of the task rates; its interval from resampling the seed index, all tasks jointly.
-            average = interval(torch.stack([successes[method, t] for t in tasks]).mean(0))  # (T, N) -> (N,)
-        summary["methods"][method] = {"tasks": cells, "average": average}
+        summary["methods"][method] = {"tasks": cells, "average": average(method, cells, tasks),
+                                      "groups": {name: average(method, cells, over) for name, over in groups.items()}}
     if reference is not None:
         if reference not in table:
             raise ValueError(f"reference method {reference!r} has no results; methods: {sorted(table)}")
@@ -112,10 +128,12 @@ def write_report(summary: dict, out: str | Path, title: str = "Success rate (%)"
     out.mkdir(parents=True, exist_ok=True)
     tasks = summary["tasks"]
     lines = [f"# {title}", "", "Success rate in percent, [95 % bootstrap interval], from the per-episode result files.", ""]
-    lines.append("| method | " + " | ".join(tasks) + " | avg |")
-    lines.append("|---|" + "---|" * (len(tasks) + 1))
+    groups = list(summary["groups"])
+    lines.append("| method | " + " | ".join([*tasks, *groups]) + " | avg |")
+    lines.append("|---|" + "---|" * (len(tasks) + len(groups) + 1))
     for method, row in summary["methods"].items():
-        lines.append(f"| {method} | " + " | ".join(_cell(row["tasks"].get(t)) for t in tasks) + f" | {_cell(row['average'])} |")
+        cells = [row["tasks"].get(t) for t in tasks] + [row["groups"][g] for g in groups] + [row["average"]]
+        lines.append(f"| {method} | " + " | ".join(_cell(c) for c in cells) + " |")
     if summary["comparisons"]:
         lines += ["", "## Paired comparisons (same initial conditions)", "",
                   "Difference in success rate (percentage points) [95 % interval]; P(improvement) counts ties as half.", "",
@@ -133,14 +151,14 @@ def write_report(summary: dict, out: str | Path, title: str = "Success rate (%)"
 
 
 def _plot(summary: dict, path: Path) -> None:
-    tasks = summary["tasks"] + ["avg"]
+    tasks = summary["tasks"] + list(summary["groups"]) + ["avg"]
     methods = list(summary["methods"])
     width = 0.8 / max(1, len(methods))
     fig = Figure(figsize=(1.6 + 1.4 * len(tasks), 3.6), dpi=120)
     ax = fig.subplots()
     for i, method in enumerate(methods):
         row = summary["methods"][method]
-        cells = [row["tasks"].get(t) for t in summary["tasks"]] + [row["average"]]
+        cells = [row["tasks"].get(t) for t in summary["tasks"]] + list(row["groups"].values()) + [row["average"]]
         xs = [j + (i - (len(methods) - 1) / 2) * width for j in range(len(tasks))]
         rates = [100 * c["rate"] if c else 0.0 for c in cells]
         errs = [[100 * (c["rate"] - c["ci_low"]) if c else 0 for c in cells], [100 * (c["ci_high"] - c["rate"]) if c else 0 for c in cells]]

@@ -111,3 +111,38 @@ def test_the_seed_reaches_every_training_stage_and_nothing_else(tmp_path):
         assert (base[name].seed, seeded[name].seed) == (0, 7), name
     for name in set(seeded) - set(trained):
         assert seeded[name] == base[name], name  # collect, probe, compare: untouched
+
+
+def test_policy_tasks_pretrain_on_every_task_and_run_policies_on_the_chosen_ones(tmp_path):
+    args = pipeline.Args(out=str(tmp_path), tasks=["LiftBottle", "InsertHole", "PressToaster"],
+                         policy_tasks=["PressToaster"], variants=["act-vision"])
+    stages = {name: a for name, _, a in pipeline.plan(args)}
+    assert stages["collect"].tasks == ["LiftBottle", "InsertHole", "PressToaster"]  # the encoder's data: all three
+    assert list(stages) == ["collect", "stage1", "stage2", "bc-PressToaster-act-vision", "probe-PressToaster",
+                            "rl-PressToaster", "sb3-PressToaster", "compare"]
+    assert stages["compare"].tasks == ["PressToaster"]
+
+
+@pytest.mark.parametrize("chosen", [["WipeBoard"], []])
+def test_policy_tasks_outside_tasks_are_refused_naming_both(tmp_path, chosen):
+    args = pipeline.Args(out=str(tmp_path), tasks=["LiftBottle"], policy_tasks=chosen)
+    with pytest.raises(SystemExit, match=r"subset of tasks \['LiftBottle'\].*add the task to tasks"):
+        pipeline.plan(args)
+
+
+def test_the_study_preset_pretrains_on_every_task_and_studies_a_univtac_and_a_real_robot_task(tmp_path):
+    args = parse_args(pipeline.Args, ["--preset", "pipeline_cpu_study", "--out", str(tmp_path)])
+    assert args.tasks == list(BUILTIN_TASKS)  # multi-task pretraining on the whole suite, as the paper
+    univtac, real_robot = ("LiftBottle", "PullOutKey", "InsertHole", "InsertHDMI"), ("InsertTube", "WipeBoard",
+                                                                                     "PullOutDrawer", "PressToaster")
+    assert any(t in univtac for t in args.policy_tasks) and any(t in real_robot for t in args.policy_tasks)
+    stages = {name: a for name, _, a in pipeline.plan(args)}
+    assert stages["collect"].tasks == list(BUILTIN_TASKS) and stages["compare"].tasks == args.policy_tasks
+    # The paper's ablations: w/o Vis, w/o Tac, Stage I only, w/o TempLoss (Tables 3-4) and a window length (Table 5).
+    labels = {pipeline.pretrain.study_ablation(name)[2] for name in args.encoder_ablations}
+    assert {"w/o Vis", "w/o Tac", "Stage I only", "w/o TempLoss"} <= labels and any(l.startswith("L = ") for l in labels)
+    for task in args.policy_tasks:
+        clones = [n for n in stages if n.startswith(f"bc-{task}-")]
+        assert len(clones) == 3 + len(args.encoder_ablations)  # the three variants and act-vt-muse per ablation
+        assert {f"probe-{task}", f"rl-{task}", f"sb3-{task}"} <= set(stages)
+    assert not any(n.startswith(f"bc-{t}-") for t in set(args.tasks) - set(args.policy_tasks) for n in stages)

@@ -15,6 +15,7 @@ import torch
 from safetensors.torch import load_file
 
 from encoders import load_encoder, read_model
+from envs.registry import BUILTIN_TASKS
 from vtrl.data import build_dataset, write_episode
 from vtrl.run_info import RunInfo
 
@@ -117,6 +118,26 @@ def test_ablation_reaches_the_encoder_config(setup, tmp_path):
     cfg = read_model(s2)[0]
     assert cfg.depth_prediction is False and cfg.window_length == 3
     assert "depth_change_mse" not in json.loads((s2 / "diagnostics.json").read_text())
+
+
+def test_stage1_gives_every_task_of_its_data_a_token(setup, tmp_path):
+    """The suite's eight tasks pretrain one encoder (the paper's multi-task pretraining): Stage I sizes the task
+    tokens to its dataset (at least the preset's four), Stage II keeps Stage I's, and the encoder encodes every id."""
+    root, two_tasks = setup
+    tasks = list(BUILTIN_TASKS)
+    files = [write_episode(tmp_path / f"e{i}.npz", make_steps(12, seed=i, image=16, tactile=8), task, i)
+             for i, task in enumerate(tasks * 2)]
+    data = build_dataset(files, tmp_path / "data", tasks, bc_per_task=0, heldout_per_task=0)
+    pretrain("--stage", "1", "--data", str(two_tasks), "--out", str(tmp_path / "two"), "--preset", str(preset(root, 2, 2)))
+    assert len(tasks) == 8 and read_model(tmp_path / "two")[0].num_tasks == 4  # two tasks keep the preset's four
+    pretrain("--stage", "1", "--data", str(data), "--out", str(tmp_path / "s1"), "--preset", str(preset(root, 2, 2)))
+    pretrain("--stage", "2", "--data", str(data), "--out", str(tmp_path / "s2"), "--encoder", str(tmp_path / "s1"),
+             "--preset", str(preset(root, 2, 2)))
+    assert read_model(tmp_path / "s1")[0].num_tasks == read_model(tmp_path / "s2")[0].num_tasks == 8
+    encoder = load_encoder(tmp_path / "s2" / "checkpoint")
+    window = {k: torch.zeros(8, 5, *shape, 3, dtype=torch.uint8) for k, shape in
+              (("rgb", (16, 16)), ("tactile_left", (8, 8)), ("tactile_right", (8, 8)))}
+    assert encoder.encode({**window, "task_id": torch.arange(8)}).shape == (8, 16)
 
 
 def test_mismatched_dataset_is_refused(setup, tmp_path):

@@ -131,3 +131,25 @@ def test_intervals_are_reproducible_whatever_the_global_rng(files):
     first = summarize(results, lambda r: r["method"], reference="a")
     torch.manual_seed(2)
     assert summarize(results, lambda r: r["method"], reference="a") == first
+
+
+def test_the_papers_table_averages_appear_when_a_report_spans_both_tables(tmp_path):
+    """Table 1's UniVTAC average (and without InsertHDMI) and Table 2's real-robot average, each the mean of its
+    own tasks only, seeds resampled jointly; a report of one table's tasks only shows just the overall average."""
+    rng = np.random.default_rng(1)
+    univtac, real = ["LiftBottle", "PullOutKey", "InsertHole", "InsertHDMI"], ["PressToaster", "InsertTube"]
+    outcomes = {t: rng.random(len(SEEDS)) < p for t, p in zip(univtac + real, (0.2, 0.4, 0.6, 0.8, 0.1, 0.9))}
+    paths = [result(tmp_path, "a", t, x) for t, x in outcomes.items()]
+    summary = summarize(load_results(paths), lambda r: r["method"])
+    assert summary["groups"] == {"UniVTAC avg": univtac, "UniVTAC w/o IHD": univtac[:3]}  # real-robot: 2 of 4 tasks
+    row = summary["methods"]["a"]
+    for name, over in summary["groups"].items():
+        per_seed = np.mean([outcomes[t] for t in over], axis=0)  # (N,)
+        assert row["groups"][name]["rate"] == pytest.approx(per_seed.mean())
+        assert_interval(row["groups"][name], per_seed, tol=1 / (2 * len(SEEDS)) + 0.01)
+    assert row["average"]["rate"] == pytest.approx(np.mean(list(outcomes.values())))
+    md = write_report(summary, tmp_path / "report").read_text()
+    header = next(line for line in md.splitlines() if line.startswith("| method"))
+    assert header.strip("| ").split(" | ")[1:] == [*univtac, *real, "UniVTAC avg", "UniVTAC w/o IHD", "avg"]
+    only = summarize(load_results(paths[:4]), lambda r: r["method"])  # UniVTAC's four alone: its average is "avg"
+    assert only["groups"] == {"UniVTAC w/o IHD": univtac[:3]} and only["methods"]["a"]["groups"].keys() == {"UniVTAC w/o IHD"}
