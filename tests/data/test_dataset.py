@@ -61,6 +61,19 @@ def test_unreadable_episode_file_is_refused(tmp_path):
         read_episode(path)
 
 
+def test_a_pickled_array_in_a_later_episode_is_refused_naming_the_file(tmp_path):
+    """The dataset's first pass reads only each file's action length: a pickled (object) ``action`` there gets
+    the episode-file error that names the file and the fix, not NumPy's bare one, and nothing is published."""
+    good = write_episode(tmp_path / "a.npz", make_steps(3, 0), "A", 0)
+    steps = make_steps(2, 1)
+    bad = tmp_path / "b.npz"
+    np.savez(bad, **{**steps, "action": np.array([list(row) for row in steps["action"]], dtype=object)},
+             task="A", seed=1)
+    with pytest.raises(EpisodeFileError, match=rf"{bad}: not a readable episode file.*object arrays are refused"):
+        build_dataset([good, bad], tmp_path / "ds", ["A"], bc_per_task=1, heldout_per_task=0)
+    assert not (tmp_path / "ds").exists()
+
+
 def test_dataset_round_trip_is_exact(tmp_path, episode_files):
     files, steps = episode_files
     ds = open_dataset(build(tmp_path, files), verify="full")
@@ -100,7 +113,7 @@ def test_publishing_is_atomic_and_refuses_to_overwrite(tmp_path, episode_files):
     with pytest.raises(DatasetError, match="^no episodes to write: collect or convert at least one episode$"):
         build_dataset([], tmp_path / "ds3", ["A"])
     broken = [files[0], tmp_path / "missing.npz"]
-    with pytest.raises(FileNotFoundError, match="missing.npz"):
+    with pytest.raises(EpisodeFileError, match="missing.npz.*No such file"):
         build_dataset(broken, tmp_path / "ds2", ["A", "B"])
     assert not (tmp_path / "ds2").exists()  # nothing visible under the final name
     assert out.is_dir()

@@ -31,7 +31,7 @@ import torch
 from tensordict import MemoryMappedTensor, TensorDict
 
 from encoders.atomic import file_sha256, publish_folder, unfinished
-from vtrl.data.episode_file import read_episode
+from vtrl.data.episode_file import episode_length, read_episode
 
 FORMAT_VERSION = 2
 READS = (1, 2)  # format 1 listed the then-fixed features under "keys"
@@ -86,8 +86,7 @@ def build_dataset(
     row_keys = {**{k: torch.from_numpy(v[:0]).dtype for k, v in first.items()}, **INDEX_KEYS}
     lengths = []
     for path in episode_files:
-        with np.load(path, allow_pickle=False) as f:
-            lengths.append(len(f["action"]))
+        lengths.append(episode_length(path))
     total = int(sum(lengths))
 
     with publish_folder(out) as tmp:

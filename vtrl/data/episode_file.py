@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import json
 import zipfile
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -92,20 +93,36 @@ def read_episode(path: str | Path) -> tuple[dict[str, np.ndarray], str, int, dic
     """(steps, task, seed, hidden) of an episode file; raises ``EpisodeFileError`` naming what is
     wrong. ``hidden`` is {} for files written without hidden variables."""
     path = Path(path)
+    with _opened(path) as f:
+        missing = sorted((set(REQUIRED) | {"task", "seed"}) - set(f.files))
+        if missing:
+            raise EpisodeFileError(f"{path}: missing keys {missing}; an episode file needs {list(REQUIRED)}, task, seed")
+        steps = {k: f[k] for k in f.files if k not in EPISODE_FIELDS}
+        task, seed = str(f["task"]), int(f["seed"])
+        hidden = json.loads(str(f["hidden"])) if "hidden" in f.files else {}
+    validate_steps(steps, source=str(path))
+    return steps, task, seed, hidden
+
+
+def episode_length(path: str | Path) -> int:
+    """T, the rows of an episode file, from its ``action`` alone (cheap); errors as ``read_episode``'s."""
+    with _opened(Path(path)) as f:
+        if "action" not in f.files:
+            raise EpisodeFileError(f"{path}: missing keys ['action']; an episode file needs {list(REQUIRED)}, task, seed")
+        return len(f["action"])
+
+
+@contextmanager
+def _opened(path: Path):
+    """The file's ``NpzFile`` (no pickle); unreadable files and object arrays raise ``EpisodeFileError``."""
     try:
         with np.load(path, allow_pickle=False) as f:
-            missing = sorted((set(REQUIRED) | {"task", "seed"}) - set(f.files))
-            if missing:
-                raise EpisodeFileError(f"{path}: missing keys {missing}; an episode file needs {list(REQUIRED)}, task, seed")
-            steps = {k: f[k] for k in f.files if k not in EPISODE_FIELDS}
-            task, seed = str(f["task"]), int(f["seed"])
-            hidden = json.loads(str(f["hidden"])) if "hidden" in f.files else {}
+            yield f
     except (OSError, zipfile.BadZipFile, EOFError, ValueError) as e:
         if isinstance(e, EpisodeFileError):
             raise
-        raise EpisodeFileError(f"{path}: not a readable episode file ({e}); rewrite or delete it") from e
-    validate_steps(steps, source=str(path))
-    return steps, task, seed, hidden
+        raise EpisodeFileError(f"{path}: not a readable episode file ({e}); rewrite or delete it (object arrays are "
+                               f"refused: store numbers as numeric arrays)") from e
 
 
 def validate_steps(steps: dict[str, np.ndarray], source: str) -> int:
