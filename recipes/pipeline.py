@@ -158,6 +158,7 @@ def plan(args: Args) -> list[tuple[str, Callable[[Any], Any], Any]]:
                 steps=args.bc_steps, seed=args.seed, threads=args.threads, **trains)))
         stages.append((f"probe-{task}", probe.main, probe.Args(
             task=task, out=str(out / task / "probe"), encoder=str(encoders["act-vt-muse"]), episodes=args.probe_episodes,
+            ablation_encoders={name: str(encoders[f"act-vt-muse-{name}"]) for name in args.encoder_ablations},
             policy=str(out / task / "bc" / "act-visuotactile") if "act-visuotactile" in args.variants else None,
             replays=args.probe_replays, heldout=args.probe_heldout, image_size=args.image_size,
             tactile_shape=args.tactile_shape, threads=args.threads, **device)))

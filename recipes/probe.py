@@ -8,7 +8,8 @@
 2. Replays each under ``--replays`` draws of the hidden variables from the task's ``hidden_space`` (sequence i's
    draws seeded with ``seed + i``), same reset seed, so that only the hidden variables differ.
 3. Computes the features of every step (``vtrl.probe_features``): camera, proprio history, raw tactile (and
-   ``--extras``), the VT-MUSE feature with ``--encoder``, act-visuotactile's tactile tokens with ``--policy``.
+   ``--extras``), the VT-MUSE feature with ``--encoder`` (and ``vt_muse-<name>`` of each ``--ablation-encoders``
+   entry), act-visuotactile's tactile tokens with ``--policy``.
 4. Per feature, hidden variable and bin of steps since first contact: a ridge probe fitted on the replays of
    the first ``episodes - heldout`` sequences, scored on those of the last ``--heldout`` (``vtrl.probes``).
 
@@ -46,6 +47,9 @@ class Args(DeviceArgs):
     """Run folder of the probes."""
     encoder: str | None = None
     """VT-MUSE encoder checkpoint or run folder: probes its feature (None: not probed)."""
+    ablation_encoders: dict[str, str] = field(default_factory=dict)
+    """Further encoders, name -> checkpoint or run folder (e.g. each ablation's, "Stage I only" among them),
+    each probed as feature ``vt_muse-<name>``."""
     policy: str | None = None
     """act-visuotactile policy or BC run folder: probes its tactile tokens (None: not probed)."""
     episodes: int = 8
@@ -90,8 +94,10 @@ def main(args: Args) -> Path:
     device = torch_device(args)
     out = Path(args.out)
     task = envs.resolve_task(args.task)
+    encoders = {**({"vt_muse": args.encoder} if args.encoder else {}),
+                **{f"vt_muse-{name}": path for name, path in args.ablation_encoders.items()}}
     features = ProbeFeatures(FeatureConfig(args.camera_size, args.tactile_pool, args.proprio_history,
-                                           tuple(args.extras)), task.name, args.encoder, args.policy, device)
+                                           tuple(args.extras)), task.name, encoders, args.policy, device)
     env = envs.make_env(task, image_size=args.image_size, tactile_shape=tuple(args.tactile_shape))
     hidden_space = getattr(env.unwrapped, "hidden_space", None)
     if hidden_space is None or not len(hidden_space.spaces):  # e.g. a registered task that declares none

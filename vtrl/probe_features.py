@@ -6,16 +6,19 @@
 | ``proprio`` | ``proprio`` of steps t - H + 1 .. t (the window rule at stride 1, clamped to the first step) | 22 H |
 | ``tactile`` | both tactile images area-averaged by ``tactile_pool``, RGB in [0, 1] | 2 * 3 (h/p)(w/p) |
 | ``tactile_depth``, ``tactile_shear`` | (``extras``) both pads' indentation (mm) and shear (mm), pooled alike | 2 (h/p)(w/p) x 1, 2 |
-| ``vt_muse`` | the frozen VT-MUSE feature mu_p of the window ending at t (``VTMuseTransform``: the one window rule, as BC and the env path), with ``encoder`` | Z |
+| ``vt_muse``, ``vt_muse-<name>`` | a frozen encoder's feature (mu_p; mean_i s_i for "Stage I only") of the window ending at t (``VTMuseTransform``: the one window rule, as BC and the env path), one per entry of ``encoders`` | Z |
 | ``act_tactile_tokens`` | the tactile tokens of an ``act-visuotactile`` policy's observation encoder, flattened, with ``policy`` | ht 2wt D |
 
-Features without their input (no ``encoder``, no ``policy``) are not computed: what is given is probed.
+Features without their input (no ``encoders``, no ``policy``) are not computed: what is given is probed.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+
+import re
+from collections.abc import Mapping
 
 import numpy as np
 import torch
@@ -30,6 +33,8 @@ from vtrl.transforms import VTMuseTransform
 #: Features computed from the observations alone, and the optional raw extras.
 BASE_FEATURES = ("camera", "proprio", "tactile")
 EXTRAS = ("tactile_depth", "tactile_shear")
+#: The names an encoder's feature may take: ``vt_muse``, or ``vt_muse-<name>`` (e.g. an ablation's).
+ENCODER_FEATURE = re.compile(r"vt_muse(-[A-Za-z0-9_.]+)*")
 
 
 @dataclass
@@ -70,18 +75,22 @@ class ProbeFeatures:
     Args:
         config: the raw features' reduction.
         task: the task's name, for the encoder's task id (its checkpoint's task list).
-        encoder: an encoder checkpoint or run folder (``vt_muse``), or None.
+        encoders: feature name (``ENCODER_FEATURE``) -> an encoder checkpoint or run folder, probed in that order.
         policy: an ``act-visuotactile`` policy or BC run folder (``act_tactile_tokens``), or None.
         device: where the encoder and the policy run.
     """
 
-    def __init__(self, config: FeatureConfig, task: str, encoder: str | Path | None = None,
+    def __init__(self, config: FeatureConfig, task: str, encoders: Mapping[str, str | Path] | None = None,
                  policy: str | Path | None = None, device: torch.device | str = "cpu"):
         self.config, self.device = config, torch.device(device)
-        self.transform = None
-        if encoder is not None:
-            self.transform = VTMuseTransform.from_checkpoint(find_checkpoint(encoder, ENCODER_KINDS), task,
-                                                             device=self.device)
+        encoders = dict(encoders or {})
+        bad = [name for name in encoders if not ENCODER_FEATURE.fullmatch(name)]
+        if bad:
+            raise ValueError(f"encoders: expected feature names 'vt_muse' or 'vt_muse-<name>' (letters, digits, '_', "
+                             f"'.', single '-' between parts), found {bad}: rename them")
+        self.transforms = {name: VTMuseTransform.from_checkpoint(find_checkpoint(path, ENCODER_KINDS), task,
+                                                                 device=self.device)
+                           for name, path in encoders.items()}
         self.policy = None
         if policy is not None:
             self.policy = ACTPolicy.from_pretrained(policy).to(self.device)
@@ -92,18 +101,17 @@ class ProbeFeatures:
     @property
     def names(self) -> list[str]:
         """The features computed, in order."""
-        return [*BASE_FEATURES, *self.config.extras, *(["vt_muse"] if self.transform else []),
-                *(["act_tactile_tokens"] if self.policy else [])]
+        return [*BASE_FEATURES, *self.config.extras, *self.transforms, *(["act_tactile_tokens"] if self.policy else [])]
 
     def __call__(self, replays: list[dict[str, np.ndarray]]) -> list[dict[str, torch.Tensor]]:
         out = [self._raw(steps) for steps in replays]
-        if self.transform is not None:
-            for features, vt in zip(out, self._vt_muse(replays)):
-                features["vt_muse"] = vt
+        for name, transform in self.transforms.items():
+            for features, vt in zip(out, self._vt_muse(transform, replays)):
+                features[name] = vt
         return [{k: v.float() for k, v in features.items()} for features in out]
 
     def _raw(self, steps: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
-        """Every feature but ``vt_muse`` of one replay."""
+        """Every feature but the encoders' of one replay."""
         cfg, (h, w) = self.config, steps["tactile_left"].shape[1:3]
         tactile_size = (max(1, h // cfg.tactile_pool), max(1, w // cfg.tactile_pool))
         T = len(steps["proprio"])
@@ -123,11 +131,11 @@ class ProbeFeatures:
         return out
 
     @torch.no_grad()
-    def _vt_muse(self, replays: list[dict[str, np.ndarray]]) -> list[torch.Tensor]:
-        """(T_r, Z) per replay: the transform's features of the replays as one batch of trajectories
+    def _vt_muse(self, transform: VTMuseTransform, replays: list[dict[str, np.ndarray]]) -> list[torch.Tensor]:
+        """(T_r, Z) per replay: ``transform``'s features of the replays as one batch of trajectories
         (``VTMuseTransform.forward``), each padded to the longest by repeating its last frame (the windows are
         causal: a step's feature never reads a later frame)."""
-        cfg, keys = self.transform.encoder.cfg, ("rgb", "tactile_left", "tactile_right")
+        cfg, keys = transform.encoder.cfg, ("rgb", "tactile_left", "tactile_right")
         found = (replays[0]["rgb"].shape[1], tuple(replays[0]["tactile_left"].shape[1:3]))
         if found != (cfg.image_size, tuple(cfg.tactile_size)):
             raise ValueError(f"the encoder reads {cfg.image_size}-pixel camera images and {tuple(cfg.tactile_size)} "
@@ -137,5 +145,5 @@ class ProbeFeatures:
         pad = [np.minimum(np.arange(max(lengths)), n - 1) for n in lengths]  # (T,) frame index per replay
         trajectories = TensorDict({k: torch.as_tensor(np.stack([steps[k][i] for steps, i in zip(replays, pad)]))
                                    for k in keys}, batch_size=[len(replays), max(lengths)])  # (R, T)
-        features = self.transform(trajectories).get("vt_feature").cpu()  # (R, T, Z)
+        features = transform(trajectories).get("vt_feature").cpu()  # (R, T, Z)
         return [f[:n] for f, n in zip(features, lengths)]

@@ -53,8 +53,9 @@ def test_each_ablation_pretrains_only_what_it_changes_and_is_cloned_on_its_own_e
     for name, encoder in expected.items():
         bc = stages[f"bc-LiftBottle-act-vt-muse-{name}"]
         assert (bc.variant, bc.encoder, bc.out) == ("act-vt-muse", str(encoder), str(tmp_path / "LiftBottle" / "bc" / f"act-vt-muse-{name}"))
-    # The probes read the job's own encoder, not an ablated one.
+    # The probes read the job's own encoder as vt_muse, and each ablation's deployed encoder beside it.
     assert stages["probe-LiftBottle"].encoder == str(enc / "stage2")
+    assert stages["probe-LiftBottle"].ablation_encoders == {name: str(e) for name, e in expected.items()}
     # Every pretraining stage writes its own folder, and the comparison is told about the ablations.
     outs = [a.out for n, a in stages.items() if n.startswith("stage")]
     assert len(outs) == len(set(outs)) == 2 + 1 + 2 + 1 + 2

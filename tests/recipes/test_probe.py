@@ -8,7 +8,7 @@ import pytest
 import torch
 
 import envs
-from encoders import Stage2Model, save_model
+from encoders import Stage1Model, Stage2Model, save_model
 from recipes import probe
 from vtrl.data.counterfactual import sample_hidden
 from vtrl.training.cli import parse_args
@@ -24,11 +24,14 @@ def test_the_recipe_probes_every_given_feature_on_held_out_replays(tmp_path, tas
     cfg = tiny_encoder_config()
     torch.manual_seed(0)
     encoder = save_model(tmp_path / "encoder", Stage2Model(cfg), cfg, stage=2, tasks=[task])
+    stage1_cfg = tiny_encoder_config(stage1_only=True)
+    stage1 = save_model(tmp_path / "stage1", Stage1Model(stage1_cfg), stage1_cfg, stage=1, tasks=[task])
     tiny_policy("act-visuotactile").save_pretrained(tmp_path / "policy")
     out = tmp_path / "probe"
     args = parse_args(probe.Args, ["--task", task, "--encoder", str(encoder), "--policy", str(tmp_path / "policy"),
                                    "--out", str(out), "--episodes", "3", "--replays", "2", "--heldout", "1",
-                                   "--seed", "5", "--image-size", "16", "--tactile-shape", "8", "8", "--bins", "0", "10"])
+                                   "--seed", "5", "--image-size", "16", "--tactile-shape", "8", "8", "--bins", "0", "10",
+                                   "--ablation-encoders", "stage1-only", str(stage1)])
     assert probe.main(args) == out / "probes.md"
 
     episodes = json.loads((out / "episodes.json").read_text())
@@ -41,7 +44,8 @@ def test_the_recipe_probes_every_given_feature_on_held_out_replays(tmp_path, tas
 
     held = task == "InsertTube"  # the tube is in the gel from reset: every replay touches at step 0
     assert all(e["first_contact"] == 0 for e in episodes["episodes"]) == held
-    names = ["camera", "proprio", "tactile", "vt_muse", "act_tactile_tokens"]
+    assert episodes["settings"]["ablation_encoders"] == {"stage1-only": str(stage1)}
+    names = ["camera", "proprio", "tactile", "vt_muse", "vt_muse-stage1-only", "act_tactile_tokens"]
     assert sorted(p.stem for p in (out / "probes").glob("*.json")) == sorted(names)
     summary = json.loads((out / "probes.json").read_text())["tasks"][task]
     report = (out / "probes.md").read_text()
