@@ -17,9 +17,8 @@ import torch
 from torch import nn
 
 from encoders.config import VTMuseConfig
-from encoders.frames import TactileEncoder, VisualEncoder
 from encoders.latent import LatentGaussian
-from encoders.tokens import TaskContext, TokenEmbedding
+from encoders.tokens import FrameTokens, TaskContext
 from encoders.transformer import CrossAttention, Transformer
 from encoders.window import read_window
 
@@ -29,14 +28,10 @@ def interleave(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     return torch.stack([a, b], dim=2).flatten(1, 2)  # (B, 2L, D)
 
 
-class VTMuseEncoder(nn.Module):
+class VTMuseEncoder(FrameTokens):
     def __init__(self, cfg: VTMuseConfig):
-        super().__init__()
-        self.cfg = cfg
+        super().__init__(cfg)
         D = cfg.token_dim
-        self.visual = VisualEncoder(cfg)
-        self.tactile = TactileEncoder(cfg)
-        self.embed = TokenEmbedding(cfg)
         # e^mask + e^masked: the paper adds two learnable vectors to every masked slot; their sum is one.
         self.mask_token = nn.Parameter(torch.randn(D) * 0.02)
         self.task = TaskContext(cfg)
@@ -61,11 +56,6 @@ class VTMuseEncoder(nn.Module):
         q = h_tilde[:, -K:] + self.query_role + r  # (B, K, D)
         c = self.readout(q, memory)  # (B, K, D)
         return q, c, r
-
-    @torch.no_grad()
-    def encode_frames(self, rgb: torch.Tensor, tactile_left: torch.Tensor, tactile_right: torch.Tensor):
-        """Single frames (B, H, W, 3), (B, h, w, 3) x 2, uint8 -> visual and tactile tokens, each (B, D)."""
-        return self.visual(rgb), self.tactile(tactile_left, tactile_right)
 
     @torch.no_grad()
     def encode_tokens(self, visual_tokens: torch.Tensor, tactile_tokens: torch.Tensor,

@@ -13,24 +13,15 @@ states s_i over the whole window (no Stage II, so nothing is masked), of size ``
 from __future__ import annotations
 
 import torch
-from torch import nn
 
 from encoders.config import VTMuseConfig
-from encoders.frames import TactileEncoder, VisualEncoder
 from encoders.losses import cross_modal_loss, mask_consistency_loss, state, temporal_contrast_loss
-from encoders.tokens import TokenEmbedding
+from encoders.tokens import FrameTokens
 from encoders.window import flat_frames, read_window
 
 
-class Stage1Model(nn.Module):
-    """Frame encoders + embeddings; parameter names match ``VTMuseEncoder``'s so Stage II starts from them."""
-
-    def __init__(self, cfg: VTMuseConfig):
-        super().__init__()
-        self.cfg = cfg
-        self.visual = VisualEncoder(cfg)
-        self.tactile = TactileEncoder(cfg)
-        self.embed = TokenEmbedding(cfg)
+class Stage1Model(FrameTokens):
+    """Frame encoders + embeddings (``FrameTokens``, shared with ``VTMuseEncoder``, so Stage II starts from them)."""
 
     @property
     def feature_dim(self) -> int:
@@ -67,11 +58,6 @@ class Stage1Model(nn.Module):
             loss, logs["cons"] = loss + cfg.lambda_cons * cons, cons.item()
         logs["loss"] = loss.item()
         return loss, logs
-
-    @torch.no_grad()
-    def encode_frames(self, rgb: torch.Tensor, tactile_left: torch.Tensor, tactile_right: torch.Tensor):
-        """Single frames -> visual and tactile tokens, each (B, D) (before the embeddings)."""
-        return self.visual(rgb), self.tactile(tactile_left, tactile_right)
 
     @torch.no_grad()
     def encode_tokens(self, visual_tokens: torch.Tensor, tactile_tokens: torch.Tensor,

@@ -14,6 +14,7 @@ import torch
 from torch import nn
 
 from encoders.config import VTMuseConfig
+from encoders.frames import TactileEncoder, VisualEncoder
 from encoders.transformer import CrossAttention
 
 
@@ -76,3 +77,21 @@ class TaskContext(nn.Module):
             raise ValueError(f"task_id must be in [0, num_tasks={self.num_tasks}), found values in "
                              f"[{int(task_id.min())}, {int(task_id.max())}]; set num_tasks to the dataset's task count")
         return self.attn(self.task_token(task_id)[:, None], tokens)  # (B, 1, D)
+
+
+class FrameTokens(nn.Module):
+    """What both stages share, under the names their checkpoints use (Stage II starts from Stage I's): the frame
+    encoders ``visual`` and ``tactile`` and the token embeddings ``embed``."""
+
+    def __init__(self, cfg: VTMuseConfig):
+        super().__init__()
+        self.cfg = cfg
+        self.visual = VisualEncoder(cfg)
+        self.tactile = TactileEncoder(cfg)
+        self.embed = TokenEmbedding(cfg)
+
+    @torch.no_grad()
+    def encode_frames(self, rgb: torch.Tensor, tactile_left: torch.Tensor, tactile_right: torch.Tensor):
+        """Single frames (B, H, W, 3), (B, h, w, 3) x 2, uint8 -> visual and tactile tokens, each (B, D), before the
+        embeddings (a per-frame cache stores these)."""
+        return self.visual(rgb), self.tactile(tactile_left, tactile_right)
