@@ -136,9 +136,10 @@ def evaluate(policy_dir: str | Path, task: str | None = None, episodes: int = 10
              threads: int | None = 1, device: str = "cpu", amp: str = "none", tf32: bool = False,
              execution: Execution | None = None) -> dict:
     """Evaluate the policy checkpoint ``policy_dir`` (BC, RL-tuned, SB3; or the run folder that holds it) on
-    ``episodes`` fixed initial conditions, in ``workers`` processes (1: this one), each running torch on
-    ``threads`` threads (None: torch's default; one per worker shares the cores) and the policy on ``device``
-    under ``amp`` ("none" or "bf16": ``vtrl.training.device.autocast``), with CUDA's TF32 if ``tf32``, executing
+    ``episodes`` fixed initial conditions (100: the paper's per task), in ``workers`` processes (1: this one; 2 by
+    default, both cores), each running torch on ``threads`` threads (None: torch's default; 1, the default, shares the
+    cores) and the policy on ``device`` under ``amp`` ("none" or "bf16": ``vtrl.training.device.autocast``), with
+    CUDA's TF32 if ``tf32`` (off by default), executing
     its action chunks as ``execution`` says (None: as saved; the checkpoint is only read).
 
     Returns the result record: ``task``, ``method`` (``RunInfo.method``), ``checkpoint``, ``execution`` (how the

@@ -79,7 +79,8 @@ def summarize(results: list[dict], method_of, reference: str | None = None) -> d
     for record in results:
         method, task = method_of(record), record["task"]
         if task in table[method]:
-            raise ValueError(f"two results for {method} on {task}: {table[method][task]['file']} and {record['file']}")
+            raise ValueError(f"two results for {method} on {task}: {table[method][task]['file']} and {record['file']}; "
+                             "pass one result file per method and task")
         seeds = seeds_of_task.setdefault(task, record["seeds"])
         if seeds != record["seeds"]:
             raise ValueError(f"{record['file']} was evaluated on other initial conditions than the other {task} "
@@ -103,7 +104,8 @@ def summarize(results: list[dict], method_of, reference: str | None = None) -> d
                                       "groups": {name: average(method, cells, over) for name, over in groups.items()}}
     if reference is not None:
         if reference not in table:
-            raise ValueError(f"reference method {reference!r} has no results; methods: {sorted(table)}")
+            raise ValueError(f"reference method {reference!r} has no results; methods: {sorted(table)}: pass one of "
+                             "them as the reference")
         for method in [m for m in table if m != reference]:
             comp = {}
             for task in tasks:

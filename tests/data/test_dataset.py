@@ -299,6 +299,12 @@ def test_splits(tmp_path, episode_files):
         ds.episodes("C")
 
 
+def test_the_split_sizes_default_to_the_papers_fifty_demonstrations_and_ten_held_out(tmp_path, episode_files):
+    """A build without split sizes (an import that leaves them out) records the documented defaults, which
+    ``Dataset.episodes`` then applies."""
+    assert open_dataset(build(tmp_path, episode_files[0])).meta["splits"] == {"bc_per_task": 50, "heldout_per_task": 10}
+
+
 def test_the_suites_rows_are_the_documented_vocabulary(tmp_path, episode_files):
     ds = open_dataset(build(tmp_path, episode_files[0]))
     assert set(ds.features) == {

@@ -86,7 +86,7 @@ def test_sampling_is_reproducible_and_resumable(ds):
 
 
 def test_empty_selection_is_refused(ds):
-    with pytest.raises(ValueError, match="no rows"):
+    with pytest.raises(ValueError, match="^no rows to sample from: the chosen task/split holds no episodes$"):
         WindowLoader(ds, torch.zeros(0, dtype=torch.int64), 3, 1, 4)
 
 

@@ -1,6 +1,9 @@
 """Evaluation: fixed initial conditions, deterministic results whatever the number of workers, and the
 policy actor that runs a policy's env transforms outside a TorchRL env."""
 
+import json
+import re
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -9,7 +12,7 @@ from torchrl.envs import GymEnv
 
 import envs
 from vtrl.bc import save_training_state
-from vtrl.evaluation import EVAL_SEED_BASE, PolicyActor, evaluate, initial_conditions, load_policy
+from vtrl.evaluation import EVAL_SEED_BASE, PolicyActor, evaluate, initial_conditions, load_policy, write_result
 from vtrl.run_info import RunInfo
 
 from ..policies.tiny_act import tiny_policy
@@ -89,6 +92,82 @@ def test_the_workers_run_the_policy_as_asked(policy_dir, monkeypatch):
     for left_out in ({"amp": "none"}, {"execution": None}):
         other = evaluate(policy_dir, episodes=1, workers=1, **{"amp": "bf16", "execution": execution, **left_out})
         assert other["episodes"] != result["episodes"], left_out
+
+
+def test_the_defaults_are_the_papers_hundred_episodes_on_two_workers_of_one_thread_without_tf32(policy_dir, monkeypatch):
+    """``evaluate(policy)`` alone: the paper's 100 initial conditions from ``EVAL_SEED_BASE``, split over two worker
+    processes (both cores), each on one torch thread, TF32 off. The workers are stand-ins that record their
+    arguments, so no episode runs."""
+    import vtrl.evaluation
+
+    pools, calls = [], []
+
+    class Pool:
+        def __init__(self, workers):
+            pools.append(workers)
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def map(self, job, chunks):
+            return map(job, chunks)
+
+    def worker(policy_dir, task, seeds, **settings):
+        calls.append((seeds, settings))
+        return [{"seed": s} for s in seeds]
+
+    monkeypatch.setattr(vtrl.evaluation, "worker_pool", Pool)
+    monkeypatch.setattr(vtrl.evaluation, "_evaluate_seeds", worker)
+    result = evaluate(policy_dir)
+    assert result["seeds"] == initial_conditions(100) and [e["seed"] for e in result["episodes"]] == result["seeds"]
+    assert pools == [2] and [seeds for seeds, _ in calls] == [result["seeds"][0::2], result["seeds"][1::2]]
+    assert all(settings["threads"] == 1 and settings["tf32"] is False for _, settings in calls)
+
+
+def test_an_encoder_checkpoint_is_refused_as_a_policy_naming_the_kinds(tmp_path):
+    from encoders import Stage2Model, save_model
+
+    from ..encoders.conftest import tiny_config as tiny_encoder_config
+
+    cfg = tiny_encoder_config()
+    encoder = save_model(tmp_path / "encoder", Stage2Model(cfg), cfg, 2, tasks=list(envs.TASKS))
+    with pytest.raises(ValueError, match=f"^{re.escape(str(encoder))}: expected a policy of kind act or residual or "
+                                         "sb3-ppo, found 'vt-muse-stage2': pass the policy of a bc, rl or sb3 run$"):
+        load_policy(encoder)
+
+
+def test_a_policy_without_action_chunks_refuses_an_execution_override_only(tmp_path):
+    """An SB3 policy acts one action per step: asked to execute chunks otherwise it is refused, with the reason and
+    the fix; without an override (or an empty one) it loads, in ``eval()`` mode."""
+    import gymnasium as gym
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    from vtrl.policies import Execution
+    from vtrl.rl.sb3_policy import SB3Policy, sb3_policy_kwargs
+
+    kwargs = {"net_arch": [4], "activation_fn": "Tanh"}
+    net = ActorCriticPolicy(gym.spaces.Box(-np.inf, np.inf, (3,)), gym.spaces.Box(-1, 1, (2,)), lambda _: 0.0,
+                            **sb3_policy_kwargs(kwargs))
+    folder = SB3Policy(net, ["proprio"], [3], kwargs).save_pretrained(tmp_path / "policy")
+    for execution in (Execution(n_action_steps=1), Execution(temporal_ensembling=True)):
+        with pytest.raises(ValueError, match=f"^{re.escape(str(folder))}: a 'sb3-ppo' policy acts one action per step, "
+                                             "without action chunks, so n_action_steps and temporal ensembling do not "
+                                             r"apply to it \(act and residual policies only\): leave them out for "
+                                             "this policy$"):
+            load_policy(folder, execution)
+    for execution in (None, Execution()):
+        policy = load_policy(folder, execution)
+        assert isinstance(policy, SB3Policy) and not policy.training
+
+
+def test_a_result_is_written_as_json_where_asked_and_nothing_else(tmp_path):
+    record = {"task": "InsertHDMI", "method": "act-vision", "seeds": [7], "episodes": [{"seed": 7, "success": True}]}
+    path = write_result(record, tmp_path / "result.json")
+    assert path == tmp_path / "result.json" and json.loads(path.read_text()) == record
+    assert list(tmp_path.iterdir()) == [path]  # written atomically: no temporary file left beside it
 
 
 def test_the_actor_moves_the_policy_to_its_device():

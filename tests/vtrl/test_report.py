@@ -1,6 +1,7 @@
 """Report numbers equal those recomputed from the per-episode files; unpaired results are refused."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -84,18 +85,67 @@ def test_tasks_keep_the_order_the_results_give_them(tmp_path):
     assert header == "| method | LiftBottle | InsertHole | avg |"
 
 
-def test_results_on_other_initial_conditions_are_refused(tmp_path):
-    paths = [result(tmp_path, "a", "T1", [1] * 20), result(tmp_path, "b", "T1", [1] * 20, seeds=list(range(20)))]
-    with pytest.raises(ValueError, match="same seeds"):
-        summarize(load_results(paths), lambda r: r["method"])
-
-
-def test_two_results_for_one_cell_are_refused(tmp_path):
-    first = result(tmp_path, "a", "T1", [1] * 20)
+def test_results_on_other_initial_conditions_or_two_for_one_cell_or_an_unknown_reference_are_refused(tmp_path):
+    """Each refusal names the files (or the methods there are) and what to do."""
+    first, other = result(tmp_path, "a", "T1", [1] * 20), result(tmp_path, "b", "T1", [1] * 20, seeds=list(range(20)))
+    with pytest.raises(ValueError, match=f"^{re.escape(str(other))} was evaluated on other initial conditions than the "
+                                         "other T1 results: evaluate every method on the same seeds$"):
+        summarize(load_results([first, other]), lambda r: r["method"])
     second = tmp_path / "copy.json"
     second.write_text(first.read_text())
-    with pytest.raises(ValueError, match="two results"):
+    with pytest.raises(ValueError, match=f"^two results for a on T1: {re.escape(str(first))} and "
+                                         f"{re.escape(str(second))}; pass one result file per method and task$"):
         summarize(load_results([first, second]), lambda r: r["method"])
+    with pytest.raises(ValueError, match=r"^reference method 'z' has no results; methods: \['a'\]: pass one of them "
+                                         "as the reference$"):
+        summarize(load_results([first]), lambda r: r["method"], reference="z")
+
+
+def test_an_average_needs_every_task_at_one_episode_count_and_a_comparison_both_sides(tmp_path):
+    """A method missing a task has no average (a dash in the report, as its missing cell) and is compared on the
+    tasks both it and the reference evaluated; tasks evaluated on different numbers of episodes have no average."""
+    paths = [result(tmp_path, "a", "T1", [1] * 20), result(tmp_path, "a", "T2", [0] * 20),
+             result(tmp_path, "b", "T1", [0] * 20)]
+    summary = summarize(load_results(paths), lambda r: r["method"], reference="a")
+    assert summary["methods"]["a"]["average"]["rate"] == pytest.approx(0.5)
+    assert summary["methods"]["b"]["average"] is None and list(summary["comparisons"]["b vs a"]) == ["T1"]
+    lines = write_report(summary, tmp_path / "report").read_text().splitlines()
+    assert "| b | 0 [0, 0] | – | – |" in lines
+    shorter = summarize(load_results([paths[0], result(tmp_path, "c", "T2", [0] * 10, seeds=SEEDS[:10])]),
+                        lambda r: "a")
+    assert shorter["methods"]["a"]["tasks"]["T2"]["episodes"] == 10 and shorter["methods"]["a"]["average"] is None
+
+
+def test_every_interval_is_torchrls_bootstrap_with_the_documented_settings(tmp_path):
+    """Rates, task averages and paired differences: TorchRL's percentile bootstrap with 2,000 resamples at 95 % from
+    a generator seeded 0, so anyone recomputes the report's numbers exactly from its result files. 400 episodes: the
+    percentiles then fall between the values a resampling of another size or seed gives (with 20 episodes they
+    fall on the same grid of 1/20 steps)."""
+    import torch
+    from torchrl.collectors import bootstrap_estimate, paired_comparison
+
+    seeds, rng = list(range(400)), np.random.default_rng(3)
+    outcomes = {(m, t): rng.random(len(seeds)) < p for m, p in (("a", 0.4), ("b", 0.6)) for t in ("T1", "T2")}
+    summary = summarize(load_results([result(tmp_path, m, t, x, seeds) for (m, t), x in outcomes.items()]),
+                        lambda r: r["method"], reference="a")
+
+    def settings():
+        return {"confidence": 0.95, "num_resamples": 2000, "generator": torch.Generator().manual_seed(0)}
+
+    def rate(values):
+        est = bootstrap_estimate(torch.tensor(values, dtype=torch.float32), statistic="mean", **settings())
+        return {"rate": float(est["estimate"]), "ci_low": float(est["ci_low"]), "ci_high": float(est["ci_high"])}
+
+    for m in ("a", "b"):
+        row = summary["methods"][m]
+        for t in ("T1", "T2"):
+            assert {k: row["tasks"][t][k] for k in ("rate", "ci_low", "ci_high")} == rate(outcomes[m, t]), (m, t)
+        assert row["average"] == rate((outcomes[m, "T1"].astype(float) + outcomes[m, "T2"]) / 2), m
+    for t in ("T1", "T2"):
+        b, a = (torch.tensor(outcomes[m, t], dtype=torch.float32) for m in ("b", "a"))
+        pc = paired_comparison(b, a, statistic="mean", **settings())
+        assert summary["comparisons"]["b vs a"][t] == {
+            k: float(pc[k]) for k in ("estimate", "ci_low", "ci_high", "probability_of_improvement")}, t
 
 
 def test_a_malformed_result_file_is_refused(tmp_path):

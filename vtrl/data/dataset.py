@@ -72,8 +72,9 @@ def build_dataset(
         out: the dataset folder to create; it must not exist.
         tasks: the task list; ``task_id`` is an index into it.
         meta: extra metadata stored in ``meta.json`` (env config, expert settings, failures...).
-        bc_per_task: the behaviour-cloning split: the first so many successful episodes per task.
-        heldout_per_task: the held-out split: the last so many of the remaining episodes per task.
+        bc_per_task: the behaviour-cloning split: the first so many successful episodes per task (50 by default,
+            the paper's demonstrations per task; the converters pass theirs on or leave it to this default).
+        heldout_per_task: the held-out split: the last so many of the remaining episodes per task (10 by default).
     """
     out = Path(out)
     if out.exists():
