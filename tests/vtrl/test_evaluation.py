@@ -94,7 +94,7 @@ def test_the_workers_run_the_policy_as_asked(policy_dir, monkeypatch):
         assert other["episodes"] != result["episodes"], left_out
 
 
-def test_the_defaults_are_the_papers_hundred_episodes_on_two_workers_of_one_thread_without_tf32(policy_dir, monkeypatch):
+def test_the_defaults_are_the_papers_hundred_episodes_on_two_workers_of_one_thread_no_tf32(policy_dir, monkeypatch):
     """``evaluate(policy)`` alone: the paper's 100 initial conditions from ``EVAL_SEED_BASE``, split over two worker
     processes (both cores), each on one torch thread, TF32 off. The workers are stand-ins that record their
     arguments, so no episode runs."""
