@@ -78,6 +78,16 @@ def test_a_sphere_pressed_with_a_known_force_gives_the_documented_depth(task, fo
     assert area == pytest.approx(np.pi * (8.0 * expected - expected**2), rel=0.2)
 
 
+def test_a_hundredth_of_a_newton_shows():
+    """0.01 N on the 4 mm sphere: half a cubic millimetre of gel, an imprint 0.08 mm deep (at the image's pitch, a
+    dozen pixels), that balances the force."""
+    env, obs = press("LiftBottle", 0.01, steps=20)
+    pad, depth = env.pads["left"], obs["tactile_depth_left"]
+    assert pad.normal_force == pytest.approx(0.01, rel=1e-3)
+    assert depth.max() == pytest.approx(sphere_depth(0.01, 4.0), rel=0.15) and (depth > 0).sum() > 5
+    assert pad.stiffness * depth.sum() * pad.pixel_area == pytest.approx(0.01, rel=1e-3)
+
+
 def test_the_depth_follows_the_law_not_mujocos_penetration():
     """Doubling the sphere's mass changes MuJoCo's penetration, not the sensor's depth."""
     depths = [press("LiftBottle", 3.0, radius=r)[1]["tactile_depth_left"].max() for r in (0.003, 0.006)]

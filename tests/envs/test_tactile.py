@@ -87,16 +87,20 @@ def test_harder_grip_indents_deeper_and_balances_the_force(tmp_path):
     assert (depths < 4.0).all(), depths  # never through the 4 mm gel
 
 
+@pytest.mark.parametrize("weld", [True, False])
 @pytest.mark.parametrize("cone", ["elliptic", "pyramidal"])
-def test_each_pad_s_force_is_the_normal_force_of_its_contacts_and_its_partner_the_body_pressing(tmp_path, cone):
+def test_each_pad_s_force_is_the_normal_force_of_its_contacts_and_its_partner_the_body_pressing(tmp_path, cone, weld):
     """``GelPads.capture`` under either friction cone: each pad's normal force is the sum of MuJoCo's contact normal
-    forces (``mj_contactForce``) over the pad's contacts, and its partner the block squeezed between the pads."""
+    forces (``mj_contactForce``) over the pad's contacts, and its partner the block squeezed between the pads. With
+    the hand's weld off for the last physics step, a pad's contact holds the first constraint row."""
     env = ProbeEnv(tmp_path, (0.005, 0.015, 0.005), (0.0, 0.0, 0.0))
     env.model.opt.cone = getattr(mujoco.mjtCone, f"mjCONE_{cone.upper()}")
     gel = GelPads(env.model, list(env.pads.values()))  # reads the cone
     env.reset(seed=0)
     hold(env, 0.75, steps=15)
+    env.data.eq_active[:] = weld
     mujoco.mj_step(env.model, env.data)  # a physics step: its contacts and their forces belong together
+    assert (env.data.contact.efc_address[0] == 0) == (not weld)
     gel.capture(env.model, env.data)
     probe = mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_BODY, "probe")
     force = np.zeros(6)
@@ -108,6 +112,22 @@ def test_each_pad_s_force_is_the_normal_force_of_its_contacts_and_its_partner_th
                 total += force[0]
         assert total > 1.0 and pad.normal_force == pytest.approx(total, rel=1e-9) and pad.partner_body == probe
     env.close()
+
+
+def test_contacts_without_constraint_rows_carry_no_force(tmp_path):
+    """The block squeezed between the pads, the env's step done: its contact list is the one ``mj_collision`` found
+    for the state after the sub-steps, not yet through the solver (no constraint rows: ``efc_address`` -1). Read
+    there, ``capture`` finds no force on either pad and no partner."""
+    env = ProbeEnv(tmp_path, (0.005, 0.015, 0.005), (0.0, 0.0, 0.0))
+    gel = GelPads(env.model, list(env.pads.values()))
+    env.reset(seed=0)
+    hold(env, 0.75, steps=15)
+    assert all(pad.normal_force > 1.0 for pad in env.pads.values())  # measured after the sub-steps
+    pads = {pad.geom_id for pad in env.pads.values()}
+    on_pads = [i for i in range(env.data.ncon) if pads & set(env.data.contact.geom[i].tolist())]
+    assert len(on_pads) >= 2 and all(env.data.contact.efc_address[i] == -1 for i in on_pads)
+    gel.capture(env.model, env.data)
+    assert gel.normal_force.tolist() == [0.0, 0.0] and all(pad.partner_body == -1 for pad in env.pads.values())
 
 
 def test_pads_of_other_shapes_or_ray_grids_are_refused(tmp_path):
@@ -144,6 +164,30 @@ def test_left_only_contact_shows_only_on_the_left(tmp_path):
     assert (obs["tactile_right"] == no_contact_image((48, 36))).all()
     # the pixels in contact the kernel counts (the shear fields read them)
     assert env.unwrapped._gel.contact_pixels == [int((obs["tactile_depth_left"] > 0).sum()), 0]
+
+
+def test_a_pad_whose_contact_is_gone_at_the_step_s_end_reads_zero(tmp_path):
+    """The force is measured after the physics sub-steps, the maps are read on the state after them (after
+    ``mj_collision``): a block pressed on the left pad, its force captured, then moved 3 mm off the gel before the
+    read (as when it leaves during the last sub-step). No contact is left, so both maps are zero without a ray,
+    though the left pad measured a force and still sees the block 1.5 mm beyond its gel."""
+    env = ProbeEnv(tmp_path, (0.005, 0.005, 0.005), (0.0, 0.045 - 0.005 + 0.0015, 0.0))
+    gel = GelPads(env.model, list(env.pads.values()))
+    env.reset(seed=0)
+    assert hold(env, -1.0, steps=5)["tactile_depth_left"].max() > 0.1
+    mujoco.mj_step(env.model, env.data)
+    gel.capture(env.model, env.data)
+    assert env.pads["left"].normal_force > 1.0 and env.pads["right"].normal_force == 0.0
+    env.data.mocap_pos[1, 1] -= 0.003
+    mujoco.mj_kinematics(env.model, env.data)
+    mujoco.mj_collision(env.model, env.data)
+    assert env.data.ncon == 0
+    depth = gel.read(env.model, env.data)
+    assert depth.shape == (2, 48, 36) and not depth.any() and gel.contact_pixels == [0, 0]
+    env.data.mocap_pos[1, 1] += 0.003  # back: the same read with its contact shows the block
+    mujoco.mj_kinematics(env.model, env.data)
+    mujoco.mj_collision(env.model, env.data)
+    assert gel.read(env.model, env.data)[0].max() > 0.1
 
 
 @pytest.mark.parametrize("dx, dz", [(0.005, -0.004), (-0.006, 0.005)])
@@ -307,6 +351,23 @@ def test_a_static_geom_leaves_no_imprint_where_it_does_not_touch(tmp_path):
         assert not depth[0].any(), side  # the fingertip row, 2.6 mm from the post
 
 
+def test_static_geoms_stay_unseen_while_none_touches_a_pad(tmp_path):
+    """The rays test the geoms welded to the world only while one touches a pad (``GelPads._cast``). A block pressed
+    on the left pad, a free cube resting on the table (a static geom's contact, on no pad), and a post of the world
+    2 mm beyond the gel beside the block, in the rays' reach: the left map is the one read without the post."""
+    cube = '<body name="cube" pos="0.2 0.2 0.0099"><freejoint/><geom type="box" size="0.01 0.01 0.01"/></body>'
+    post = f'<geom name="post" type="box" size="0.005 0.004 0.003" pos="{HAND[0]} {HAND[1] + 0.039} {HAND[2] - 0.009}"/>'
+    reads = []
+    for extra_body in (cube, cube + post):
+        env = ProbeEnv(tmp_path, (0.005, 0.005, 0.005), (0.0, 0.045 - 0.005 + 0.0015, 0.0), extra_body=extra_body)
+        env.reset(seed=0)
+        reads.append(hold(env, -1.0, steps=5)["tactile_depth_left"])
+        table = mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_GEOM, "table")
+        assert any(table in pair for pair in env.data.contact.geom[: env.data.ncon].tolist())  # the cube on the table
+    assert reads[0].max() > 0.1
+    np.testing.assert_array_equal(reads[1], reads[0])
+
+
 def test_a_geom_beyond_the_rays_cutoff_changes_nothing(tmp_path):
     """A wide plate beyond the right finger, out of the gripper's reach, is big enough that MuJoCo's ray
     cutoff (which drops whole geoms by their bounding sphere) keeps it: the left pad's rays that miss the
@@ -322,3 +383,89 @@ def test_a_geom_beyond_the_rays_cutoff_changes_nothing(tmp_path):
     for side in ("left", "right"):
         assert reads[0][f"tactile_depth_{side}"].max() > 0.1, side  # pressed
         np.testing.assert_array_equal(reads[1][f"tactile_depth_{side}"], reads[0][f"tactile_depth_{side}"], err_msg=side)
+
+
+
+def _ray_gaps(env, pad, geoms):
+    """Each ray's gap (mm, along the pad's inward normal from the gel surface) to the nearest of the front faces
+    (towards the pad) of the box ``geoms``: the ray, from the sensor camera 11 mm behind the pad's back face through
+    its point of the gel surface, intersected with each face's plane in the world; NaN where it hits none."""
+    rot, centre = env.data.geom_xmat[pad.geom_id].reshape(3, 3), env.data.geom_xpos[pad.geom_id]
+    half, normal = pad.half_size, rot[:, 1] * pad.inward
+    (rr, rc), surface = pad.ray_shape, centre + normal * half[1]
+    xs = (np.arange(rc) + 0.5) / rc * 2.0 * half[0] - half[0]
+    zs = (np.arange(rr) + 0.5) / rr * 2.0 * half[2] - half[2]
+    zz, xx = np.meshgrid(zs, xs, indexing="ij")
+    local = np.stack([xx, np.full_like(xx, pad.inward * half[1]), zz], axis=-1)  # (rr, rc, 3) on the gel surface
+    origin = centre - normal * (half[1] + 0.011)
+    dirs = (centre + local @ rot.T) - origin
+    gaps = np.full((rr, rc), np.inf)
+    for name in geoms:
+        g = mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_GEOM, name)
+        frame, size = env.data.geom_xmat[g].reshape(3, 3), env.model.geom_size[g]
+        face_normal = -frame[:, 1] * pad.inward  # the box's face towards the pad
+        face = env.data.geom_xpos[g] + face_normal * size[1]
+        hit = origin + dirs * (((face - origin) @ face_normal) / (dirs @ face_normal))[..., None]
+        lateral = (hit - env.data.geom_xpos[g]) @ frame  # in the box's frame
+        on = (np.abs(lateral[..., 0]) < size[0]) & (np.abs(lateral[..., 2]) < size[2])
+        gaps = np.where(on, np.minimum(gaps, 1000.0 * (hit - surface) @ normal), gaps)
+    return np.where(np.isinf(gaps), np.nan, gaps)
+
+
+def _bilinear(grid, rows, cols):
+    """``grid`` (rr, rc) at fractional ray-grid positions (clamped to the grid), as the kernel interpolates."""
+    rr, rc = grid.shape
+    rows, cols = np.clip(rows, 0, rr - 1), np.clip(cols, 0, rc - 1)
+    r0, c0 = np.minimum(rows.astype(int), rr - 2), np.minimum(cols.astype(int), rc - 2)
+    fr, fc = rows - r0, cols - c0
+    top = grid[r0, c0] * (1 - fc) + grid[r0, c0 + 1] * fc
+    bottom = grid[r0 + 1, c0] * (1 - fc) + grid[r0 + 1, c0 + 1] * fc
+    return top * (1 - fr) + bottom * fr
+
+
+# Pressed into the left pad (its gel surface at y = 45 mm from the hand's centre): a rigid step, a face and, 1 mm
+# behind it, a second face beyond an edge 5 mm off the pad's centre; or a plate with a pin 9 mm inside the gel
+# surface (through the gel into the finger, past the perspective's floor; the pin only seen by the rays, its
+# plate making the contact).
+PRESSED = {
+    "step": ('<body name="step" mocap="true" pos="0 0.047 0.15">'
+             '<geom name="deep" type="box" size="0.005 0.005 0.005"/>'
+             '<geom name="shallow" type="box" size="0.005 0.005 0.002" pos="0 -0.001 0.007"/></body>', -3.0, 8.0),
+    "pin": ('<body name="step" mocap="true" pos="0 0.041 0.15">'
+            '<geom name="plate" type="box" size="0.007 0.005 0.009"/>'
+            '<geom name="pin" type="box" size="0.0015 0.004 0.0015" pos="0 0.009 0" contype="0" conaffinity="0"/>'
+            '</body>', -4.0, 4.0),
+}
+
+
+@pytest.mark.parametrize("scene", list(PRESSED))
+def test_the_depth_is_the_offset_less_the_gaps_seen_through_the_camera_s_perspective(tmp_path, scene):
+    """A rigid step or a pin pressed into the left pad: the map is ``clip(s - g, 0, h)`` with one offset ``s`` (the
+    Winkler law) at every pixel of the object's faces and of their edges. The gaps ``g`` are computed here,
+    independently: each ray's hit on the faces' planes (the sensor camera ``D`` = 15 mm behind the gel surface),
+    the hits' perspective undone by one fixed-point step (a pixel reads the ray grid at ``centre + offset /
+    (1 + max(g, -D / 2) / D)``, ``g`` the gap of the rays at its own position, the gaps floored at -D / 2),
+    bilinearly between rays. A gap scale off by 0.1 % shifts the step's faces apart by 1 um, and the pixels read
+    between a ray of each face by more; the pin's perspective is the floor's."""
+    body, low, high = PRESSED[scene]
+    env = ProbeEnv(tmp_path, (0.003, 0.003, 0.003), (0.0, 0.0, -0.2), extra_body=body)  # the probe far below
+    env.reset(seed=0)
+    depth = hold(env, -1.0, steps=5)["tactile_depth_left"]
+    pad = env.pads["left"]
+    gaps = _ray_gaps(env, pad, [env.model.geom(g).name for g in range(env.model.ngeom) if env.model.geom_bodyid[g] == env.model.body("step").id])
+    (rr, rc), (rows, cols) = pad.ray_shape, depth.shape
+    region = (np.abs(pad.pixel_x) < 3.0) & (pad.pixel_z > low) & (pad.pixel_z < high)  # the faces and their edges
+    own_r, own_c = (grid[region] for grid in np.meshgrid((np.arange(rows) + 0.5) * (rr / rows) - 0.5,
+                                                         (np.arange(cols) + 0.5) * (rc / cols) - 0.5, indexing="ij"))
+    scale = _bilinear(1.0 / (1.0 + np.maximum(gaps, -7.5) / 15.0), own_r, own_c)
+    assert np.isfinite(scale).all()  # the pixels' own rays all hit the object
+    cr, cc = (rr - 1) / 2.0, (rc - 1) / 2.0
+    gap = _bilinear(gaps, cr + (own_r - cr) * scale, cc + (own_c - cc) * scale)
+    d, h = depth[region], pad.thickness * 1000.0
+    loaded = (d > 0) & (d < h)
+    offset = np.median(d[loaded] + gap[loaded])
+    np.testing.assert_allclose(d, np.clip(offset - gap, 0.0, h), atol=2e-5)
+    if scene == "step":
+        assert d.min() > 0.05 and np.ptp(gap) > 0.9  # both faces pressed, 1 mm apart
+    else:
+        assert np.nanmin(gaps) < -8.0 and (d == h).sum() > 10  # past the floor (-7.5 mm); the pin bottoms out
