@@ -423,18 +423,20 @@ def _bilinear(grid, rows, cols):
     return top * (1 - fr) + bottom * fr
 
 
-# Pressed into the left pad (its gel surface at y = 45 mm from the hand's centre): a rigid step, a face and, 1 mm
+# Pressed into the left pad (its gel surface at y = 45 mm from the hand's centre), with the geoms whose front faces
+# the rays see and the rows (mm along the pad) of the pixels checked: a rigid step, a face and, 1 mm
 # behind it, a second face beyond an edge 5 mm off the pad's centre; or a plate with a pin 9 mm inside the gel
 # surface (through the gel into the finger, past the perspective's floor; the pin only seen by the rays, its
 # plate making the contact).
 PRESSED = {
-    "step": ('<body name="step" mocap="true" pos="0 0.047 0.15">'
+    "step": ('<body name="pressed" mocap="true" pos="0 0.047 0.15">'
              '<geom name="deep" type="box" size="0.005 0.005 0.005"/>'
-             '<geom name="shallow" type="box" size="0.005 0.005 0.002" pos="0 -0.001 0.007"/></body>', -3.0, 8.0),
-    "pin": ('<body name="step" mocap="true" pos="0 0.041 0.15">'
+             '<geom name="shallow" type="box" size="0.005 0.005 0.002" pos="0 -0.001 0.007"/></body>', ("deep", "shallow"),
+             -3.0, 8.0),
+    "pin": ('<body name="pressed" mocap="true" pos="0 0.041 0.15">'
             '<geom name="plate" type="box" size="0.007 0.005 0.009"/>'
             '<geom name="pin" type="box" size="0.0015 0.004 0.0015" pos="0 0.009 0" contype="0" conaffinity="0"/>'
-            '</body>', -4.0, 4.0),
+            '</body>', ("plate", "pin"), -4.0, 4.0),
 }
 
 
@@ -447,12 +449,12 @@ def test_the_depth_is_the_offset_less_the_gaps_seen_through_the_camera_s_perspec
     (1 + max(g, -D / 2) / D)``, ``g`` the gap of the rays at its own position, the gaps floored at -D / 2),
     bilinearly between rays. A gap scale off by 0.1 % shifts the step's faces apart by 1 um, and the pixels read
     between a ray of each face by more; the pin's perspective is the floor's."""
-    body, low, high = PRESSED[scene]
+    body, geoms, low, high = PRESSED[scene]
     env = ProbeEnv(tmp_path, (0.003, 0.003, 0.003), (0.0, 0.0, -0.2), extra_body=body)  # the probe far below
     env.reset(seed=0)
     depth = hold(env, -1.0, steps=5)["tactile_depth_left"]
     pad = env.pads["left"]
-    gaps = _ray_gaps(env, pad, [env.model.geom(g).name for g in range(env.model.ngeom) if env.model.geom_bodyid[g] == env.model.body("step").id])
+    gaps = _ray_gaps(env, pad, geoms)
     (rr, rc), (rows, cols) = pad.ray_shape, depth.shape
     region = (np.abs(pad.pixel_x) < 3.0) & (pad.pixel_z > low) & (pad.pixel_z < high)  # the faces and their edges
     own_r, own_c = (grid[region] for grid in np.meshgrid((np.arange(rows) + 0.5) * (rr / rows) - 0.5,
