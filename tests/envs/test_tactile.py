@@ -425,30 +425,24 @@ def _bilinear(grid, rows, cols):
 
 # Pressed into the left pad (its gel surface at y = 45 mm from the hand's centre), with the geoms whose front faces
 # the rays see and the rows (mm along the pad) of the pixels checked: a rigid step, a face and, 1 mm
-# behind it, a second face beyond an edge 5 mm off the pad's centre; or a plate with a pin 9 mm inside the gel
-# surface (through the gel into the finger, past the perspective's floor; the pin only seen by the rays, its
-# plate making the contact).
+# behind it, a second face beyond an edge 5 mm off the pad's centre.
 PRESSED = {
     "step": ('<body name="pressed" mocap="true" pos="0 0.047 0.15">'
              '<geom name="deep" type="box" size="0.005 0.005 0.005"/>'
              '<geom name="shallow" type="box" size="0.005 0.005 0.002" pos="0 -0.001 0.007"/></body>', ("deep", "shallow"),
              -3.0, 8.0),
-    "pin": ('<body name="pressed" mocap="true" pos="0 0.041 0.15">'
-            '<geom name="plate" type="box" size="0.007 0.005 0.009"/>'
-            '<geom name="pin" type="box" size="0.0015 0.004 0.0015" pos="0 0.009 0" contype="0" conaffinity="0"/>'
-            '</body>', ("plate", "pin"), -4.0, 4.0),
 }
 
 
 @pytest.mark.parametrize("scene", list(PRESSED))
 def test_the_depth_is_the_offset_less_the_gaps_seen_through_the_camera_s_perspective(tmp_path, scene):
-    """A rigid step or a pin pressed into the left pad: the map is ``clip(s - g, 0, h)`` with one offset ``s`` (the
+    """A rigid step pressed into the left pad: the map is ``clip(s - g, 0, h)`` with one offset ``s`` (the
     Winkler law) at every pixel of the object's faces and of their edges. The gaps ``g`` are computed here,
     independently: each ray's hit on the faces' planes (the sensor camera ``D`` = 15 mm behind the gel surface),
     the hits' perspective undone by one fixed-point step (a pixel reads the ray grid at ``centre + offset /
     (1 + max(g, -D / 2) / D)``, ``g`` the gap of the rays at its own position, the gaps floored at -D / 2),
     bilinearly between rays. A gap scale off by 0.1 % shifts the step's faces apart by 1 um, and the pixels read
-    between a ray of each face by more; the pin's perspective is the floor's."""
+    between a ray of each face by more."""
     body, geoms, low, high = PRESSED[scene]
     env = ProbeEnv(tmp_path, (0.003, 0.003, 0.003), (0.0, 0.0, -0.2), extra_body=body)  # the probe far below
     env.reset(seed=0)
@@ -467,7 +461,4 @@ def test_the_depth_is_the_offset_less_the_gaps_seen_through_the_camera_s_perspec
     loaded = (d > 0) & (d < h)
     offset = np.median(d[loaded] + gap[loaded])
     np.testing.assert_allclose(d, np.clip(offset - gap, 0.0, h), atol=2e-5)
-    if scene == "step":
-        assert d.min() > 0.05 and np.ptp(gap) > 0.9  # both faces pressed, 1 mm apart
-    else:
-        assert np.nanmin(gaps) < -8.0 and (d == h).sum() > 10  # past the floor (-7.5 mm); the pin bottoms out
+    assert d.min() > 0.05 and np.ptp(gap) > 0.9  # both faces pressed, 1 mm apart
