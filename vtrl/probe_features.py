@@ -14,11 +14,10 @@ Features without their input (no ``encoders``, no ``policy``) are not computed: 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from pathlib import Path
-
 import re
 from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
