@@ -142,7 +142,6 @@ def test_an_encoder_checkpoint_is_refused_as_a_policy_naming_the_kinds(tmp_path)
 def test_a_policy_without_action_chunks_refuses_an_execution_override_only(tmp_path):
     """An SB3 policy acts one action per step: asked to execute chunks otherwise it is refused, with the reason and
     the fix; without an override (or an empty one) it loads, in ``eval()`` mode."""
-    import gymnasium as gym
     from stable_baselines3.common.policies import ActorCriticPolicy
 
     from vtrl.policies import Execution
