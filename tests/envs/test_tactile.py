@@ -128,6 +128,7 @@ def test_contacts_without_constraint_rows_carry_no_force(tmp_path):
     assert len(on_pads) >= 2 and all(env.data.contact.efc_address[i] == -1 for i in on_pads)
     gel.capture(env.model, env.data)
     assert gel.normal_force.tolist() == [0.0, 0.0] and all(pad.partner_body == -1 for pad in env.pads.values())
+    env.close()
 
 
 def test_pads_of_other_shapes_or_ray_grids_are_refused(tmp_path):
@@ -188,6 +189,7 @@ def test_a_pad_whose_contact_is_gone_at_the_step_s_end_reads_zero(tmp_path):
     mujoco.mj_kinematics(env.model, env.data)
     mujoco.mj_collision(env.model, env.data)
     assert gel.read(env.model, env.data)[0].max() > 0.1
+    env.close()
 
 
 @pytest.mark.parametrize("dx, dz", [(0.005, -0.004), (-0.006, 0.005)])
