@@ -38,5 +38,6 @@ __getattr__, __all__ = lazy_exports(__name__, {
     "mse": "encoders.metrics", "psnr": "encoders.metrics", "ssim": "encoders.metrics",
     "Stage1Model": "encoders.stage1", "random_patch_masks": "encoders.stage1", "stage1_loss": "encoders.stage1",
     "Stage2Model": "encoders.stage2", "latent_diagnostics": "encoders.stage2", "prior_fit_loss": "encoders.stage2",
+    "fit_token_whitening": "encoders.stage2",
     "stage2_loss": "encoders.stage2",
 })

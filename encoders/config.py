@@ -100,6 +100,17 @@ class VTMuseConfig:
     contact do (R^2 0.94), and the decoder trained on every pixel missed them (squared error 12 x their
     energy). In contact only, those windows hold 16 % of the energy and the target keeps its R^2 (0.54)."""
 
+    token_whitening: float = 1e-6
+    """eps of the fixed whitening through which Stage II reads the frozen Stage I tokens (``encoders.whitening``,
+    fitted on pretraining windows when Stage II starts); 0: none, the paper. Departure (vtrl issue 11,
+    LiftBottle, quick preset, 200 Stage II steps from one Stage I): Stage I's contrastive losses leave the tokens
+    dimensionally collapsed (3 visual and 2 tactile directions of 128 above 1 % of the largest variance), and
+    the hidden centre of mass lies in the small ones. Read as they are, Stage II fits the few large directions
+    and mu_p loses it: counterfactual ridge R^2 (``recipes/probe``, 36 held-out episodes) 5-9 / 10-19 / 20+
+    steps after contact, Stage I tokens 0.70 / 0.74 / 0.52, mu_p unwhitened 0.13 / 0.14 / 0.22, whitened with
+    eps 1e-6 0.76 / 0.64 / 0.46 (seed 0) and 0.74 / 0.75 / 0.39 (seed 1), eps 1e-5 0.66 / 0.67 / 0.46.
+    The bottle's mass, weakly carried by the tokens (0.28 / 0.22), falls from 0.36 / 0.28 to 0.09 / 0.08."""
+
     # --- ablations of the paper's tables ---------------------------------------------------------------
     temporal_contrast: bool = True
     """False: "w/o temporal contrast", Stage I without L_temp (the architecture is unchanged)."""
@@ -144,6 +155,8 @@ class VTMuseConfig:
             raise ValueError(f"vit_pool must be 'cls' or 'mean', got {self.vit_pool!r}")
         if not 0.0 <= self.consistency_mask_ratio < 1.0:
             raise ValueError(f"consistency_mask_ratio must be in [0, 1), got {self.consistency_mask_ratio}")
+        if self.token_whitening < 0:
+            raise ValueError(f"token_whitening must be >= 0 (0: no whitening, the paper), got {self.token_whitening}")
         if self.temperature <= 0 or self.beta < 0:
             raise ValueError(f"temperature must be > 0 and beta >= 0, got {self.temperature} and {self.beta}")
         for weight, switch in (("lambda_temp", "temporal_contrast"), ("lambda_rgb", "rgb_reconstruction"),

@@ -1,6 +1,7 @@
 """`VTMuseEncoder`: the deployable encoder (Stage II's conditional prior), window -> mu_p.
 
-    v_1..v_{L-K}, h_1..h_L      per-frame tokens (frozen ViTs; the last K frames' RGB is never encoded)
+    v_1..v_{L-K}, h_1..h_L      per-frame tokens (frozen ViTs; the last K frames' RGB is never encoded),
+                                read through a fixed whitening (``token_whitening``, a departure; unfitted: none)
     v_bar = [v~_1..v~_{L-K}, masked slots]        h~ = h + embeddings
     r_c = Attn(e_c, [v_bar; h~])                  task context, injected (+ r_c) into every token
     M = F_mem([v_bar_1, h~_1, ..., v_bar_L, h~_L])
@@ -20,6 +21,7 @@ from encoders.config import VTMuseConfig
 from encoders.latent import LatentGaussian
 from encoders.tokens import FrameTokens, TaskContext
 from encoders.transformer import CrossAttention, Transformer
+from encoders.whitening import TokenWhitening
 from encoders.window import read_window
 
 
@@ -39,6 +41,8 @@ class VTMuseEncoder(FrameTokens):
         self.query_role = nn.Parameter(torch.randn(D) * 0.02)  # e^query
         self.readout = CrossAttention(D, cfg.num_heads)
         self.prior = LatentGaussian(cfg, num_groups=3)
+        self.whiten_visual = TokenWhitening(D)  # fitted when Stage II starts (encoders.fit_token_whitening)
+        self.whiten_tactile = TokenWhitening(D)
 
     @property
     def feature_dim(self) -> int:
@@ -48,6 +52,7 @@ class VTMuseEncoder(FrameTokens):
         """Per-frame tokens of the visible slots (B, L-K, D) and of all tactile slots (B, L, D) ->
         Q (B, K, D), C (B, K, D), r_c (B, 1, D)."""
         B, K = h.shape[0], self.cfg.num_masked
+        v_visible, h = self.whiten_visual(v_visible), self.whiten_tactile(h)  # (B, L-K, D), (B, L, D)
         masked = self.embed.masked_visual(self.mask_token, B)  # (B, K, D)
         v_bar = torch.cat([self.embed.visual(v_visible), masked], dim=1)  # (B, L, D)
         h_tilde = self.embed.tactile(h)  # (B, L, D)

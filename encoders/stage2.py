@@ -10,7 +10,7 @@ each also averaged over the batch; M the K masked slots; m_j = 1 where both D_{j
 (> 0), the change of an existing contact (``depth_change_in_contact``, a departure; m_j = 1 everywhere in
 the paper). The frame encoders (ViTs and projections) are frozen from Stage I and stay in eval mode; everything else trains (and, in ``recipes/pretrain``'s last
 ``prior_fit_fraction`` of the steps, only the prior: :func:`prior_fit_loss`). The posterior sees
-U_q = [Q, C, r_c, Y], Y = the true visual tokens (with embeddings and r_c) of the masked slots; it
+U_q = [Q, C, r_c, Y], Y = the true visual tokens (whitened like the prior's, with embeddings and r_c) of the masked slots; it
 shares the memory and readout with the prior and has its own latent Transformer of the same shape.
 In training z ~ q (reparameterised); the RGB and depth decoders read z + e_j^frame (one frame
 embedding per masked slot, shared by both decoders).
@@ -71,7 +71,7 @@ class Stage2Model(nn.Module):
         h = h.view(B, L, -1)  # (B, L, D)
         with torch.set_grad_enabled(torch.is_grad_enabled() and not prior_only):
             q, c, r = enc.condition(v[:, :n], h, w["task_id"])  # (B, K, D), (B, K, D), (B, 1, D)
-            y = enc.embed.visual(v)[:, n:] + r  # (B, K, D)
+            y = enc.embed.visual(enc.whiten_visual(v))[:, n:] + r  # (B, K, D)
             mu_q, logvar_q = self.posterior([q, c, r, y])  # (B, Z) each
         mu_p, logvar_p = enc.prior([q, c, r])  # (B, Z) each
         return {"mu_p": mu_p, "logvar_p": logvar_p, "mu_q": mu_q, "logvar_q": logvar_q}
@@ -162,6 +162,26 @@ def prior_fit_loss(model, batch, generator: torch.Generator | None = None) -> tu
     kl = gaussian_kl(g["mu_q"], g["logvar_q"], g["mu_p"], g["logvar_p"]).mean()
     loss = cfg.beta * kl
     return loss, {"kl": kl.item(), "loss": loss.item()}
+
+
+@torch.no_grad()
+def fit_token_whitening(model: Stage2Model, batches: list) -> dict:
+    """Fit the encoder's token whitening (``cfg.token_whitening`` = eps > 0) on the frame tokens of window
+    batches: the visual tokens of every slot (the posterior reads the masked ones), the tactile tokens
+    of every slot. Done once, before the first Stage II step; the frame encoders are frozen, so the
+    tokens' statistics do not change after. -> {"visual": summary, "tactile": summary} (TokenWhitening.fit)."""
+    cfg, enc = model.cfg, model.encoder
+    if not cfg.token_whitening > 0:
+        raise ValueError(f"token_whitening={cfg.token_whitening}: nothing to fit (0 keeps the paper's tokens)")
+    was_training = model.training
+    model.eval()
+    windows = [read_window(b, cfg, ("rgb", "tactile_left", "tactile_right", "task_id")) for b in batches]
+    visual = torch.cat([enc.visual(flat_frames(w["rgb"])) for w in windows])  # (N * L, D)
+    tactile = torch.cat([enc.tactile(flat_frames(w["tactile_left"]), flat_frames(w["tactile_right"]))
+                         for w in windows])  # (N * L, D)
+    model.train(was_training)
+    return {"visual": enc.whiten_visual.fit(visual, cfg.token_whitening),
+            "tactile": enc.whiten_tactile.fit(tactile, cfg.token_whitening)}
 
 
 #: Burda et al. (2016): a latent dimension is active when its posterior mean varies across the data,

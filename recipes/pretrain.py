@@ -28,7 +28,7 @@ import torch
 from tqdm import tqdm
 
 from encoders import (
-    STAGE_KINDS, VTMuseConfig, build_stage1, find_checkpoint, latent_diagnostics, load_encoder,
+    STAGE_KINDS, VTMuseConfig, build_stage1, find_checkpoint, fit_token_whitening, latent_diagnostics, load_encoder,
     load_model, load_optimizer, prior_fit_loss, read_model, save_model, stage1_loss, stage2_from_stage1, stage2_loss,
 )
 from vtrl.data import WindowLoader, open_dataset
@@ -119,6 +119,9 @@ class Args(TorchArgs):
     (``encoders.prior_fit_loss``); the others train every Stage II part on L_Stage2. Departure (the paper
     trains all jointly; see prior_fit_loss for the measurement): jointly trained, the prior lagged the
     posterior and deployed a near-constant mu_p. 0 trains jointly throughout."""
+    whitening_batches: int = 16
+    """Stage II only: pretraining window batches the token whitening is fitted on (``token_whitening`` of the
+    encoder config; drawn with the seed, the same on every rank) before the first step."""
     seed: int = 0
     """Seed of the initial weights (the same on every rank), the sampler and the masks."""
 
@@ -129,6 +132,9 @@ def main(args: Args) -> Path:
     world = init_world(torch_device(args))
     if not args.threads:
         torch.set_num_threads(max(1, torch.get_num_threads() // world.size))
+    if args.whitening_batches < 1:
+        raise SystemExit(f"whitening_batches must be >= 1, found {args.whitening_batches}: the token whitening is "
+                         f"fitted on that many batches (set the encoder's token_whitening to 0 for none)")
     if not 0.0 <= args.prior_fit_fraction < 1.0:
         raise SystemExit(f"prior_fit_fraction must be in [0, 1), found {args.prior_fit_fraction}: it is the share "
                          "of the Stage II steps that fit only the prior after the joint ones")
@@ -176,6 +182,10 @@ def main(args: Args) -> Path:
     else:
         model = build_stage1(cfg) if args.stage == 1 else stage2_from_stage1(init, cfg)
     model = model.to(world.device).train()
+    if args.stage == 2 and not start and cfg.token_whitening > 0:  # a resumed run has it in its checkpoint
+        draw = WindowLoader(ds, rows, cfg.window_length, cfg.stride, args.batch_size, seed=args.seed * 1000 + 999)
+        spectrum = fit_token_whitening(model, [next(draw).to(world.device) for _ in range(args.whitening_batches)])
+        derived["token_directions_above_1pct"] = {k: f"{v['alive']} of {v['dim']}" for k, v in spectrum.items()}
     compile_modules(args.compile, model)  # in place, before DDP wraps it: the checkpoint's keys are unchanged
     params = [p for p in model.parameters() if p.requires_grad]
     optimizer = torch.optim.AdamW(params, lr=args.lr, weight_decay=args.weight_decay)

@@ -4,8 +4,8 @@ mismatched checkpoints. The folder format itself: test_checkpoint_folder.py."""
 import pytest
 import torch
 
-from encoders import (Stage1Model, build_stage1, load_encoder, load_model, load_optimizer, read_model, save_model,
-                      stage1_loss, stage2_from_stage1, stage2_loss, write_checkpoint)
+from encoders import (Stage1Model, build_stage1, fit_token_whitening, load_encoder, load_model, load_optimizer,
+                      read_model, save_model, stage1_loss, stage2_from_stage1, stage2_loss, write_checkpoint)
 
 from .conftest import assert_same_state, make_batch, tiny_config
 
@@ -52,6 +52,8 @@ def test_stage2_round_trip_and_deployable_encoder(tmp_path, cfg):
     stage2 = stage2_from_stage1(tmp_path / "s1")
     assert torch.equal(stage2.encoder.visual.vit.pos_embed, model.visual.vit.pos_embed)
     assert torch.equal(stage2.encoder.embed.slot, model.embed.slot)
+    fit_token_whitening(stage2, [make_batch(cfg, batch_size=8, seed=s) for s in range(3)])  # saved with the weights
+    assert not torch.equal(stage2.encoder.whiten_visual.matrix, torch.eye(cfg.token_dim))
     opt = torch.optim.AdamW([p for p in stage2.parameters() if p.requires_grad], lr=1e-3)
     stage2_loss(stage2, make_batch(cfg))[0].backward()
     opt.step()

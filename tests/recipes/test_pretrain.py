@@ -103,6 +103,26 @@ def test_both_stages_and_diagnostics(setup):
     batch = {"rgb": torch.zeros(2, 5, 16, 16, 3, dtype=torch.uint8), "tactile_left": torch.zeros(2, 5, 8, 8, 3, dtype=torch.uint8),
              "tactile_right": torch.zeros(2, 5, 8, 8, 3, dtype=torch.uint8), "task_id": torch.tensor([0, 1])}
     assert encoder.encode(batch).shape == (2, 16)
+    # the token whitening (the encoder config's token_whitening, on by default): fitted before the first step on
+    # the seed's windows, saved with the deployed encoder, its spectrum summary in run.json
+    assert set(info.derived["token_directions_above_1pct"]) == {"visual", "tactile"}
+    for white in (encoder.whiten_visual, encoder.whiten_tactile):
+        assert not torch.equal(white.matrix, torch.eye(32)) and white.mean.abs().sum() > 0
+
+
+def test_paper_tokens_without_whitening(setup, tmp_path):
+    """token_whitening = 0 (the paper): Stage II reads the tokens as they are, the whitening stays the identity."""
+    root, data = setup
+    (tmp_path / "paper_encoder.toml").write_text(TINY_ENCODER + "token_whitening = 0.0\n")
+    train = tmp_path / "train.toml"
+    train.write_text(TINY_TRAIN.format(encoder=tmp_path / "paper_encoder.toml", steps=2, ckpt_every=2))
+    pretrain("--stage", "1", "--data", str(data), "--out", str(tmp_path / "s1"), "--preset", str(train))
+    pretrain("--stage", "2", "--data", str(data), "--out", str(tmp_path / "s2"), "--encoder", str(tmp_path / "s1"),
+             "--preset", str(train))
+    encoder = load_encoder(tmp_path / "s2")
+    assert encoder.cfg.token_whitening == 0.0 and "token_directions_above_1pct" not in RunInfo.read(tmp_path / "s2").derived
+    for white in (encoder.whiten_visual, encoder.whiten_tactile):
+        assert torch.equal(white.matrix, torch.eye(32)) and not white.mean.any()
 
 
 def test_ablation_reaches_the_encoder_config(setup, tmp_path):
@@ -148,15 +168,21 @@ def test_mismatched_dataset_is_refused(setup, tmp_path):
 
 
 @pytest.mark.slow
-def test_a_killed_run_resumes_exactly(setup, tmp_path):
+@pytest.mark.parametrize("stage", ["1", "2"])
+def test_a_killed_run_resumes_exactly(setup, tmp_path, stage):
+    """Stage II's resume also keeps the token whitening fitted before its first step (it is not fitted again)."""
     root, data = setup
     train = preset(root, 24, 4)
+    init = []
+    if stage == "2":
+        pretrain("--stage", "1", "--data", str(data), "--out", str(tmp_path / "s1"), "--preset", str(preset(root, 2, 2)))
+        init = ["--encoder", str(tmp_path / "s1")]
     straight = tmp_path / "straight"
-    pretrain("--stage", "1", "--data", str(data), "--out", str(straight), "--preset", str(train))
+    pretrain("--stage", stage, "--data", str(data), "--out", str(straight), "--preset", str(train), *init)
 
     killed = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "recipes.pretrain", "--threads", "1", "--stage", "1", "--data", str(data),
-           "--out", str(killed), "--preset", str(train)]
+    cmd = [sys.executable, "-m", "recipes.pretrain", "--threads", "1", "--stage", stage, "--data", str(data),
+           "--out", str(killed), "--preset", str(train), *init]
     proc = subprocess.Popen(cmd, cwd=ROOT, env={**os.environ, "OMP_NUM_THREADS": "1"}, start_new_session=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     state = killed / "checkpoint" / "trainer.json"
@@ -167,10 +193,12 @@ def test_a_killed_run_resumes_exactly(setup, tmp_path):
     proc.wait()
     saved = json.loads(state.read_text())["step"]
     assert 8 <= saved < 24
-    pretrain("--stage", "1", "--data", str(data), "--out", str(killed), "--preset", str(train))
+    pretrain("--stage", stage, "--data", str(data), "--out", str(killed), "--preset", str(train), *init)
     assert RunInfo.read(killed).resumed_at == saved
     a = load_file(killed / "checkpoint" / "model.safetensors")
     b = load_file(straight / "checkpoint" / "model.safetensors")
+    assert stage == "1" or not torch.equal(b["encoder.whiten_tactile.matrix"], torch.eye(32))
+    assert list(a) == list(b)
     for key in b:
         assert torch.equal(a[key], b[key]), key
 
