@@ -142,8 +142,8 @@ def plan(args: Args) -> list[tuple[str, Callable[[Any], Any], Any]]:
         ablation, window_length, _ = pretrain.study_ablation(name)
         first = stage1
         if ablation in pretrain.STAGE1_ABLATIONS or window_length is not None:
-            first = out / "encoder" / name / "stage1"
-            pretraining(f"stage1-{name}", 1, first, None, ablation, window_length)
+            first = out / "encoder" / name / "stage1"  # "Stage I only" deploys the encoder's Stage I, not trained again
+            pretraining(f"stage1-{name}", 1, first, stage1 if ablation == "stage1-only" else None, ablation, window_length)
         encoders[f"act-vt-muse-{name}"] = first
         if ablation != "stage1-only":  # "Stage I only" deploys its Stage I
             encoders[f"act-vt-muse-{name}"] = out / "encoder" / name / "stage2"

@@ -28,8 +28,9 @@ import torch
 from tqdm import tqdm
 
 from encoders import (
-    STAGE_KINDS, VTMuseConfig, build_stage1, find_checkpoint, fit_token_whitening, latent_diagnostics, load_encoder,
-    load_model, load_optimizer, prior_fit_loss, read_model, save_model, stage1_loss, stage2_from_stage1, stage2_loss,
+    STAGE_KINDS, Stage1Model, VTMuseConfig, build_stage1, find_checkpoint, fit_token_whitening, latent_diagnostics,
+    load_encoder, load_model, load_optimizer, load_weights, prior_fit_loss, read_model, save_model, stage1_loss,
+    stage2_from_stage1, stage2_loss,
 )
 from vtrl.data import WindowLoader, open_dataset
 from vtrl.diagnostics import latent_projection, reconstruction_metrics
@@ -87,7 +88,8 @@ class Args(TorchArgs):
     out: str
     """Run folder."""
     encoder: str | None = None
-    """Stage I checkpoint or run folder that Stage II starts from (required for --stage 2)."""
+    """Stage I checkpoint or run folder that Stage II starts from (required for --stage 2). With --stage 1 and
+    --ablation stage1-only: the Stage I deployed as the "Stage I only" ablation, saved again without training."""
     preset: str = "pretrain_cpu_quick"
     """Training preset (``recipes/configs/<name>.toml``) or path; the flags override it."""
     encoder_preset: str = "encoder_cpu_quick"
@@ -146,6 +148,12 @@ def main(args: Args) -> Path:
     if args.window_length is not None:
         overrides["window_length"] = args.window_length
     init = str(find_checkpoint(args.encoder, STAGE_KINDS[1]).resolve()) if args.encoder else None
+    if args.stage == 1 and init is not None:
+        if args.ablation != "stage1-only":
+            raise SystemExit(f"--stage 1 --encoder {args.encoder}: Stage I trains from scratch; an existing Stage I is "
+                             f"only deployed as the 'Stage I only' ablation (--ablation stage1-only). Leave --encoder "
+                             f"out, or pass --ablation stage1-only")
+        return _deploy_stage1_only(init, args)
     if args.stage == 2:
         init_cfg = read_model(init, stage=1)[0] if init else read_model(ckpt_dir, stage=2)[0]  # or resuming
         cfg = VTMuseConfig.from_dict({**init_cfg.to_dict(), **overrides})
@@ -299,6 +307,23 @@ def main(args: Args) -> Path:
         print(f"checkpoint: {ckpt_dir}")
     close_world(world)
     return ckpt_dir
+
+
+def _deploy_stage1_only(init: str, args: Args) -> Path:
+    """The "Stage I only" ablation of an existing Stage I: its weights saved again with ``stage1_only=true``
+    (the deployable feature mean_i s_i). No Stage I loss reads the flag, so training Stage I again for the
+    ablation gives the same weights bit for bit; this skips that. -> the new checkpoint folder."""
+    cfg, ckpt = read_model(init, stage=1)
+    cfg = VTMuseConfig.from_dict({**cfg.to_dict(), **ABLATIONS["stage1-only"]})
+    model = load_weights(Stage1Model(cfg), ckpt.tensors, f"Stage I checkpoint {ckpt.path}")
+    out = Path(args.out)
+    save_model(out / "checkpoint", model, cfg, 1, tasks=ckpt.config["tasks"])
+    RunInfo(stage="stage1", seed=args.seed, data=str(Path(args.data).resolve()), encoder=init,
+            settings={"train": asdict(args), "vt_muse": cfg.to_dict()},
+            env={"image_size": cfg.image_size, "tactile_shape": list(cfg.tactile_size)},
+            derived={"deployed_without_training": True}).write(out)
+    print(f"stage 1: the 'Stage I only' ablation of {init}, deployed without training: {out / 'checkpoint'}")
+    return out / "checkpoint"
 
 
 def _check_fits(cfg, ds) -> None:

@@ -41,8 +41,10 @@ def test_each_ablation_pretrains_only_what_it_changes_and_is_cloned_on_its_own_e
     s1 = stages["stage1-no-temporal-contrast"]
     assert (s1.stage, s1.ablation, s1.out, s1.steps) == (1, "no-temporal-contrast", str(enc / "no-temporal-contrast" / "stage1"), 3)
     assert stages["stage2-no-temporal-contrast"].encoder == s1.out
-    # "Stage I only" deploys its Stage I: no Stage II.
-    assert stages["stage1-stage1-only"].ablation == "stage1-only" and "stage2-stage1-only" not in stages
+    # "Stage I only" deploys the encoder's own Stage I (saved again, not trained again): no Stage II.
+    s1 = stages["stage1-stage1-only"]
+    assert (s1.ablation, s1.encoder, s1.out) == ("stage1-only", str(enc / "stage1"), str(enc / "stage1-only" / "stage1"))
+    assert "stage2-stage1-only" not in stages
     # The window ablation changes L in both stages.
     assert stages["stage1-window-3"].window_length == 3 and stages["stage2-window-3"].window_length == 3
     assert stages["stage1-window-3"].ablation == "none"

@@ -140,6 +140,30 @@ def test_ablation_reaches_the_encoder_config(setup, tmp_path):
     assert "depth_change_mse" not in json.loads((s2 / "diagnostics.json").read_text())
 
 
+def test_stage1_only_deploys_an_existing_stage1_without_training(setup, tmp_path):
+    """The pipeline's "Stage I only" ablation: the encoder's Stage I saved again with stage1_only=true, weights
+    unchanged bit for bit (training it again gives the same ones: no Stage I loss reads the flag)."""
+    root, data = setup
+    s1 = tmp_path / "s1"
+    pretrain("--stage", "1", "--data", str(data), "--out", str(s1), "--preset", str(preset(root, 2, 2)))
+    only = tmp_path / "only"
+    run = pretrain("--stage", "1", "--data", str(data), "--out", str(only), "--encoder", str(s1),
+                   "--ablation", "stage1-only", "--preset", str(preset(root, 2, 2)))
+    assert "deployed without training" in run.stdout and not (only / "logs").exists()
+    a, b = load_file(only / "checkpoint" / "model.safetensors"), load_file(s1 / "checkpoint" / "model.safetensors")
+    assert list(a) == list(b) and all(torch.equal(a[k], b[k]) for k in b)
+    cfg, trained = read_model(only)[0], read_model(s1)[0]
+    assert cfg.stage1_only and cfg.to_dict() == {**trained.to_dict(), "stage1_only": True}
+    info = RunInfo.read(only)
+    assert info.encoder == str((s1 / "checkpoint").resolve()) and info.derived == {"deployed_without_training": True}
+    encoder = load_encoder(only)  # deployable: the feature mean_i s_i
+    assert encoder.feature_dim == 32
+    with pytest.raises(subprocess.CalledProcessError) as err:
+        pretrain("--stage", "1", "--data", str(data), "--out", str(tmp_path / "x"), "--encoder", str(s1),
+                 "--preset", str(preset(root, 2, 2)))
+    assert "Stage I trains from scratch" in err.value.stderr and not (tmp_path / "x").exists()
+
+
 def test_stage1_gives_every_task_of_its_data_a_token(setup, tmp_path):
     """The suite's eight tasks pretrain one encoder (the paper's multi-task pretraining): Stage I sizes the task
     tokens to its dataset (at least the preset's four), Stage II keeps Stage I's, and the encoder encodes every id."""
