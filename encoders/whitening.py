@@ -30,8 +30,10 @@ class TokenWhitening(nn.Module):
         self.register_buffer("matrix", torch.eye(dim))  # W (D, D), symmetric
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """(..., D) -> (..., D)."""
-        return (x - self.mean) @ self.matrix + self.mean
+        """(..., D) -> (..., D) float32, outside any autocast: the small directions it scales up would drown in
+        bfloat16's rounding (relative 4e-3; all but a dozen directions have under 1e-2 of the largest's std)."""
+        with torch.autocast(x.device.type, enabled=False):
+            return (x.float() - self.mean) @ self.matrix + self.mean
 
     @torch.no_grad()
     def fit(self, tokens: torch.Tensor, eps: float) -> dict:

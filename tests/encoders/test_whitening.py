@@ -25,6 +25,17 @@ def test_unfitted_whitening_is_the_identity_bit_for_bit():
     assert torch.equal(TokenWhitening(16)(x), x)
 
 
+def test_it_runs_in_float32_under_autocast():
+    """Under bf16 autocast (--amp bf16) the map stays float32: in bf16 the rounding of the centred tokens would be
+    as large as the small directions it exists to keep."""
+    x, _, _ = _collapsed_tokens(n=256)
+    white = TokenWhitening(16)
+    white.fit(x, 1e-6)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        y = white(x)
+    assert y.dtype == torch.float32 and torch.equal(y, white(x))
+
+
 def test_fit_against_an_independent_computation():
     """Direction i keeps variance g^2 lambda_i / (lambda_i + eps lambda_max), g^2 chosen so the total variance and
     the mean are unchanged: recomputed here with numpy's eigendecomposition of the covariance."""
