@@ -427,12 +427,20 @@ def _bilinear(grid, rows, cols):
 
 # Pressed into the left pad (its gel surface at y = 45 mm from the hand's centre), with the geoms whose front faces
 # the rays see and the rows (mm along the pad) of the pixels checked: a rigid step, a face and, 1 mm
-# behind it, a second face beyond an edge 5 mm off the pad's centre.
+# behind it, a second face beyond an edge 5 mm off the pad's centre; and a pressing plate (gap 1.5 mm) with,
+# in front of it, a non-colliding face 9 mm behind the gel's surface (past the perspective's floor at D / 2 =
+# 7.5 mm: its pixels read the rays at twice their offset, not 1 / (1 - 9 / 15) = 2.5 times) whose edge, 3 mm
+# off the pad's centre, the floor's scale images at 3.75 mm.
 PRESSED = {
     "step": ('<body name="pressed" mocap="true" pos="0 0.047 0.15">'
              '<geom name="deep" type="box" size="0.005 0.005 0.005"/>'
              '<geom name="shallow" type="box" size="0.005 0.005 0.002" pos="0 -0.001 0.007"/></body>', ("deep", "shallow"),
              -3.0, 8.0),
+    "past_the_floor": ('<body name="pressed" mocap="true" pos="0 0.047 0.15">'
+                       '<geom name="plate" type="box" size="0.012 0.005 0.012"/>'
+                       '<geom name="far" type="box" size="0.02 0.00175 0.0115" pos="0 0.01075 -0.0085" contype="0"'
+                       ' conaffinity="0"/></body>', ("plate", "far"),
+                       -2.0, 6.0),
 }
 
 
@@ -444,7 +452,8 @@ def test_the_depth_is_the_offset_less_the_gaps_seen_through_the_camera_s_perspec
     the hits' perspective undone by one fixed-point step (a pixel reads the ray grid at ``centre + offset /
     (1 + max(g, -D / 2) / D)``, ``g`` the gap of the rays at its own position, the gaps floored at -D / 2),
     bilinearly between rays. A gap scale off by 0.1 % shifts the step's faces apart by 1 um, and the pixels read
-    between a ray of each face by more."""
+    between a ray of each face by more. A face 9 mm behind the surface (``past_the_floor``) is read at the
+    floor's scale: a floor at -1.5 D would move its edge's image 0.75 mm (two rows) inwards."""
     body, geoms, low, high = PRESSED[scene]
     env = ProbeEnv(tmp_path, (0.003, 0.003, 0.003), (0.0, 0.0, -0.2), extra_body=body)  # the probe far below
     env.reset(seed=0)
@@ -463,4 +472,7 @@ def test_the_depth_is_the_offset_less_the_gaps_seen_through_the_camera_s_perspec
     loaded = (d > 0) & (d < h)
     offset = np.median(d[loaded] + gap[loaded])
     np.testing.assert_allclose(d, np.clip(offset - gap, 0.0, h), atol=2e-5)
-    assert d.min() > 0.05 and np.ptp(gap) > 0.9  # both faces pressed, 1 mm apart
+    if scene == "step":
+        assert d.min() > 0.05 and np.ptp(gap) > 0.9  # both faces pressed, 1 mm apart
+    else:  # the far face's own rays past the floor; its image pressed, the plate's beyond its edge not
+        assert (_bilinear(gaps, own_r, own_c) < -8.5).any() and (d > 0.5).any() and (d == 0).any()
