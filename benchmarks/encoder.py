@@ -1,5 +1,6 @@
 """VT-MUSE encoder throughput on this CPU: training samples/s of both stages, the share of a step spent
-waiting for data, inference time for 8 windows, parameter counts.
+waiting for data, inference time for 8 windows, parameter counts, and what the token whitening adds to
+``encode_tokens`` (the transform's per-step call), against the same encoder without it, alternated in one run.
 
     python benchmarks/encoder.py [--data DATASET] [--encoder-preset encoder_cpu_quick] [--steps 10]
 
@@ -8,6 +9,7 @@ Without ``--data`` a small dataset is collected first (LiftBottle and InsertHole
 
 from __future__ import annotations
 
+import copy
 import tempfile
 import time
 from dataclasses import dataclass
@@ -56,6 +58,23 @@ class Args:
     """Windows per step."""
 
 
+def tokens_call_ms(encoders: dict, cfg, batch_size: int, calls: int = 100, rounds: int = 20) -> dict:
+    """Best-of-``rounds`` ms per ``encode_tokens`` call of each encoder, the encoders alternated round by round."""
+    g = torch.Generator().manual_seed(0)
+    v, h = (torch.randn(batch_size, cfg.window_length, cfg.token_dim, generator=g) for _ in range(2))
+    task = torch.zeros(batch_size, dtype=torch.int64)
+    best = {name: float("inf") for name in encoders}
+    with torch.inference_mode():
+        for _ in range(rounds):
+            for name, encoder in encoders.items():
+                encoder.encode_tokens(v, h, task)
+                start = time.perf_counter()
+                for _ in range(calls):
+                    encoder.encode_tokens(v, h, task)
+                best[name] = min(best[name], (time.perf_counter() - start) / calls * 1e3)
+    return best
+
+
 def main(args: Args):
     tmp = Path(tempfile.mkdtemp())
     data = args.data or collect(CollectConfig(tasks=["LiftBottle", "InsertHole"], episodes=6, out=str(tmp / "data"),
@@ -79,11 +98,17 @@ def main(args: Args):
         for _ in range(20):
             encoder.encode(batch)
         infer = (time.perf_counter() - start) / 20
+    plain = copy.deepcopy(encoder)  # the paper's encoder: the tokens as they are
+    plain.whiten_visual = plain.whiten_tactile = torch.nn.Identity()
+    whitening = {n: tokens_call_ms({"whitened": encoder, "plain": plain}, cfg, n) for n in (1, 2)}
     print(f"preset {args.encoder_preset}, batch {args.batch_size}, torch threads {torch.get_num_threads()}\n")
     print("| measure | value |\n|---|---|")
     print(f"| Stage I training | {s1_rate:,.1f} windows/s (data wait {s1_wait:.1%} of the step) |")
     print(f"| Stage II training | {s2_rate:,.1f} windows/s (data wait {s2_wait:.1%} of the step) |")
     print(f"| encoder inference, 8 windows | {infer * 1e3:,.1f} ms |")
+    for n, ms in whitening.items():
+        print(f"| encode_tokens, batch {n}: whitened / without | {ms['whitened']:.2f} / {ms['plain']:.2f} ms "
+              f"({ms['whitened'] / ms['plain']:.2f}x) |")
     print(f"| parameters: Stage I | {count(stage1)[0] / 1e6:.2f} M |")
     print(f"| parameters: Stage II (trainable) | {count(stage2)[0] / 1e6:.2f} M ({count(stage2)[1] / 1e6:.2f} M) |")
     print(f"| parameters: deployable encoder | {count(encoder)[0] / 1e6:.2f} M |")
